@@ -1,0 +1,351 @@
+"""The physics core: state readers, the gyroscopic term, and one stepping pipeline.
+
+Every front end (Simulator, dm_control task, gymnasium env, batched TorchRL env) steps the
+plant through :func:`apply_rotor_command` and :func:`rotor_wrench_world` and reads it through
+:func:`read_state`. All functions are batched over a leading axis and vectorized.
+
+MuJoCo state layout of the free body: ``qpos = (x, y, z, qw, qx, qy, qz)``, ``qvel[0:3]`` the
+inertial linear velocity, ``qvel[3:6]`` the body rate (P, Q, R); ``act`` the four rotor thrusts
+[N] held by the actuators' first-order filters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import mujoco
+import numpy as np
+from mujoco import batch as mj_batch
+
+from quad_mj.airframe import RPM_TO_RAD_S, Airframe
+from quad_mj.mixer import Mixer, check_action
+from quad_mj.model import BODY_NAME, DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, build_model
+
+MOTOR_MODELS = ("rpm", "thrust")
+"""'rpm': the paper's lag (30) on rotor speed (default); 'thrust': the same lag on thrust."""
+
+CONTROL_PERIOD = 0.005
+"""Ts, the agent's control period [s] (Sec. VI-A)."""
+
+
+# ---- kinematics -------------------------------------------------------------------------------
+
+def rotation_matrix(quat: np.ndarray) -> np.ndarray:
+    """R_ib of (12) from unit quaternions (..., 4) in MuJoCo's (w, x, y, z) order."""
+    w, x, y, z = np.moveaxis(np.asarray(quat), -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def euler_zyx(quat: np.ndarray) -> np.ndarray:
+    """Z-Y-X Euler angles (phi, theta, psi) of (12) from (w, x, y, z) quaternions, (..., 3)."""
+    w, x, y, z = np.moveaxis(np.asarray(quat), -1, 0)
+    phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    theta = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([phi, theta, psi], -1)
+
+
+def quat_from_euler_zyx(euler: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) quaternion of R_ib = Rz(psi) Ry(theta) Rx(phi), the inverse of euler_zyx."""
+    phi, theta, psi = np.moveaxis(np.asarray(euler, dtype=np.float64), -1, 0) * 0.5
+    cr, sr, cp, sp, cy, sy = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
+    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], -1)
+
+
+def body_velocity(quat: np.ndarray, world_velocity: np.ndarray) -> np.ndarray:
+    """v_b = R_bi v_i = R_ib^T v_i: (U, V, W), the body-frame velocity of (22)-(23)."""
+    return np.einsum("...ji,...j->...i", rotation_matrix(quat), world_velocity)
+
+
+# ---- rotors -----------------------------------------------------------------------------------
+
+def thrust_from_rpm(rpm: np.ndarray, ct: float) -> np.ndarray:
+    """Per-rotor thrust ct w^2 of (16) [N]."""
+    return ct * np.square(rpm)
+
+
+def rpm_from_thrust(thrust: np.ndarray, ct: float) -> np.ndarray:
+    """Realized rotor speed from the filtered thrust, w = sqrt(act / ct) [RPM]."""
+    return np.sqrt(np.maximum(thrust, 0.0) / ct)
+
+
+def gyroscopic_torque(body_rates: np.ndarray, rotor_rpm: np.ndarray, rotor_inertia: float) -> np.ndarray:
+    """Rotor gyroscopic torque (18) in the body frame, (..., 3) [N m].
+
+    tau_gyro = (Q k, -P k, 0), k = Jm (2 pi / 60)(-w1 - w3 + w2 + w4), w in RPM.
+    """
+    k = rotor_inertia * RPM_TO_RAD_S * (rotor_rpm[..., 1] + rotor_rpm[..., 3]
+                                        - rotor_rpm[..., 0] - rotor_rpm[..., 2])
+    p, q = body_rates[..., 0], body_rates[..., 1]
+    return np.stack([q * k, -p * k, np.zeros_like(k)], -1)
+
+
+def rpm_lag_control(thrust: np.ndarray, rpm_command: np.ndarray, decay: float, ct: float) -> np.ndarray:
+    """The actuator ctrl that makes MuJoCo's thrust filter follow the RPM lag (30) exactly.
+
+    Over one physics step h the lag (30) takes the rotor from w0 to
+    w1 = w_cmd + (w0 - w_cmd) e^(-h/Tm). The ``filterexact`` actuator updates its thrust state to
+    act1 = act0 e^(-h/Tm) + ctrl (1 - e^(-h/Tm)); solving act1 = ct w1^2 for ctrl makes the
+    filtered thrust equal ct w^2 of the RPM lag at every step, for any step size, with w0 read
+    back from the state (w0 = sqrt(act0 / ct)), so MuJoCo's state stays the whole state.
+    ``decay`` is e^(-h/Tm).
+    """
+    w0 = np.sqrt(np.maximum(thrust, 0.0) / ct)
+    w1 = rpm_command + (w0 - rpm_command) * decay
+    return (ct * w1 * w1 - thrust * decay) / (1.0 - decay)
+
+
+def rotor_wrench_world(quat: np.ndarray, body_rates: np.ndarray, rotor_thrust: np.ndarray,
+                       airframe: Airframe, force_world: np.ndarray | None = None,
+                       torque_body: np.ndarray | None = None) -> np.ndarray:
+    """The (..., 6) xfrc_applied (force, torque; world frame, at the CoM) of one physics step.
+
+    The rotor gyroscopic torque (18) from the realized rotor speeds, plus the optional
+    disturbance force F_dist of (17), given in the inertial frame, and the disturbance torque
+    of (19)'s "+ [tau_x, tau_y, tau_z]", given in the body frame. (The thrust and the drag
+    reaction are the actuators' own.)
+    """
+    torque_b = gyroscopic_torque(body_rates, rpm_from_thrust(rotor_thrust, airframe.ct),
+                                 airframe.rotor_inertia)
+    if torque_body is not None:
+        torque_b = torque_b + torque_body
+    wrench = np.empty(quat.shape[:-1] + (6,))
+    wrench[..., :3] = 0.0 if force_world is None else force_world
+    wrench[..., 3:] = np.einsum("...ij,...j->...i", rotation_matrix(quat), torque_b)
+    return wrench
+
+
+# ---- state ------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class QuadState:
+    """The paper's 12 states (14) plus the realized rotor speeds; arrays, batched or not."""
+
+    position: np.ndarray        # (X, Y, Z) inertial [m]
+    euler: np.ndarray           # (phi, theta, psi) Z-Y-X [rad]
+    body_velocity: np.ndarray   # (U, V, W) [m/s]
+    body_rates: np.ndarray      # (P, Q, R) [rad/s]
+    rotor_rpm: np.ndarray       # realized w_1..w_4 [RPM]
+    quaternion: np.ndarray      # (w, x, y, z)
+    velocity: np.ndarray        # inertial linear velocity [m/s]
+
+    def as_vector(self) -> np.ndarray:
+        """The paper's ordering of (14): (P, Q, R, phi, theta, psi, U, V, W, X, Y, Z)."""
+        return np.concatenate([self.body_rates, self.euler, self.body_velocity, self.position], -1)
+
+
+def read_state(qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray, ct: float) -> QuadState:
+    """QuadState from (N, 7) qpos, (N, 6) qvel and (N, 4) act."""
+    quat = qpos[..., 3:7]
+    return QuadState(
+        position=qpos[..., 0:3].copy(), euler=euler_zyx(quat),
+        body_velocity=body_velocity(quat, qvel[..., 0:3]), body_rates=qvel[..., 3:6].copy(),
+        rotor_rpm=rpm_from_thrust(act, ct), quaternion=quat.copy(), velocity=qvel[..., 0:3].copy())
+
+
+def initial_state_arrays(airframe: Airframe, n: int, position=None, euler=None, velocity=None,
+                         body_rates=None, rotor_rpm=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(qpos, qvel, act) of n drones; each argument broadcasts to (n, 3) or (n, 4).
+
+    Defaults: at (0, 0, 1) m, level, at rest, rotors at hover speed. ``velocity`` is inertial.
+    """
+    def rows(value, default, width, name):
+        arr = np.broadcast_to(np.asarray(default if value is None else value, dtype=np.float64),
+                              (n, width)) if _broadcastable(value if value is not None else default, n, width) else None
+        if arr is None or not np.all(np.isfinite(arr)):
+            raise ValueError(f"reset: {name} must be finite and broadcast to ({n}, {width}), got {value!r}")
+        return arr
+    qpos = np.empty((n, 7))
+    qpos[:, 0:3] = rows(position, (0.0, 0.0, 1.0), 3, "position")
+    qpos[:, 3:7] = quat_from_euler_zyx(rows(euler, (0.0, 0.0, 0.0), 3, "euler"))
+    qvel = np.empty((n, 6))
+    qvel[:, 0:3] = rows(velocity, (0.0, 0.0, 0.0), 3, "velocity")
+    qvel[:, 3:6] = rows(body_rates, (0.0, 0.0, 0.0), 3, "body_rates")
+    rpm = rows(rotor_rpm, (airframe.hover_rpm,) * 4, 4, "rotor_rpm")
+    if np.any(rpm < 0):
+        raise ValueError(f"reset: rotor_rpm must be >= 0, got {rotor_rpm!r}")
+    return qpos, qvel, thrust_from_rpm(rpm, airframe.ct)
+
+
+def _broadcastable(value, n, width) -> bool:
+    try:
+        np.broadcast_to(np.asarray(value, dtype=np.float64), (n, width))
+        return True
+    except (ValueError, TypeError):
+        return False
+
+
+# ---- the batched simulator ---------------------------------------------------------------------
+
+class BatchSimulator:
+    """N quadcopters of one airframe, stepped together in C by ``mujoco.batch``.
+
+    One call of :meth:`step_rpm` is one control period Ts: the commanded rotor speeds are held
+    (ctrl = ct w_cmd^2), and before each of the ``n_substeps`` physics steps the gyroscopic
+    torque and the disturbances are recomputed from the current state and written to
+    xfrc_applied. Results are bit-identical whatever ``nthread`` is (mujoco.batch guarantees it).
+    """
+
+    def __init__(self, airframe: Airframe | None = None, num_drones: int = 1, *,
+                 timestep: float = DEFAULT_TIMESTEP, integrator: str = DEFAULT_INTEGRATOR,
+                 nthread: int | None = None, floor: bool = False, motor_model: str = "rpm"):
+        self.airframe = airframe or Airframe()
+        if motor_model not in MOTOR_MODELS:
+            raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {motor_model!r}")
+        self.motor_model = motor_model
+        if int(num_drones) < 1:
+            raise ValueError(f"num_drones must be >= 1, got {num_drones!r}")
+        self.num_drones = int(num_drones)
+        self.n_substeps = int(round(CONTROL_PERIOD / timestep))
+        if abs(self.n_substeps * timestep - CONTROL_PERIOD) > 1e-12:
+            raise ValueError(f"timestep {timestep} must divide the control period {CONTROL_PERIOD} s")
+        if motor_model == "rpm" and integrator != "Euler":
+            raise ValueError("motor_model='rpm' needs integrator='Euler' (its exact filter update)")
+        self.model = build_model(self.airframe, timestep=timestep, integrator=integrator, floor=floor,
+                                 ctrl_limited=(motor_model == "thrust"))
+        self._decay = float(np.exp(-timestep / self.airframe.motor_time_constant))
+        self._rpm_command = np.full((self.num_drones, 4), self.airframe.hover_rpm)
+        if nthread is None:
+            nthread = 1 if self.num_drones < 256 else 0
+        self.batch = mj_batch.Batch(self.model, self.num_drones, nthread=nthread)
+        self._qpos = self.batch.bind("qpos")
+        self._qvel = self.batch.bind("qvel")
+        self._act = self.batch.bind("act")
+        self._ctrl = self.batch.bind("ctrl")
+        self._time = self.batch.bind("time")
+        self._xfrc = self.batch.bind("xfrc_applied")
+        self._body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, BODY_NAME)
+        self.force_world = np.zeros((self.num_drones, 3))
+        """Disturbance force F_dist of (17), inertial frame [N]; held until changed."""
+        self.torque_body = np.zeros((self.num_drones, 3))
+        """Disturbance torque of (19), body frame [N m]; held until changed."""
+        self.reset()
+
+    @property
+    def time(self) -> np.ndarray:
+        return self._time.reshape(self.num_drones).copy()
+
+    def reset(self, ids: Sequence[int] | np.ndarray | None = None, *, position=None, euler=None,
+              velocity=None, body_rates=None, rotor_rpm=None) -> None:
+        """Reset drones ``ids`` (all by default); rotors commanded and spinning at ``rotor_rpm``."""
+        idx = np.arange(self.num_drones) if ids is None else np.asarray(ids, dtype=np.int64).reshape(-1)
+        if idx.size == 0:
+            return
+        qpos, qvel, act = initial_state_arrays(self.airframe, idx.size, position, euler, velocity,
+                                               body_rates, rotor_rpm)
+        self.batch.reset(idx, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._qpos[idx] = qpos
+        self._qvel[idx] = qvel
+        self._act[idx] = act
+        self._ctrl[idx] = act
+        self._rpm_command[idx] = np.sqrt(act / self.airframe.ct)
+        self.force_world[idx] = 0.0
+        self.torque_body[idx] = 0.0
+
+    def apply_rotor_command(self, rpm_command: np.ndarray) -> None:
+        """Set the (N, 4) commanded rotor speeds, clamped to [rpm_min, rpm_max], held until changed."""
+        self._rpm_command[:] = np.clip(rpm_command, self.airframe.rpm_min, self.airframe.rpm_max)
+        if self.motor_model == "thrust":
+            self._ctrl[:] = thrust_from_rpm(self._rpm_command, self.airframe.ct)
+
+    def step_rpm(self, rpm_command) -> None:
+        """Hold the (N, 4) commanded rotor speeds [RPM] for one control period Ts."""
+        rpm = check_action(rpm_command, 4, "rpm_command")
+        if rpm.shape not in ((4,), (self.num_drones, 4)):
+            raise ValueError(f"rpm_command must have shape ({self.num_drones}, 4) or (4,), got {rpm.shape}")
+        if np.any(rpm < 0):
+            raise ValueError("rpm_command must be >= 0 RPM")
+        rpm = np.broadcast_to(rpm, (self.num_drones, 4))
+        self.apply_rotor_command(rpm)
+        self.advance()
+
+    def advance(self) -> None:
+        """n_substeps physics steps with the current controls; gyro recomputed at each."""
+        for _ in range(self.n_substeps):
+            if self.motor_model == "rpm":
+                self._ctrl[:] = rpm_lag_control(self._act, self._rpm_command, self._decay,
+                                                self.airframe.ct)
+            qpos = self._qpos
+            self._xfrc[:, self._body] = rotor_wrench_world(
+                qpos[:, 3:7], self._qvel[:, 3:6], self._act, self.airframe, self.force_world,
+                self.torque_body)
+            self.batch.step()
+
+    def step_action(self, action, mixer: Mixer) -> np.ndarray:
+        """Action2RPM then one control period; returns the commanded rotor speeds."""
+        rpm = mixer(action)
+        self.apply_rotor_command(np.broadcast_to(rpm, (self.num_drones, 4)))
+        self.advance()
+        return rpm
+
+    def state(self) -> QuadState:
+        return read_state(self._qpos, self._qvel, self._act, self.airframe.ct)
+
+    @property
+    def qpos(self) -> np.ndarray:
+        return self._qpos
+
+    @property
+    def qvel(self) -> np.ndarray:
+        return self._qvel
+
+    @property
+    def act(self) -> np.ndarray:
+        return self._act
+
+
+class Simulator:
+    """One quadcopter: the low-level public API for open-loop experiments and identification.
+
+    >>> sim = Simulator()
+    >>> sim.reset(position=(0.0, 0.0, 1.0))
+    >>> sim.step_rpm([4200.0, 4100.0, 4000.0, 4100.0])
+    >>> sim.step_action([0.1, 0.0, 0.2, 0.0])
+    >>> s = sim.state()
+
+    It is a :class:`BatchSimulator` of one drone, so it shares the batched env's code path.
+    ``mixer`` is the Action2RPM used by :meth:`step_action`; by default all four channels
+    unlocked with the paper's alpha_T = 0.2 and tau_scale = (0, 0.001, 0) N m.
+    """
+
+    def __init__(self, airframe: Airframe | None = None, *, mixer: Mixer | None = None, **kwargs):
+        self._core = BatchSimulator(airframe, 1, **kwargs)
+        self.airframe = self._core.airframe
+        self.mixer = mixer or Mixer(self.airframe)
+        if self.mixer.airframe != self.airframe:
+            raise ValueError("Simulator: mixer.airframe differs from the simulator's airframe")
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        return self._core.model
+
+    @property
+    def time(self) -> float:
+        return float(self._core.time[0])
+
+    def reset(self, position=(0.0, 0.0, 1.0), euler=None, velocity=None, body_rates=None,
+              rotor_rpm=None) -> None:
+        self._core.reset(position=position, euler=euler, velocity=velocity,
+                         body_rates=body_rates, rotor_rpm=rotor_rpm)
+
+    def step_rpm(self, rpm) -> None:
+        self._core.step_rpm(rpm)
+
+    def step_action(self, action) -> np.ndarray:
+        """Action of the mixer's unlocked channels -> Action2RPM -> one Ts; returns the RPM."""
+        return self._core.step_action(np.reshape(action, (1, -1)), self.mixer)[0]
+
+    def set_disturbance(self, force_world=(0.0, 0.0, 0.0), torque_body=(0.0, 0.0, 0.0)) -> None:
+        """External force (17) in the inertial frame [N] and torque of (19) in the body frame."""
+        self._core.force_world[0] = check_action(force_world, 3, "force_world")
+        self._core.torque_body[0] = check_action(torque_body, 3, "torque_body")
+
+    def state(self) -> QuadState:
+        s = self._core.state()
+        return QuadState(**{f.name: getattr(s, f.name)[0] for f in dataclasses.fields(s)})
