@@ -101,3 +101,27 @@ def build_model(airframe: Airframe | None = None, **kwargs) -> mujoco.MjModel:
 def to_xml(airframe: Airframe | None = None, **kwargs) -> str:
     """The MJCF text of the model for ``airframe`` (e.g. to open it in MuJoCo's viewer)."""
     return build_spec(airframe, **kwargs).to_xml()
+
+
+def export_main(args: list[str]) -> int:
+    """``quad-mj export-mjcf out=FILE [mass=.. arm_length=.. layout=x|+ ...]``."""
+    import dataclasses
+
+    from quad_mj.cli import parse_overrides
+
+    pairs, _ = parse_overrides(args)
+    out = pairs.pop("out", "quadcopter.xml")
+    fields = {f.name: f for f in dataclasses.fields(Airframe)}
+    values = {}
+    for key, raw in pairs.items():
+        if key not in fields:
+            raise ValueError(f"unknown Airframe field {key!r}; fields: {sorted(fields)}")
+        if key == "layout":
+            values[key] = raw
+        elif key == "inertia":
+            values[key] = tuple(float(v) for v in raw.strip("()[]").split(","))
+        else:
+            values[key] = float(raw)
+    Path(out).write_text(to_xml(Airframe(**values)))
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,68 @@
+"""The ``quad-mj`` command: one sub-command per job, each implemented in its own module.
+
+Arguments after the sub-command are ``key=value`` pairs (Hydra style, e.g.
+``quad-mj eval policy=pid task=pitch episodes=5``), plus ``--flags`` where a command has them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+COMMANDS = {
+    "demo": ("quad_mj.demo", "main", "a short demo flight of the baseline controller"),
+    "bench": ("quad_mj.bench", "main", "env steps/s of every front end against raw MuJoCo"),
+    "eval": ("quad_mj.evaluation", "main", "evaluate a policy (pid or checkpoint=RUN_DIR), Table II metrics"),
+    "train": ("quad_mj.rl.train", "main", "train ddpg|td3|sac|ppo with TorchRL"),
+    "replay": ("quad_mj.viz.replay", "main", "replay a .rrd recording, or write its report"),
+    "plot": ("quad_mj.viz.plots", "main", "training curves of one or more runs as PNG"),
+    "export-mjcf": ("quad_mj.model", "export_main", "write the MJCF of an airframe to a file"),
+}
+
+
+def parse_overrides(args: list[str]) -> tuple[dict[str, str], list[str]]:
+    """Split ``key=value`` pairs from other arguments; a malformed pair raises ValueError."""
+    pairs, rest = {}, []
+    for arg in args:
+        if "=" in arg and not arg.startswith("-"):
+            key, value = arg.split("=", 1)
+            if not key:
+                raise ValueError(f"argument {arg!r}: expected key=value")
+            pairs[key] = value
+        else:
+            rest.append(arg)
+    return pairs, rest
+
+
+def usage() -> str:
+    lines = ["usage: quad-mj COMMAND [key=value ...]", "", "commands:"]
+    lines += [f"  {name:<12} {help_}" for name, (_, _, help_) in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"quad-mj: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
+        return 2
+    module_name, func_name, _ = COMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name and err.name.startswith("quad_mj"):
+            print(f"quad-mj {name}: not available in this version ({err.name} missing)", file=sys.stderr)
+            return 2
+        raise
+    try:
+        return int(getattr(module, func_name)(rest) or 0)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"quad-mj {name}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
