@@ -25,6 +25,9 @@ from quad_mj.model import BODY_NAME, DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, build
 MOTOR_MODELS = ("rpm", "thrust")
 """'rpm': the paper's lag (30) on rotor speed (default); 'thrust': the same lag on thrust."""
 
+_BAD_STATE_WARNINGS = [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
+                       int(mujoco.mjtWarning.mjWARN_BADQACC)]
+
 CONTROL_PERIOD = 0.005
 """Ts, the agent's control period [s] (Sec. VI-A)."""
 
@@ -99,6 +102,20 @@ def rpm_lag_control(thrust: np.ndarray, rpm_command: np.ndarray, decay: float, c
     w0 = np.sqrt(np.maximum(thrust, 0.0) / ct)
     w1 = rpm_command + (w0 - rpm_command) * decay
     return (ct * w1 * w1 - thrust * decay) / (1.0 - decay)
+
+
+def substep_inputs(qpos, qvel, act, rpm_command, airframe: Airframe, decay: float, motor_model: str,
+                   force_world=None, torque_body=None):
+    """The inputs of one physics step: (ctrl or None, xfrc_applied wrench of the body).
+
+    The one stepping pipeline of every front end: with ``motor_model='rpm'`` the actuator ctrl
+    that realizes the RPM lag (30) exactly (:func:`rpm_lag_control`; with 'thrust' the ctrl is
+    ct w_cmd^2, set once per control step, and None is returned), and the gyroscopic torque (18)
+    plus disturbances from the current state (:func:`rotor_wrench_world`).
+    """
+    ctrl = rpm_lag_control(act, rpm_command, decay, airframe.ct) if motor_model == "rpm" else None
+    wrench = rotor_wrench_world(qpos[..., 3:7], qvel[..., 3:6], act, airframe, force_world, torque_body)
+    return ctrl, wrench
 
 
 def rotor_wrench_world(quat: np.ndarray, body_rates: np.ndarray, rotor_thrust: np.ndarray,
@@ -266,16 +283,23 @@ class BatchSimulator:
         self.advance()
 
     def advance(self) -> None:
-        """n_substeps physics steps with the current controls; gyro recomputed at each."""
+        """n_substeps physics steps with the current commands; inputs recomputed at each."""
         for _ in range(self.n_substeps):
-            if self.motor_model == "rpm":
-                self._ctrl[:] = rpm_lag_control(self._act, self._rpm_command, self._decay,
-                                                self.airframe.ct)
-            qpos = self._qpos
-            self._xfrc[:, self._body] = rotor_wrench_world(
-                qpos[:, 3:7], self._qvel[:, 3:6], self._act, self.airframe, self.force_world,
-                self.torque_body)
+            ctrl, wrench = substep_inputs(self._qpos, self._qvel, self._act, self._rpm_command,
+                                          self.airframe, self._decay, self.motor_model,
+                                          self.force_world, self.torque_body)
+            if ctrl is not None:
+                self._ctrl[:] = ctrl
+            self._xfrc[:, self._body] = wrench
             self.batch.step()
+
+    def diverged(self) -> np.ndarray:
+        """(N,) bool: MuJoCo found a NaN/inf/huge state this episode (and reset that drone's
+        data), or the state is not finite."""
+        bad_warnings = self.batch.warning[:, _BAD_STATE_WARNINGS, 0].sum(axis=1) > 0
+        finite = (np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1)
+                  & np.isfinite(self._act).all(1))
+        return bad_warnings | ~finite
 
     def step_action(self, action, mixer: Mixer) -> np.ndarray:
         """Action2RPM then one control period; returns the commanded rotor speeds."""

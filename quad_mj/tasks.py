@@ -1,0 +1,279 @@
+"""Tasks as data: the paper's two curriculum stages and a full-3D stage beyond it.
+
+A :class:`Task` bundles everything a front end needs: unlocked action channels and their
+scales (the mixer), the initial-state and goal samplers, the bounds, the reward weights, the
+goal ball and dwell time, the horizon and control period. The observation, reward and
+episode-end functions here are the only ones; the dm_control task, the gymnasium envs and the
+batched TorchRL env all call them.
+
+Define a new task without editing the package::
+
+    import dataclasses, quad_mj
+    far = dataclasses.replace(quad_mj.tasks.PITCH, name="pitch_far",
+                              goal=quad_mj.tasks.FixedGoal((2.0, 0.0, 1.0)))
+    env = quad_mj.make_torchrl_env(far, num_envs=64)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import numpy as np
+
+from quad_mj.airframe import Airframe
+from quad_mj.mixer import Mixer
+from quad_mj.reward import PAPER_WEIGHTS, RewardWeights, shaped_reward
+
+OBSERVATION_LAYOUT = (
+    ("position_error", 3), ("euler", 3), ("body_velocity", 3), ("body_rates", 3),
+    ("previous_action", 4),
+)
+ROTOR_OBSERVATION = ("rotor_speed", 4)
+
+
+class EndReason(enum.IntEnum):
+    """Why an episode ended (``info["end_reason"]``)."""
+
+    RUNNING = 0
+    SUCCESS = 1          # dwelt in the goal ball: truncated (not terminal for bootstrapping)
+    OUT_OF_BOUNDS = 2    # position error, tilt or rate out of bounds: terminal
+    NON_FINITE = 3       # the state diverged (NaN/inf): terminal
+    TIME_LIMIT = 4       # horizon reached: truncated
+
+
+# ---- samplers ---------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class InitialStateSampler:
+    """Independent per-axis draws of the initial state; each field is (x, y, z).
+
+    ``distribution='normal'``: position ~ N(mean, std^2), truncated at ``clip`` standard
+    deviations; ``'uniform'``: position ~ U(mean - std, mean + std). Euler angles, body rates
+    and inertial velocities are drawn the same way around zero. Draws use a fixed order
+    (position, euler, rates, velocity) from the generator given, one drone at a time.
+    """
+
+    position_mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    position_std: tuple[float, float, float] = (1.0, 0.0, 1.0)
+    euler_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rate_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    velocity_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    distribution: str = "normal"
+    clip: float = 2.5
+
+    def __post_init__(self) -> None:
+        if self.distribution not in ("normal", "uniform"):
+            raise ValueError(f"InitialStateSampler.distribution must be 'normal' or 'uniform', "
+                             f"got {self.distribution!r}")
+        for name in ("position_mean", "position_std", "euler_std", "rate_std", "velocity_std"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (3,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"InitialStateSampler.{name} must be three finite numbers")
+            if name != "position_mean" and np.any(value < 0):
+                raise ValueError(f"InitialStateSampler.{name} must be >= 0")
+
+    def _draw(self, rng: np.random.Generator, spread) -> np.ndarray:
+        spread = np.asarray(spread, dtype=float)
+        if self.distribution == "uniform":
+            return rng.uniform(-1.0, 1.0, 3) * spread
+        return np.clip(rng.standard_normal(3), -self.clip, self.clip) * spread
+
+    def sample(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        return {
+            "position": np.asarray(self.position_mean) + self._draw(rng, self.position_std),
+            "euler": self._draw(rng, self.euler_std),
+            "body_rates": self._draw(rng, self.rate_std),
+            "velocity": self._draw(rng, self.velocity_std),
+        }
+
+
+@dataclasses.dataclass(frozen=True)
+class FixedGoal:
+    """The same goal every episode [m]."""
+
+    position: tuple[float, float, float] = (1.0, 0.0, 1.0)
+
+    def sample(self, rng: np.random.Generator, start: np.ndarray) -> np.ndarray:
+        return np.asarray(self.position, dtype=float).copy()
+
+
+@dataclasses.dataclass(frozen=True)
+class AltitudeGoal:
+    """Stage 1: the goal altitude above the start's (X, Y): thrust alone cannot move X or Y."""
+
+    altitude: float = 1.0
+
+    def sample(self, rng: np.random.Generator, start: np.ndarray) -> np.ndarray:
+        return np.array([start[0], start[1], self.altitude])
+
+
+@dataclasses.dataclass(frozen=True)
+class BoxGoal:
+    """A goal uniform in the box centre +- half_size [m]."""
+
+    center: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    half_size: tuple[float, float, float] = (2.0, 2.0, 2.0)
+
+    def sample(self, rng: np.random.Generator, start: np.ndarray) -> np.ndarray:
+        return np.asarray(self.center) + rng.uniform(-1.0, 1.0, 3) * np.asarray(self.half_size)
+
+
+@dataclasses.dataclass(frozen=True)
+class Bounds:
+    """Out of bounds (terminal) when any limit is exceeded."""
+
+    max_position_error: float = 5.0
+    """Distance from the goal [m]."""
+    max_tilt: float = 1.0
+    """|roll| or |pitch| [rad]."""
+    max_rate: float = 10.0
+    """Any |P|, |Q|, |R| [rad/s]."""
+
+
+# ---- the task ---------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """A quadcopter task: every number a front end needs, and nothing else."""
+
+    name: str
+    channels: tuple[int, ...]
+    """Unlocked channels of (a_T, a_tau_x, a_tau_y, a_tau_z); the action holds only these."""
+    tau_scale: tuple[float, float, float]
+    """Full-scale torque of (26) per axis [N m]."""
+    initial_state: InitialStateSampler
+    goal: FixedGoal | AltitudeGoal | BoxGoal
+    alpha_thrust: float = 0.2
+    bounds: Bounds = Bounds()
+    reward_weights: RewardWeights = PAPER_WEIGHTS
+    horizon: float = 10.0
+    """Episode time limit [s] (truncation)."""
+    control_period: float = 0.005
+    """Ts [s]."""
+    goal_radius: float = 0.10
+    """Radius of the goal ball [m]."""
+    dwell_time: float = 1.0
+    """Time to stay in the goal ball for success [s]; ``math.inf`` disables success endings."""
+    rotor_speed_observation: bool = False
+    """Append the realized rotor speeds, (w - w_hover) / w_hover, to the observation."""
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        Mixer(channels=self.channels, tau_scale=self.tau_scale, alpha_thrust=self.alpha_thrust)
+        if not (self.horizon > 0 and math.isfinite(self.horizon)):
+            raise ValueError(f"Task.horizon must be a positive number of seconds, got {self.horizon!r}")
+        if abs(self.control_period - 0.005) > 1e-12:
+            raise ValueError("Task.control_period must be the paper's Ts = 0.005 s "
+                             "(the physics step is built around it)")
+        if self.goal_radius <= 0 or self.dwell_time < 0:
+            raise ValueError("Task.goal_radius must be > 0 and Task.dwell_time >= 0")
+
+    @property
+    def action_dim(self) -> int:
+        return len(self.channels)
+
+    @property
+    def observation_dim(self) -> int:
+        return sum(n for _, n in OBSERVATION_LAYOUT) + (4 if self.rotor_speed_observation else 0)
+
+    @property
+    def max_steps(self) -> int:
+        return int(round(self.horizon / self.control_period))
+
+    @property
+    def dwell_steps(self) -> int:
+        return int(round(self.dwell_time / self.control_period)) if math.isfinite(self.dwell_time) else -1
+
+    def mixer(self, airframe: Airframe | None = None) -> Mixer:
+        return Mixer(airframe or Airframe(), self.channels, self.alpha_thrust, self.tau_scale)
+
+    def with_options(self, **changes) -> "Task":
+        """``dataclasses.replace`` under a friendlier name (unknown fields raise TypeError)."""
+        return dataclasses.replace(self, **changes)
+
+
+HOVER = Task(
+    name="hover",
+    channels=(0,),
+    tau_scale=(0.0, 0.0, 0.0),
+    initial_state=InitialStateSampler(position_mean=(0.0, 0.0, 0.0), position_std=(1.0, 0.0, 1.0)),
+    goal=AltitudeGoal(1.0),
+    description="Stage 1: thrust only; climb or descend to 1 m above the start X (X, Z ~ N(0, 1)).",
+)
+
+PITCH = Task(
+    name="pitch",
+    channels=(0, 2),
+    tau_scale=(0.0, 0.001, 0.0),
+    initial_state=InitialStateSampler(position_mean=(0.0, 0.0, 0.0), position_std=(1.0, 0.0, 1.0)),
+    goal=FixedGoal((1.0, 0.0, 1.0)),
+    description="Stage 2: thrust + pitch torque (0.001 N m); fly to (1, 0, 1) m from X, Z ~ N(0, 1).",
+)
+
+GOAL3D = Task(
+    name="goal3d",
+    channels=(0, 1, 2, 3),
+    tau_scale=(0.05, 0.05, 0.01),
+    initial_state=InitialStateSampler(
+        position_mean=(0.0, 0.0, 1.0), position_std=(1.0, 1.0, 1.0), euler_std=(0.1, 0.1, 0.1),
+        rate_std=(0.2, 0.2, 0.2), distribution="uniform"),
+    goal=BoxGoal((0.0, 0.0, 1.0), (2.0, 2.0, 2.0)),
+    bounds=Bounds(max_position_error=8.0, max_tilt=1.2, max_rate=12.0),
+    description="Stage 3 (beyond the paper): all four channels; random goals in a +-2 m box, "
+                "random start in a +-1 m box, small random attitude and rates.",
+)
+
+TASKS = {t.name: t for t in (HOVER, PITCH, GOAL3D)}
+
+
+def get_task(task: str | Task) -> Task:
+    if isinstance(task, Task):
+        return task
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; known tasks: {sorted(TASKS)} "
+                         "(or pass a quad_mj.tasks.Task)")
+    return TASKS[task]
+
+
+# ---- observation, reward, episode end (batched; the only implementations) ----------------------
+
+def observation(position_error: np.ndarray, euler: np.ndarray, body_velocity: np.ndarray,
+                body_rates: np.ndarray, previous_action: np.ndarray,
+                rotor_speed: np.ndarray | None = None, hover_rpm: float = 1.0) -> np.ndarray:
+    """The observation of Sec. V-A / VI-C, float32, (N, 16) or (N, 20) with rotor speeds."""
+    parts = [position_error, euler, body_velocity, body_rates, previous_action]
+    if rotor_speed is not None:
+        parts.append(rotor_speed / hover_rpm - 1.0)
+    return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
+def episode_end(task: Task, distance: np.ndarray, euler: np.ndarray, body_rates: np.ndarray,
+                finite: np.ndarray, steps_in_goal: np.ndarray, step_count: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(terminated, truncated, reason) for each drone after a step; see :class:`EndReason`.
+
+    Precedence: non-finite > out of bounds > success > time limit.
+    """
+    b = task.bounds
+    with np.errstate(invalid="ignore"):
+        out = ((distance > b.max_position_error)
+               | (np.abs(euler[..., 0]) > b.max_tilt) | (np.abs(euler[..., 1]) > b.max_tilt)
+               | np.any(np.abs(body_rates) > b.max_rate, axis=-1))
+    non_finite = ~finite
+    out &= finite
+    success = (steps_in_goal >= task.dwell_steps) & (task.dwell_steps >= 0) & finite & ~out
+    timeout = (step_count >= task.max_steps) & finite & ~out & ~success
+    reason = np.zeros(distance.shape, dtype=np.int64)
+    reason[timeout] = EndReason.TIME_LIMIT
+    reason[success] = EndReason.SUCCESS
+    reason[out] = EndReason.OUT_OF_BOUNDS
+    reason[non_finite] = EndReason.NON_FINITE
+    return non_finite | out, success | timeout, reason
+
+
+def task_reward(task: Task, position_error, euler, body_velocity, body_rates):
+    """(32) with the task's weights; non-finite states get reward 0 (they end the episode)."""
+    total, terms = shaped_reward(position_error, euler, body_velocity, body_rates, task.reward_weights)
+    return total, terms
