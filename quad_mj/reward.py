@@ -49,6 +49,12 @@ class RewardWeights:
 PAPER_WEIGHTS = RewardWeights()
 
 
+def position_distance(position_error: np.ndarray) -> np.ndarray:
+    """d_t = ||p_t - p*||_2, term by term."""
+    e = position_error
+    return np.sqrt(e[..., 0] * e[..., 0] + e[..., 1] * e[..., 1] + e[..., 2] * e[..., 2])
+
+
 def distance_term(distance: np.ndarray, weights: RewardWeights = PAPER_WEIGHTS) -> np.ndarray:
     """r_d of (31): w_d e^(-beta d) for d <= d_th, -2 d beyond."""
     return np.where(distance <= weights.d_th, weights.w_d * np.exp(-weights.beta * distance),
@@ -65,12 +71,17 @@ def shaped_reward(position_error: np.ndarray, euler: np.ndarray, body_velocity: 
     Returns ``(total, terms)``, with ``terms`` = distance, attitude, velocity, rate, living (each
     with its sign, so that they add up to the total).
     """
-    distance = np.linalg.norm(position_error, axis=-1)
+    # Written out term by term (no BLAS reductions), so that one drone and a row of a batch
+    # give the same bits.
+    distance = position_distance(position_error)
     p, q, r = body_rates[..., 0], body_rates[..., 1], body_rates[..., 2]
+    k = weights.kappa
+    u, v, w = body_velocity[..., 0], body_velocity[..., 1], body_velocity[..., 2]
     terms = {
         "distance": distance_term(distance, weights),
-        "attitude": -(np.abs(euler) @ np.asarray(weights.kappa)),
-        "velocity": -weights.lambda_v * np.sum(np.square(body_velocity), axis=-1),
+        "attitude": -(k[0] * np.abs(euler[..., 0]) + k[1] * np.abs(euler[..., 1])
+                      + k[2] * np.abs(euler[..., 2])),
+        "velocity": -weights.lambda_v * (u * u + v * v + w * w),
         "rate": -weights.lambda_w * (p * p + q * q + weights.rho**2 * r * r),
         "living": np.full(distance.shape, weights.b_live),
     }

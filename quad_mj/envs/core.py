@@ -17,6 +17,7 @@ import numpy as np
 from quad_mj.airframe import Airframe
 from quad_mj.mixer import check_action, expand_action
 from quad_mj.physics import BatchSimulator, body_velocity, euler_zyx, rpm_from_thrust
+from quad_mj.reward import position_distance
 from quad_mj.tasks import EndReason, Task, episode_end, get_task, observation, task_reward
 
 
@@ -110,7 +111,7 @@ class QuadTaskCore:
         finite = ~self.sim.diverged()
         if not finite.all():  # keep the others' arithmetic clean; the row's episode ends
             err, euler, vel_b, rates = (np.where(finite[:, None], a, 0.0) for a in (err, euler, vel_b, rates))
-        distance = np.linalg.norm(err, axis=-1)
+        distance = position_distance(err)
         reward, terms = task_reward(self.task, err, euler, vel_b, rates)
         reward = np.where(finite, reward, 0.0)
         inside = distance <= self.task.goal_radius

@@ -1,0 +1,263 @@
+"""The three front ends (dm_control, gymnasium, TorchRL) on the one physics core."""
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+import quad_mj
+from quad_mj import suite
+from quad_mj.envs.core import QuadTaskCore
+from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
+from quad_mj.tasks import EndReason, FixedGoal, InitialStateSampler, get_task
+
+TASKS = ("hover", "pitch", "goal3d")
+
+
+# ---- dm_control (suite_test.py style) ---------------------------------------------------------
+
+@pytest.mark.parametrize("task", TASKS)
+def test_dm_control_conforms_to_spec(task):
+    env = suite.load("quadcopter", task, task_kwargs={"random": 1})
+    obs_spec, act_spec = env.observation_spec(), env.action_spec()
+    assert act_spec.shape == (get_task(task).action_dim,)
+    ts = env.reset()
+    assert ts.first() and ts.reward is None
+    for _ in range(20):
+        for name, spec in obs_spec.items():
+            spec.validate(ts.observation[name])
+        ts = env.step(np.random.default_rng(0).uniform(-1, 1, act_spec.shape))
+        assert np.isfinite(ts.reward) and ts.discount in (0.0, 1.0)
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_dm_control_deterministic_for_seed(task):
+    def run(seed):
+        env = suite.load("quadcopter", task, task_kwargs={"random": seed})
+        ts, obs = env.reset(), []
+        rng = np.random.default_rng(7)
+        for _ in range(50):
+            ts = env.step(rng.uniform(-1, 1, env.action_spec().shape))
+            obs.append(np.concatenate(list(ts.observation.values())))
+        return np.array(obs)
+    np.testing.assert_array_equal(run(3), run(3))
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_dm_control_initial_state_randomized(task):
+    starts = []
+    for seed in range(4):
+        env = suite.load("quadcopter", task, task_kwargs={"random": seed})
+        starts.append(np.concatenate(list(env.reset().observation.values())))
+    assert len({tuple(s.round(9)) for s in starts}) == 4
+
+
+def test_dm_control_unknown_names():
+    with pytest.raises(ValueError, match="unknown task"):
+        suite.load("quadcopter", "loop")
+    with pytest.raises(ValueError, match="unknown domain"):
+        suite.load("plane", "hover")
+    assert set(suite.SUITE.tagged("benchmarking")) == set(TASKS)
+
+
+# ---- gymnasium --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("task", TASKS)
+def test_gym_check_env(task):
+    env = gym.make(GYM_IDS[task])
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.action_space.shape == (get_task(task).action_dim,)
+    assert env.spec.max_episode_steps == 2000
+
+
+def test_make_vec_returns_batched_env_with_next_step_autoreset():
+    task = get_task("hover").with_options(horizon=0.05)  # 10-step episodes
+    env = gym.make_vec(GYM_IDS["hover"], num_envs=3, vectorization_mode="vector_entry_point")
+    assert isinstance(env.unwrapped, QuadVectorEnv)
+    venv = QuadVectorEnv(task, 3)
+    obs, _ = venv.reset(seed=0)
+    first = obs.copy()
+    for k in range(10):
+        obs, rew, term, trunc, info = venv.step(np.zeros((3, 1)))
+    assert trunc.all() and (info["end_reason"] == EndReason.TIME_LIMIT).all()
+    obs, rew, term, trunc, _ = venv.step(np.ones((3, 1)))  # NEXT_STEP: this step resets
+    assert not (term | trunc).any() and (rew == 0).all()
+    assert not np.array_equal(obs, first)  # fresh samples from the continuing row streams
+    np.testing.assert_array_equal(obs[:, 12:], 0.0)  # previous action cleared
+
+
+def test_same_step_autoreset_reports_final_obs():
+    task = get_task("hover").with_options(horizon=0.05)
+    venv = QuadVectorEnv(task, 2, autoreset_mode=AutoresetMode.SAME_STEP)
+    venv.reset(seed=1)
+    for _ in range(10):
+        obs, rew, term, trunc, info = venv.step(np.full((2, 1), 0.5))
+    assert trunc.all() and info["_final_obs"].all()
+    np.testing.assert_allclose(info["final_obs"][:, 12], 0.5)  # the last obs saw the action
+    np.testing.assert_array_equal(obs[:, 12:], 0.0)            # the returned obs is a reset one
+
+
+# ---- TorchRL ----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("task", TASKS)
+def test_torchrl_check_env_specs(task):
+    env = quad_mj.make_torchrl_env(task, 4, seed=0)
+    check_env_specs(env)
+    assert env.batch_size == torch.Size([4])
+
+
+def test_torchrl_partial_reset_touches_only_masked_rows():
+    env = quad_mj.make_torchrl_env("pitch", 4, seed=0)
+    td = env.reset()
+    td["action"] = torch.full((4, 2), 0.5)
+    for _ in range(5):
+        td = env.step(td)["next"].clone().set("action", torch.full((4, 2), 0.5))
+    before_obs, before_qpos = td["observation"].clone(), env.core.sim.qpos.copy()
+    mask = torch.tensor([[False], [True], [False], [False]])
+    out = env.reset(td.clone().set("_reset", mask))
+    np.testing.assert_array_equal(env.core.sim.qpos[[0, 2, 3]], before_qpos[[0, 2, 3]])
+    assert not np.array_equal(env.core.sim.qpos[1], before_qpos[1])
+    torch.testing.assert_close(out["observation"][[0, 2, 3]], before_obs[[0, 2, 3]], rtol=0, atol=0)
+    np.testing.assert_array_equal(out["observation"][1].numpy(), env.core.observe()[1])
+    assert torch.all(out["observation"][1, 12:] == 0)
+
+
+# ---- one core: bit-for-bit equivalence ---------------------------------------------------------
+
+@pytest.mark.parametrize("task", ("pitch", "goal3d"))
+def test_batched_row_reproduces_single_env_bit_for_bit(task):
+    seed, n, k, steps = 11, 6, 4, 400
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (steps, n, get_task(task).action_dim)).astype(np.float32)
+    batched = quad_mj.make_torchrl_env(task, n, seed=seed)
+    td = batched.reset()
+    single = QuadEnv(task, row_offset=k)
+    obs_single, _ = single.reset(seed=seed)
+    np.testing.assert_array_equal(td["observation"][k].numpy(), obs_single)
+    for t in range(steps):
+        td["action"] = torch.from_numpy(actions[t])
+        nxt = batched.step(td)["next"]
+        obs_single, rew, term, trunc, info = single.step(actions[t, k])
+        np.testing.assert_array_equal(nxt["observation"][k].numpy(), obs_single)
+        assert nxt["reward"][k].item() == np.float32(rew)
+        assert bool(nxt["terminated"][k]) == term and bool(nxt["truncated"][k]) == trunc
+        if term or trunc:
+            break
+        td = nxt.clone()
+
+
+def test_dm_control_and_batched_core_share_the_physics_bit_for_bit():
+    env = suite.load("quadcopter", "goal3d", task_kwargs={"random": 5})
+    env.reset()
+    physics, task = env.physics, env.task
+    core = QuadTaskCore("goal3d", 3, seed=0)
+    core.reset()
+    core.goal[1] = task.goal
+    core.sim.qpos[1], core.sim.qvel[1] = physics.data.qpos, physics.data.qvel
+    core.sim.act[1] = physics.data.act
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        a = rng.uniform(-1, 1, (3, 4))
+        ts = env.step(a[1])
+        obs, rew, *_ = core.step(a)
+        np.testing.assert_array_equal(np.concatenate(list(ts.observation.values())), obs[1])
+        assert ts.reward == rew[1]
+        if ts.last():
+            break
+    np.testing.assert_array_equal(physics.data.qpos, core.sim.qpos[1])
+
+
+# ---- episode ends and bad input -----------------------------------------------------------------
+
+def test_success_is_truncation_after_dwell():
+    task = get_task("hover").with_options(
+        initial_state=InitialStateSampler(position_mean=(0, 0, 1.0), position_std=(0, 0, 0)),
+        dwell_time=0.5)
+    core = QuadTaskCore(task, 2, seed=0)
+    core.reset()
+    for step in range(1, 101):
+        obs, rew, term, trunc, info = core.step(np.zeros((2, 1)))
+        if step < 100:
+            assert not (term | trunc).any()
+    assert trunc.all() and not term.any() and (info["end_reason"] == EndReason.SUCCESS).all()
+
+
+def test_out_of_bounds_is_terminal():
+    task = get_task("hover").with_options(
+        initial_state=InitialStateSampler(position_mean=(0, 0, 1.0), position_std=(0, 0, 0)))
+    core = QuadTaskCore(task, 1, seed=0)
+    core.reset()
+    for _ in range(2000):
+        obs, rew, term, trunc, info = core.step(np.ones((1, 1)))  # full thrust: climbs away
+        if term[0] or trunc[0]:
+            break
+    assert term[0] and info["end_reason"][0] == EndReason.OUT_OF_BOUNDS
+    assert info["distance"][0] > task.bounds.max_position_error
+
+
+def test_bad_actions_raise_and_lose_nothing():
+    core = QuadTaskCore("pitch", 3, seed=0)
+    core.reset()
+    core.step(np.full((3, 2), 0.3))
+    qpos, steps = core.sim.qpos.copy(), core.step_count.copy()
+    with pytest.raises(ValueError, match="NaN or inf"):
+        core.step(np.array([[0.0, 0.0], [np.nan, 0.0], [0.0, 0.0]]))
+    with pytest.raises(ValueError, match="shape"):
+        core.step(np.zeros((3, 4)))
+    with pytest.raises(ValueError, match="shape"):
+        QuadEnv("pitch").step(np.zeros(3))
+    np.testing.assert_array_equal(core.sim.qpos, qpos)
+    np.testing.assert_array_equal(core.step_count, steps)
+    with pytest.raises(ValueError, match="unknown task"):
+        QuadTaskCore("loop", 1)
+
+
+def test_a_diverging_drone_ends_only_its_own_episode():
+    def run(poison):
+        core = QuadTaskCore("goal3d", 4, seed=3)
+        core.reset()
+        rng = np.random.default_rng(0)
+        out = []
+        for t in range(40):
+            if poison and t == 20:
+                core.sim.qvel[2, 3] = np.inf
+            out.append(core.step(rng.uniform(-0.2, 0.2, (4, 4))))
+        return core, out
+    clean_core, clean = run(False)
+    core, poisoned = run(True)
+    obs, rew, term, trunc, info = poisoned[20]
+    assert term[2] and info["end_reason"][2] == EndReason.NON_FINITE and rew[2] == 0.0
+    assert np.isfinite(obs).all()
+    for t in range(40):
+        for i in (0, 1, 3):
+            np.testing.assert_array_equal(poisoned[t][0][i], clean[t][0][i])
+    core.reset([2])
+    assert not core.sim.diverged().any()
+
+
+def test_user_defined_task_without_editing_the_package():
+    far = dataclasses.replace(get_task("pitch"), name="pitch_far", goal=FixedGoal((2.0, 0.0, 1.0)))
+    env = quad_mj.make_torchrl_env(far, 2, seed=0)
+    td = env.reset()
+    core_goal = env.core.goal
+    np.testing.assert_array_equal(core_goal, [[2.0, 0.0, 1.0]] * 2)
+    dm = suite.load("quadcopter", far, task_kwargs={"random": 0})
+    assert dm.reset().observation["position_error"].shape == (3,)
+    with pytest.raises(ValueError, match="channels"):
+        dataclasses.replace(far, channels=(0, 0))
+
+
+def test_rotor_speed_observation_option():
+    task = get_task("goal3d").with_options(rotor_speed_observation=True)
+    env = QuadEnv(task)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (20,) and env.observation_space.shape == (20,)
+    np.testing.assert_allclose(obs[16:], 0.0, atol=1e-6)  # at hover speed after reset
+    obs, *_ = env.step(np.array([1.0, 0.0, 0.0, 0.0]))
+    assert (obs[16:] > 0).all()
