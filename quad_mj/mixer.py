@@ -60,7 +60,11 @@ def action_to_wrench(full_action: np.ndarray, hover_thrust: float, alpha_thrust:
 def wrench_to_rpm(wrench: np.ndarray, allocation_pinv: np.ndarray, rpm_min: float,
                   rpm_max: float) -> np.ndarray:
     """Eqs. (28)-(29): w^2 = M^+ u, w = sqrt(max(w^2, 0)) clamped to [rpm_min, rpm_max]."""
-    w_squared = wrench @ allocation_pinv.T
+    # Written out rather than ``wrench @ allocation_pinv.T``: a BLAS product may round
+    # differently with the batch size, and one drone must match a row of a batch to the bit.
+    p = allocation_pinv
+    w_squared = (wrench[..., 0:1] * p[:, 0] + wrench[..., 1:2] * p[:, 1]
+                 + wrench[..., 2:3] * p[:, 2] + wrench[..., 3:4] * p[:, 3])
     return np.clip(np.sqrt(np.maximum(w_squared, 0.0)), rpm_min, rpm_max)
 
 
