@@ -36,12 +36,20 @@ CONTROL_PERIOD = 0.005
 
 def rotation_matrix(quat: np.ndarray) -> np.ndarray:
     """R_ib of (12) from unit quaternions (..., 4) in MuJoCo's (w, x, y, z) order."""
-    w, x, y, z = np.moveaxis(np.asarray(quat), -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+    quat = np.asarray(quat)
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
+    r = np.empty(quat.shape[:-1] + (3, 3))
+    r[..., 0, 0] = 1 - 2 * (yy + zz)
+    r[..., 0, 1] = 2 * (xy - wz)
+    r[..., 0, 2] = 2 * (xz + wy)
+    r[..., 1, 0] = 2 * (xy + wz)
+    r[..., 1, 1] = 1 - 2 * (xx + zz)
+    r[..., 1, 2] = 2 * (yz - wx)
+    r[..., 2, 0] = 2 * (xz - wy)
+    r[..., 2, 1] = 2 * (yz + wx)
+    r[..., 2, 2] = 1 - 2 * (xx + yy)
+    return r
 
 
 def euler_zyx(quat: np.ndarray) -> np.ndarray:
@@ -63,7 +71,9 @@ def quat_from_euler_zyx(euler: np.ndarray) -> np.ndarray:
 
 def body_velocity(quat: np.ndarray, world_velocity: np.ndarray) -> np.ndarray:
     """v_b = R_bi v_i = R_ib^T v_i: (U, V, W), the body-frame velocity of (22)-(23)."""
-    return np.einsum("...ji,...j->...i", rotation_matrix(quat), world_velocity)
+    r = rotation_matrix(quat)
+    v = world_velocity
+    return r[..., 0, :] * v[..., 0:1] + r[..., 1, :] * v[..., 1:2] + r[..., 2, :] * v[..., 2:3]
 
 
 # ---- rotors -----------------------------------------------------------------------------------
@@ -85,8 +95,10 @@ def gyroscopic_torque(body_rates: np.ndarray, rotor_rpm: np.ndarray, rotor_inert
     """
     k = rotor_inertia * RPM_TO_RAD_S * (rotor_rpm[..., 1] + rotor_rpm[..., 3]
                                         - rotor_rpm[..., 0] - rotor_rpm[..., 2])
-    p, q = body_rates[..., 0], body_rates[..., 1]
-    return np.stack([q * k, -p * k, np.zeros_like(k)], -1)
+    torque = np.zeros(body_rates.shape)
+    torque[..., 0] = body_rates[..., 1] * k
+    torque[..., 1] = -body_rates[..., 0] * k
+    return torque
 
 
 def rpm_lag_control(thrust: np.ndarray, rpm_command: np.ndarray, decay: float, ct: float) -> np.ndarray:
@@ -132,9 +144,11 @@ def rotor_wrench_world(quat: np.ndarray, body_rates: np.ndarray, rotor_thrust: n
                                  airframe.rotor_inertia)
     if torque_body is not None:
         torque_b = torque_b + torque_body
+    r = rotation_matrix(quat)
     wrench = np.empty(quat.shape[:-1] + (6,))
     wrench[..., :3] = 0.0 if force_world is None else force_world
-    wrench[..., 3:] = np.einsum("...ij,...j->...i", rotation_matrix(quat), torque_b)
+    wrench[..., 3:] = (r[..., 0] * torque_b[..., 0:1] + r[..., 1] * torque_b[..., 1:2]
+                       + r[..., 2] * torque_b[..., 2:3])
     return wrench
 
 
