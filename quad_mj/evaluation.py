@@ -1,0 +1,217 @@
+"""One evaluation path for every policy: noise-free flights, Table II metrics, records.
+
+``quad-mj eval policy=pid task=pitch episodes=5 seed=0 start=0,0,0 horizon=20 out=DIR``
+or ``quad-mj eval checkpoint=RUN_DIR ...`` for a trained agent. The flights of one call are
+flown together as one batch (:class:`~quad_mj.envs.core.QuadTaskCore`), so the evaluation
+uses the same physics, observation and episode-end code as training.
+
+Evaluation episodes run for the whole horizon: the success ending of training is switched
+off (``dwell_time = inf``) so that final errors and steady-state metrics refer to the end of
+the horizon, as in the paper's Table II. A flight *succeeds* when it did not crash and its
+error stayed within the goal radius (0.10 m) over the task's dwell time (1 s) at the end;
+it *crashed* when it went out of bounds or diverged (it is then recorded up to that step).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from quad_mj.airframe import Airframe
+from quad_mj.envs.core import QuadTaskCore
+from quad_mj.tasks import InitialStateSampler, Task, get_task
+
+Policy = Callable[[np.ndarray], np.ndarray]
+"""A policy maps (N, obs_dim) float32 observations to (N, k) actions in [-1, 1]."""
+
+
+def evaluation_task(task: str | Task, horizon: float | None = None, start=None) -> Task:
+    """The task as evaluated: full horizon (no success ending), optional fixed start."""
+    task = get_task(task)
+    changes = {"dwell_time": math.inf}
+    if horizon is not None:
+        changes["horizon"] = float(horizon)
+    if start is not None:
+        changes["initial_state"] = InitialStateSampler(position_mean=tuple(float(v) for v in start),
+                                                       position_std=(0.0, 0.0, 0.0))
+    return task.with_options(**changes)
+
+
+def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, start=None,
+        horizon: float | None = None, airframe: Airframe | None = None,
+        motor_model: str = "rpm", reset_policy: Callable[[], None] | None = None) -> list[dict]:
+    """Fly ``episodes`` noise-free episodes at once; returns one flight dict per episode.
+
+    A flight holds arrays sampled every Ts from t = 0 (after reset): time, position, goal,
+    quaternion, euler, body_velocity, body_rates, rpm_command, rotor_rpm, action (NaN at t=0),
+    reward (0 at t=0), reward_terms; and scalars crashed, end_reason, success, steps.
+    """
+    base = get_task(task)
+    dwell_time = base.dwell_time if math.isfinite(base.dwell_time) else 1.0
+    task = evaluation_task(base, horizon, start)
+    core = QuadTaskCore(task, episodes, airframe=airframe, seed=seed, motor_model=motor_model)
+    if reset_policy is not None:
+        reset_policy()
+    obs = core.reset()
+    n, T = episodes, task.max_steps + 1
+    rec = {
+        "position": np.full((n, T, 3), np.nan), "quaternion": np.full((n, T, 4), np.nan),
+        "euler": np.full((n, T, 3), np.nan), "body_velocity": np.full((n, T, 3), np.nan),
+        "body_rates": np.full((n, T, 3), np.nan), "rotor_rpm": np.full((n, T, 4), np.nan),
+        "rpm_command": np.full((n, T, 4), np.nan), "action": np.full((n, T, task.action_dim), np.nan),
+        "reward": np.zeros((n, T)),
+    }
+    terms: dict[str, np.ndarray] = {}
+    alive = np.ones(n, dtype=bool)
+    last = np.zeros(n, dtype=np.int64)
+    end_reason = np.zeros(n, dtype=np.int64)
+
+    def store(t, rows):
+        s = core.state()
+        for key in ("position", "quaternion", "euler", "body_velocity", "body_rates", "rotor_rpm"):
+            rec[key][rows, t] = getattr(s, key)[rows]
+        rec["rpm_command"][rows, t] = core.rpm_command[rows]
+
+    store(0, alive)
+    for t in range(1, T):
+        action = np.asarray(policy(obs), dtype=np.float64).reshape(n, task.action_dim)
+        obs, reward, terminated, truncated, info = core.step(action)
+        rows = alive.copy()
+        rec["action"][rows, t] = np.clip(action[rows], -1, 1)
+        rec["reward"][rows, t] = reward[rows]
+        for key, value in info.items():
+            if key.startswith("reward/"):
+                terms.setdefault(key[7:], np.zeros((n, T)))[rows, t] = value[rows]
+        store(t, rows)
+        last[rows] = t
+        ended = rows & (terminated | truncated)
+        end_reason[ended] = info["end_reason"][ended]
+        alive &= ~terminated
+        if not alive.any():
+            break
+    dwell = max(1, int(round(dwell_time / task.control_period)))
+    flights = []
+    for i in range(n):
+        k = last[i] + 1
+        error = np.linalg.norm(rec["position"][i, :k] - core.goal[i], axis=-1)
+        crashed = bool(end_reason[i] in (2, 3))
+        flights.append({
+            "time": np.arange(k) * task.control_period, "goal": core.goal[i].copy(),
+            **{key: rec[key][i, :k].copy() for key in rec},
+            "reward_terms": {name: v[i, :k].copy() for name, v in terms.items()},
+            "crashed": crashed, "end_reason": int(end_reason[i]), "steps": int(k - 1),
+            "success": bool(not crashed and np.all(error[-dwell:] <= task.goal_radius)),
+            "task": task.name,
+        })
+    return flights
+
+
+def flight_metrics(flight: dict) -> dict:
+    from quad_mj.metrics import table2_metrics
+
+    m = table2_metrics(flight["time"], flight["position"], flight["goal"], crashed=flight["crashed"])
+    m.update({"success": flight["success"], "crashed": flight["crashed"],
+              "return": float(np.sum(flight["reward"])), "steps": flight["steps"],
+              "start": flight["position"][0].tolist(), "goal": flight["goal"].tolist()})
+    return m
+
+
+def evaluate(policy: Policy, task: str | Task, episodes: int = 5, *, out: str | Path | None = None,
+             record: bool = True, **fly_kwargs) -> dict:
+    """Fly, compute Table II metrics per episode and aggregated, write DIR/metrics.json."""
+    from quad_mj.metrics import aggregate
+
+    flights = fly(policy, task, episodes, **fly_kwargs)
+    per_episode = [flight_metrics(f) for f in flights]
+    result = {"aggregate": aggregate(per_episode), "episodes": per_episode}
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(result, indent=2, default=_json_default))
+        if record:
+            result["recordings"] = record_flights(flights, out, get_task(task).name)
+    result["flights"] = flights
+    return result
+
+
+def record_flights(flights: list[dict], out: Path, task_name: str, prefix: str = "flight") -> list[str]:
+    try:
+        from quad_mj.viz.recording import safe_record_flight
+    except ImportError:
+        return []
+    paths = []
+    for i, flight in enumerate(flights):
+        p = safe_record_flight(out / f"{prefix}_{i:02d}.rrd", flight, task_name=task_name,
+                               title=f"{task_name} episode {i}")
+        if p is not None:
+            paths.append(str(p))
+    return paths
+
+
+def _json_default(value):
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serializable: {type(value).__name__}")
+
+
+# ---- policies ---------------------------------------------------------------------------------
+
+def make_policy(name: str | None, task: Task, checkpoint: str | None = None,
+                airframe: Airframe | None = None) -> tuple[Policy, Callable[[], None] | None]:
+    """('pid' or a checkpoint run dir) -> (policy, reset function or None)."""
+    if checkpoint:
+        from quad_mj.rl.checkpoint import load_policy
+        return load_policy(checkpoint, task), None
+    if name in ("pid", "baseline", "cascaded"):
+        from quad_mj.control import CascadedController
+        controller = CascadedController(task, airframe=airframe)
+        return controller, getattr(controller, "reset", None)
+    if name == "zero":
+        return (lambda obs: np.zeros((obs.shape[0], task.action_dim))), None
+    raise ValueError(f"unknown policy {name!r}: use policy=pid, policy=zero or checkpoint=RUN_DIR")
+
+
+def _parse_start(value: str | None):
+    if value in (None, "", "random"):
+        return None
+    parts = value.strip("()[]").split(",")
+    if len(parts) != 3:
+        raise ValueError(f"start must be 'random' or x,y,z, got {value!r}")
+    return tuple(float(p) for p in parts)
+
+
+def main(args: list[str]) -> int:
+    from quad_mj.cli import parse_overrides
+    from quad_mj.metrics import format_table
+
+    pairs, _ = parse_overrides(args)
+    known = {"policy", "checkpoint", "task", "episodes", "seed", "start", "horizon", "out", "record"}
+    unknown = set(pairs) - known
+    if unknown:
+        raise ValueError(f"unknown eval option(s) {sorted(unknown)}; known: {sorted(known)}")
+    checkpoint = pairs.get("checkpoint")
+    task_name = pairs.get("task")
+    if task_name is None and checkpoint:
+        from quad_mj.rl.checkpoint import run_task_name
+        task_name = run_task_name(checkpoint)
+    task = get_task(task_name or "hover")
+    if not checkpoint and "policy" not in pairs:
+        raise ValueError("give policy=pid (the baseline controller) or checkpoint=RUN_DIR")
+    policy, reset = make_policy(pairs.get("policy"), task, checkpoint)
+    out = pairs.get("out", f"eval_{task.name}")
+    result = evaluate(policy, task, int(pairs.get("episodes", 5)), out=out,
+                      record=pairs.get("record", "true").lower() != "false",
+                      seed=int(pairs.get("seed", 0)), start=_parse_start(pairs.get("start")),
+                      horizon=float(pairs["horizon"]) if "horizon" in pairs else None,
+                      reset_policy=reset)
+    print(format_table(result["aggregate"]))
+    print(f"wrote {Path(out) / 'metrics.json'}")
+    for p in result.get("recordings", []):
+        print(f"wrote {p}")
+    return 0
