@@ -1,0 +1,59 @@
+# quad-mj train: the main config. Any key can be overridden on the command line, e.g.
+#   quad-mj train algo=sac task=pitch profile=fast seed=1 optim.lr=1e-3 out=runs/sac_pitch
+# Groups: algo/{ddpg,td3,sac,ppo}.yaml and profile/{paper,fast}.yaml (the profile overrides
+# the shared defaults below; see docs/training.md for what each profile changes and why).
+defaults:
+  - _self_
+  - algo: td3
+  - profile: fast
+
+task: hover            # hover | pitch | goal3d
+seed: 0
+out: null              # run directory; default runs/<algo>_<task>_<profile>_s<seed>
+resume: false          # continue the run in `out` from its last checkpoint
+init_from: null        # warm start from another run's best policy (curriculum: pitch <- hover)
+device: cpu
+
+env:
+  num_envs: 8          # drones stepped together in the batched env
+  motor_model: rpm     # rpm: the paper's lag (30) on rotor speed; thrust: lag on thrust
+  rotor_speed_observation: false
+  horizon: null        # episode length [s]; null = the task's (10 s)
+
+train:
+  episodes: 5000       # budget in training episodes: a number, or a map task -> number
+  max_minutes: null    # wall-clock cap (stops cleanly, with a checkpoint)
+  stop_on_success: false   # stop at the first evaluation that meets the stage criterion
+  success_final_error: 0.05  # stage criterion: every eval rollout ends within this [m], no crash
+  progress: true       # tqdm progress bar
+
+collector:
+  frames_per_batch: 8  # env steps (summed over drones) between update phases
+  init_random_frames: 10000   # uniform random actions before learning starts (off-policy)
+
+optim:
+  lr: 3.0e-4
+  batch_size: 256
+  gamma: 0.99
+  polyak: 0.005        # target networks: theta' <- (1 - polyak) theta' + polyak theta
+  utd_ratio: 1.0       # gradient updates per collected env step
+  reward_scale: 1.0    # the learner sees reward * reward_scale (logs show the true reward)
+  max_grad_norm: null
+  weight_decay: 0.0
+
+network:
+  hidden_sizes: [256, 256]
+  activation: relu
+
+replay:
+  size: 1000000
+
+eval:
+  every_episodes: 100  # the paper's protocol: every 100 training episodes ...
+  rollouts: 5          # ... five noise-free rollouts
+  seed: 12345
+  record: true         # write the first eval rollout of each evaluation as an .rrd
+
+logger:
+  tensorboard: true
+  csv: true

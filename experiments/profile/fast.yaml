@@ -1,0 +1,19 @@
+# @package _global_
+# What reaches the same evaluation quality in the least wall time on 2 CPU cores
+# (docs/training.md: what differs from `paper` and why). Shared by all algorithms.
+env:
+  num_envs: 32
+collector:
+  frames_per_batch: 256
+  init_random_frames: 8192
+optim:
+  lr: 1.0e-3
+  batch_size: 256
+  utd_ratio: 0.0625    # 16 updates per 256 frames
+  reward_scale: 0.01
+network:
+  hidden_sizes: [64, 64]
+train:
+  episodes: 2000
+  max_minutes: 10
+  stop_on_success: true

@@ -1,0 +1,1 @@
+"""Reinforcement learning on the batched env with TorchRL (DDPG, TD3, SAC, PPO)."""

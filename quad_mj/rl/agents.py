@@ -1,0 +1,134 @@
+"""Networks, losses and exploration for DDPG, TD3, SAC and PPO, all from TorchRL.
+
+Factories in the style of TorchRL's ``sota-implementations/*/utils.py``. Every algorithm gets
+the same MLP trunk (``network.hidden_sizes``, ``network.activation``); the losses, target
+updates and exploration modules are TorchRL's own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import (MLP, AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule,
+                             ProbabilisticActor, TanhModule, TanhNormal, ValueOperator)
+from torchrl.modules.distributions import NormalParamExtractor
+from torchrl.objectives import ClipPPOLoss, DDPGLoss, SACLoss, SoftUpdate, TD3Loss
+from torchrl.objectives.value import GAE
+
+ALGOS = ("ddpg", "td3", "sac", "ppo")
+ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "silu": nn.SiLU}
+
+
+@dataclasses.dataclass
+class Agent:
+    """What the trainer needs of an algorithm."""
+
+    algo: str
+    actor: TensorDictModule            # deterministic under ExplorationType.DETERMINISTIC
+    collector_policy: TensorDictModule  # actor + exploration noise (off-policy) or sampling (PPO)
+    loss: nn.Module
+    optimizers: dict[str, torch.optim.Optimizer]
+    target_updater: SoftUpdate | None = None
+    exploration: nn.Module | None = None
+    advantage: GAE | None = None
+
+    def modules(self) -> dict[str, nn.Module]:
+        out = {"loss": self.loss}
+        if self.exploration is not None:
+            out["exploration"] = self.exploration
+        return out
+
+
+def _mlp(in_features: int, out_features: int, cfg) -> MLP:
+    act = cfg.network.activation
+    if act not in ACTIVATIONS:
+        raise ValueError(f"network.activation must be one of {sorted(ACTIVATIONS)}, got {act!r}")
+    return MLP(in_features=in_features, out_features=out_features,
+               num_cells=list(cfg.network.hidden_sizes), activation_class=ACTIVATIONS[act])
+
+
+def _action_spec(action_dim: int) -> Bounded:
+    return Bounded(-1.0, 1.0, (action_dim,), dtype=torch.float32)
+
+
+def make_deterministic_actor(obs_dim: int, action_dim: int, cfg) -> TensorDictSequential:
+    net = TensorDictModule(_mlp(obs_dim, action_dim, cfg), in_keys=["observation"], out_keys=["param"])
+    return TensorDictSequential(net, TanhModule(in_keys=["param"], out_keys=["action"],
+                                                spec=_action_spec(action_dim)))
+
+
+def make_stochastic_actor(obs_dim: int, action_dim: int, cfg) -> ProbabilisticActor:
+    net = nn.Sequential(_mlp(obs_dim, 2 * action_dim, cfg), NormalParamExtractor())
+    module = TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"])
+    return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=_action_spec(action_dim),
+                              distribution_class=TanhNormal,
+                              distribution_kwargs={"low": -1.0, "high": 1.0},
+                              default_interaction_type=InteractionType.RANDOM,
+                              return_log_prob=True)
+
+
+def make_qvalue(obs_dim: int, action_dim: int, cfg) -> ValueOperator:
+    return ValueOperator(_mlp(obs_dim + action_dim, 1, cfg), in_keys=["observation", "action"])
+
+
+def make_value(obs_dim: int, cfg) -> ValueOperator:
+    return ValueOperator(_mlp(obs_dim, 1, cfg), in_keys=["observation"])
+
+
+def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
+    """The algorithm's actor, loss, optimizers, target updater and exploration."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
+    spec = _action_spec(action_dim)
+    o, a, gamma = cfg.optim, cfg.algo, cfg.optim.gamma
+
+    def adam(params):
+        return torch.optim.Adam(params, lr=o.lr, weight_decay=o.weight_decay)
+
+    if algo == "ppo":
+        actor = make_stochastic_actor(obs_dim, action_dim, cfg)
+        critic = make_value(obs_dim, cfg)
+        loss = ClipPPOLoss(actor, critic, clip_epsilon=a.clip_epsilon, entropy_bonus=a.entropy_coeff > 0,
+                           entropy_coeff=a.entropy_coeff, critic_coeff=a.critic_coeff,
+                           loss_critic_type="l2", normalize_advantage=True)
+        advantage = GAE(gamma=gamma, lmbda=a.gae_lambda, value_network=critic, average_gae=False)
+        return Agent(algo, actor, actor, loss, {"all": adam(loss.parameters())}, advantage=advantage)
+
+    if algo == "sac":
+        actor = make_stochastic_actor(obs_dim, action_dim, cfg)
+        qnet = make_qvalue(obs_dim, action_dim, cfg)
+        target_entropy = "auto" if a.target_entropy == "auto" else float(a.target_entropy)
+        loss = SACLoss(actor, qnet, num_qvalue_nets=2, loss_function="l2", alpha_init=a.alpha_init,
+                       target_entropy=target_entropy, action_spec=spec, delay_qvalue=True)
+        loss.make_value_estimator(gamma=gamma)
+        optimizers = {"actor": adam(loss.actor_network_params.flatten_keys().values()),
+                      "critic": adam(loss.qvalue_network_params.flatten_keys().values()),
+                      "alpha": torch.optim.Adam([loss.log_alpha], lr=o.lr)}
+        return Agent(algo, actor, actor, loss, optimizers, SoftUpdate(loss, tau=o.polyak))
+
+    actor = make_deterministic_actor(obs_dim, action_dim, cfg)
+    qnet = make_qvalue(obs_dim, action_dim, cfg)
+    if algo == "td3":
+        loss = TD3Loss(actor, qnet, action_spec=spec, num_qvalue_nets=2, policy_noise=a.policy_noise,
+                       noise_clip=a.noise_clip, loss_function="l2")
+        critic_params = loss.qvalue_network_params
+    else:
+        loss = DDPGLoss(actor, qnet, loss_function="l2", delay_actor=True, delay_value=True)
+        critic_params = loss.value_network_params
+    loss.make_value_estimator(gamma=gamma)
+    if algo == "ddpg" and a.noise == "ou":
+        exploration = OrnsteinUhlenbeckProcessModule(spec=spec, sigma=a.exploration_sigma,
+                                                     annealing_num_steps=1, eps_init=1.0, eps_end=1.0)
+    elif algo == "ddpg" and a.noise != "gaussian":
+        raise ValueError(f"algo.noise must be 'gaussian' or 'ou', got {a.noise!r}")
+    else:
+        exploration = AdditiveGaussianModule(spec=spec, sigma_init=a.exploration_sigma,
+                                             sigma_end=a.exploration_sigma, annealing_num_steps=1)
+    optimizers = {"actor": adam(loss.actor_network_params.flatten_keys().values()),
+                  "critic": adam(critic_params.flatten_keys().values())}
+    policy = TensorDictSequential(actor, exploration)
+    return Agent(algo, actor, policy, loss, optimizers, SoftUpdate(loss, tau=o.polyak), exploration)

@@ -1,0 +1,519 @@
+"""``quad-mj train``: DDPG, TD3, SAC and PPO on the batched env, with TorchRL.
+
+    quad-mj train algo=td3 task=hover profile=fast seed=0 out=runs/td3_hover
+
+Reads like TorchRL's sota-implementations: a Hydra config (``experiments/``), factories
+(:mod:`quad_mj.rl.agents`), one loop. Collection: TorchRL's ``Collector`` on the native batched
+env; replay: TorchRL's ``ReplayBuffer``; losses: TorchRL's objectives. Evaluation follows the
+paper: every ``eval.every_episodes`` training episodes, ``eval.rollouts`` noise-free rollouts
+through :func:`quad_mj.evaluation.fly` (the same path as ``quad-mj eval``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from quad_mj.rl import checkpoint as ckpt
+from quad_mj.rl.agents import Agent, make_agent
+from quad_mj.tasks import get_task
+
+EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
+TRAIN_FIELDS = ["episodes", "env_steps", "wall_time", "train_return"]
+EVAL_FIELDS = ["episodes", "env_steps", "wall_time", "eval_return_mean", "eval_return_std",
+               "eval_final_error_mean", "eval_final_error_max", "eval_success_rate", "eval_crash_rate",
+               "solved"]
+
+
+# ---- config ----------------------------------------------------------------------------------
+
+def load_config(overrides: list[str], config_dir: str | Path | None = None) -> DictConfig:
+    """Compose ``experiments/config.yaml`` with Hydra overrides (``key=value`` strings)."""
+    from hydra import compose, initialize_config_dir
+
+    config_dir = Path(config_dir or os.environ.get("QUAD_MJ_EXPERIMENTS", EXPERIMENTS))
+    if not (config_dir / "config.yaml").is_file():
+        raise FileNotFoundError(f"no experiments/config.yaml at {config_dir}; run from a source "
+                                "checkout (pip install -e .) or set QUAD_MJ_EXPERIMENTS")
+    with initialize_config_dir(config_dir=str(config_dir.resolve()), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(overrides))
+    validate(cfg)
+    return cfg
+
+
+def validate(cfg: DictConfig) -> None:
+    get_task(cfg.task)
+    checks = [("env.num_envs", cfg.env.num_envs >= 1), ("optim.lr", cfg.optim.lr > 0),
+              ("optim.batch_size", cfg.optim.batch_size >= 1), ("optim.utd_ratio", cfg.optim.utd_ratio > 0),
+              ("optim.gamma", 0 < cfg.optim.gamma <= 1), ("optim.polyak", 0 < cfg.optim.polyak <= 1),
+              ("collector.frames_per_batch", cfg.collector.frames_per_batch >= cfg.env.num_envs),
+              ("eval.every_episodes", cfg.eval.every_episodes >= 1), ("eval.rollouts", cfg.eval.rollouts >= 1),
+              ("replay.size", cfg.replay.size >= cfg.optim.batch_size)]
+    for name, ok in checks:
+        if not ok:
+            raise ValueError(f"config: {name} = {OmegaConf.select(cfg, name)!r} is out of range")
+    if cfg.collector.frames_per_batch % cfg.env.num_envs:
+        raise ValueError(f"config: collector.frames_per_batch ({cfg.collector.frames_per_batch}) must be a "
+                         f"multiple of env.num_envs ({cfg.env.num_envs})")
+
+
+def episode_budget(cfg: DictConfig) -> int:
+    budget = cfg.train.episodes
+    if isinstance(budget, (int, float)):
+        return int(budget)
+    if cfg.task not in budget:
+        raise ValueError(f"config: train.episodes has no entry for task {cfg.task!r}")
+    return int(budget[cfg.task])
+
+
+def run_dir_of(cfg: DictConfig) -> Path:
+    if cfg.out:
+        return Path(cfg.out)
+    profile = "custom"
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        profile = HydraConfig.get().runtime.choices.get("profile", profile)
+    except Exception:
+        pass
+    return Path("runs") / f"{cfg.algo.name}_{cfg.task}_{profile}_s{cfg.seed}"
+
+
+# ---- env -------------------------------------------------------------------------------------
+
+def make_train_env(cfg: DictConfig, task):
+    from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
+
+    from quad_mj.envs.torchrl_env import QuadTorchEnv
+    env = QuadTorchEnv(task, cfg.env.num_envs, seed=cfg.seed, motor_model=cfg.env.motor_model)
+    return TransformedEnv(env, Compose(InitTracker(), RewardSum()))
+
+
+def train_task(cfg: DictConfig):
+    task = get_task(cfg.task)
+    if cfg.env.rotor_speed_observation:
+        task = task.with_options(rotor_speed_observation=True)
+    if cfg.env.get("horizon"):
+        task = task.with_options(horizon=float(cfg.env.horizon))
+    return task
+
+
+# ---- logging ---------------------------------------------------------------------------------
+
+class RunLog:
+    """train.csv / eval.csv (appended and flushed per row) and optional TensorBoard."""
+
+    def __init__(self, run_dir: Path, cfg: DictConfig, resume_steps: int | None):
+        self.run_dir = run_dir
+        self.files = {}
+        for name, fields in (("train", TRAIN_FIELDS), ("eval", EVAL_FIELDS)):
+            path = run_dir / f"{name}.csv"
+            rows = self._kept_rows(path, fields, resume_steps)
+            f = open(path, "w", newline="")
+            writer = csv.DictWriter(f, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(rows)
+            f.flush()
+            self.files[name] = (f, writer)
+        self.tb = None
+        if cfg.logger.tensorboard:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+                self.tb = SummaryWriter(str(run_dir / "tb"))
+            except ImportError:
+                print("quad-mj train: tensorboard is not installed; TensorBoard logging is off "
+                      "(pip install tensorboard)")
+
+    @staticmethod
+    def _kept_rows(path: Path, fields, resume_steps):
+        """On resume, keep the complete rows up to the checkpoint (a kill may cut a row)."""
+        if resume_steps is None or not path.is_file():
+            return []
+        kept = []
+        with open(path, newline="") as f:
+            for row in csv.DictReader(f):
+                try:
+                    if None in row.values() or int(float(row["env_steps"])) > resume_steps:
+                        continue
+                except (TypeError, ValueError, KeyError):
+                    continue
+                kept.append({k: row.get(k) for k in fields})
+        return kept
+
+    def write(self, name: str, row: dict, step: int) -> None:
+        f, writer = self.files[name]
+        writer.writerow({k: row.get(k) for k in writer.fieldnames})
+        f.flush()
+        if self.tb is not None:
+            for k, v in row.items():
+                if k not in ("episodes", "env_steps", "wall_time") and isinstance(v, (int, float)) \
+                        and v is not None and math.isfinite(float(v)):
+                    self.tb.add_scalar(f"{name}/{k}", float(v), step)
+
+    def scalar(self, tag: str, value: float, step: int) -> None:
+        if self.tb is not None:
+            self.tb.add_scalar(tag, value, step)
+
+    def close(self) -> None:
+        for f, _ in self.files.values():
+            f.close()
+        if self.tb is not None:
+            self.tb.close()
+
+
+# ---- evaluation ------------------------------------------------------------------------------
+
+def numpy_policy(actor):
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)}, batch_size=[obs.shape[0]])
+            return actor(td)["action"].numpy().astype(np.float64)
+    return policy
+
+
+def evaluate_agent(agent: Agent, task, cfg: DictConfig, run_dir: Path | None, episodes: int) -> dict:
+    from quad_mj.evaluation import fly, record_flights
+
+    rng_state = torch.get_rng_state()  # evaluation must not shift the training RNG streams
+    flights = fly(numpy_policy(agent.actor), task, cfg.eval.rollouts, seed=cfg.eval.seed,
+                  motor_model=cfg.env.motor_model)
+    torch.set_rng_state(rng_state)
+    returns = np.array([f["reward"].sum() for f in flights])
+    final_errors = np.array([np.linalg.norm(f["position"][-1] - f["goal"]) for f in flights])
+    crashed = np.array([f["crashed"] for f in flights])
+    success = np.array([f["success"] for f in flights])
+    if run_dir is not None and cfg.eval.record:
+        record_flights(flights[:1], run_dir / "flights", task.name, prefix=f"eval_ep{episodes:06d}")
+    solved = bool((final_errors < cfg.train.success_final_error).all() and not crashed.any())
+    return {"eval_return_mean": float(returns.mean()), "eval_return_std": float(returns.std()),
+            "eval_final_error_mean": float(final_errors.mean()),
+            "eval_final_error_max": float(final_errors.max()),
+            "eval_success_rate": float(success.mean()), "eval_crash_rate": float(crashed.mean()),
+            "solved": int(solved)}
+
+
+# ---- updates ---------------------------------------------------------------------------------
+
+def _step(optimizer, loss, params, max_grad_norm):
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if max_grad_norm:
+        torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
+    optimizer.step()
+
+
+def off_policy_update(agent: Agent, batch, cfg: DictConfig, update_index: int) -> dict:
+    """One gradient update of DDPG, TD3 or SAC on a replay batch; returns the losses."""
+    losses = agent.loss(batch)
+    opt, clip = agent.optimizers, cfg.optim.max_grad_norm
+    critic_key = "loss_value" if agent.algo == "ddpg" else "loss_qvalue"
+    if agent.algo == "sac":
+        total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
+        for o in opt.values():
+            o.zero_grad(set_to_none=True)
+        total.backward()
+        if clip:
+            for o in opt.values():
+                torch.nn.utils.clip_grad_norm_([p for g in o.param_groups for p in g["params"]], clip)
+        for o in opt.values():
+            o.step()
+        agent.target_updater.step()
+    else:
+        update_actor = agent.algo == "ddpg" or update_index % cfg.algo.policy_delay == 0
+        critic_params = [p for g in opt["critic"].param_groups for p in g["params"]]
+        actor_params = [p for g in opt["actor"].param_groups for p in g["params"]]
+        opt["critic"].zero_grad(set_to_none=True)
+        opt["actor"].zero_grad(set_to_none=True)
+        if update_actor:
+            (losses[critic_key] + losses["loss_actor"]).backward()
+        else:
+            losses[critic_key].backward()
+        if clip:
+            torch.nn.utils.clip_grad_norm_(critic_params, clip)
+            torch.nn.utils.clip_grad_norm_(actor_params, clip)
+        opt["critic"].step()
+        if update_actor:
+            opt["actor"].step()
+            agent.target_updater.step()
+    return {k: float(v.detach().mean()) for k, v in losses.items() if k.startswith("loss")}
+
+
+def ppo_update(agent: Agent, data, cfg: DictConfig) -> dict:
+    with torch.no_grad():
+        data = agent.advantage(data)
+    flat = data.reshape(-1)
+    n, mb = flat.shape[0], cfg.algo.minibatch_size
+    stats = {}
+    for _ in range(cfg.algo.epochs):
+        for idx in torch.randperm(n).split(mb):
+            losses = agent.loss(flat[idx])
+            total = losses["loss_objective"] + losses["loss_critic"]
+            if "loss_entropy" in losses.keys():
+                total = total + losses["loss_entropy"]
+            _step(agent.optimizers["all"], total, agent.loss.parameters(), cfg.optim.max_grad_norm)
+            stats = {k: float(v.detach().mean()) for k, v in losses.items() if k.startswith("loss")}
+    return stats
+
+
+# ---- warm start (curriculum) -----------------------------------------------------------------
+
+def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> list[str]:
+    """Copy a finished run's networks into this agent, mapping action channels by name.
+
+    The observation layout is the same for every task (it holds the full 4-channel previous
+    action), so the hidden layers copy as they are. What depends on the unlocked channels is
+    mapped channel by channel: the actor's output rows (loc and scale halves for a stochastic
+    actor) and the critic's action input columns. A channel the source did not have starts at
+    zero weight (its action starts at 0 = hover thrust / zero torque, and the critic ignores it
+    until trained). Optimizer states and SAC's temperature start fresh.
+    """
+    saved = ckpt.safe_torch_load(Path(source_dir) / ckpt.CHECKPOINT)
+    src_cfg = saved["config"]
+    if src_cfg["algo"]["name"] != cfg.algo.name:
+        raise ValueError(f"init_from: {source_dir} was trained with {src_cfg['algo']['name']}, "
+                         f"this run uses {cfg.algo.name}")
+    src_channels = tuple(get_task(src_cfg["task"]).channels)
+    dst_channels = tuple(task.channels)
+    obs_dim = task.observation_dim
+    if saved["obs_dim"] != obs_dim:
+        raise ValueError(f"init_from: observation sizes differ ({saved['obs_dim']} vs {obs_dim}); "
+                         "use the same env.rotor_speed_observation setting")
+    src_state = saved["loss"]
+    dst_state = agent.loss.state_dict()
+    copied = []
+    for key, dst in dst_state.items():
+        if key not in src_state or "param" not in key:
+            continue
+        src = src_state[key]
+        if src.shape == dst.shape:
+            dst_state[key] = src.clone()
+        else:
+            dst_state[key] = _map_channels(src, dst.clone(), src_channels, dst_channels, obs_dim)
+        copied.append(key)
+    agent.loss.load_state_dict(dst_state)
+    return copied
+
+
+def _map_channels(src, dst, src_channels, dst_channels, obs_dim):
+    """Copy ``src`` into ``dst`` along the one axis where they differ, channel by channel."""
+    shared = [(src_channels.index(c), j) for j, c in enumerate(dst_channels) if c in src_channels]
+    ks, kd = len(src_channels), len(dst_channels)
+    axis = next(i for i, (a, b) in enumerate(zip(src.shape, dst.shape)) if a != b)
+    src, dst = src.movedim(axis, 0), dst.movedim(axis, 0)
+    if src.shape[0] == obs_dim + ks:                             # critic input columns
+        dst[:obs_dim] = src[:obs_dim]
+        dst[obs_dim:] = 0.0
+        for i, j in shared:
+            dst[obs_dim + j] = src[obs_dim + i]
+    else:                                                        # actor output rows
+        halves = 2 if src.shape[0] == 2 * ks and dst.shape[0] == 2 * kd else 1
+        dst[:kd] = 0.0                                           # new channels' mean: 0
+        for h in range(halves):
+            for i, j in shared:
+                dst[h * kd + j] = src[h * ks + i]
+    return dst.movedim(0, axis)
+
+
+# ---- checkpoint ------------------------------------------------------------------------------
+
+def save_checkpoint(run_dir: Path, agent: Agent, buffer, counters: dict, cfg: DictConfig, task) -> None:
+    state = {
+        "format": ckpt.FORMAT_VERSION, "config": OmegaConf.to_container(cfg, resolve=True),
+        "obs_dim": task.observation_dim, "action_dim": task.action_dim,
+        "loss": agent.loss.state_dict(),
+        "optimizers": {k: o.state_dict() for k, o in agent.optimizers.items()},
+        "exploration": agent.exploration.state_dict() if agent.exploration is not None else None,
+        "counters": dict(counters), "rng": ckpt.rng_state(),
+        "buffer": ckpt.buffer_state(buffer),
+    }
+    ckpt.atomic_torch_save(state, run_dir / ckpt.CHECKPOINT)
+
+
+def save_best_policy(run_dir: Path, agent: Agent, cfg: DictConfig, task, evaluation: dict, counters) -> None:
+    ckpt.atomic_torch_save({
+        "format": ckpt.FORMAT_VERSION, "config": OmegaConf.to_container(cfg, resolve=True),
+        "obs_dim": task.observation_dim, "action_dim": task.action_dim,
+        "actor": agent.actor.state_dict(), "evaluation": evaluation, "counters": dict(counters),
+    }, run_dir / ckpt.BEST_POLICY)
+
+
+def restore(run_dir: Path, agent: Agent, buffer, cfg: DictConfig) -> dict:
+    saved = ckpt.safe_torch_load(run_dir / ckpt.CHECKPOINT)
+    ckpt.check_compatible(saved["config"], OmegaConf.to_container(cfg, resolve=True), run_dir / ckpt.CHECKPOINT)
+    agent.loss.load_state_dict(saved["loss"])
+    for k, o in agent.optimizers.items():
+        o.load_state_dict(saved["optimizers"][k])
+    if agent.exploration is not None and saved["exploration"] is not None:
+        agent.exploration.load_state_dict(saved["exploration"])
+    ckpt.load_buffer_state(buffer, saved["buffer"])
+    ckpt.set_rng_state(saved["rng"])
+    return saved["counters"]
+
+
+# ---- the loop --------------------------------------------------------------------------------
+
+def train(cfg: DictConfig) -> dict:
+    """Train one agent; returns a summary (also written to RUN_DIR/summary.json)."""
+    import json
+
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    torch.set_num_threads(max(1, int(os.environ.get("QUAD_MJ_TORCH_THREADS", 1))))
+    run_dir = run_dir_of(cfg)
+    task = train_task(cfg)
+    budget = episode_budget(cfg)
+    resume = bool(cfg.resume) and (run_dir / ckpt.CHECKPOINT).is_file()
+    if cfg.resume and not resume:
+        print(f"quad-mj train: resume=true but {run_dir} has no checkpoint; starting fresh")
+    if not resume and (run_dir / ckpt.CHECKPOINT).is_file():
+        raise ValueError(f"{run_dir} already holds a run; pass resume=true to continue it, or another out=")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+
+    torch.manual_seed(cfg.seed)
+    np.random.seed(cfg.seed)
+    agent = make_agent(cfg.algo.name, task.observation_dim, task.action_dim, cfg)
+    off_policy = agent.algo != "ppo"
+    buffer = ReplayBuffer(storage=LazyTensorStorage(int(cfg.replay.size)),
+                          batch_size=int(cfg.optim.batch_size)) if off_policy else None
+
+    counters = {"env_steps": 0, "episodes": 0, "updates": 0, "wall_time": 0.0,
+                "next_eval": int(cfg.eval.every_episodes), "best_eval": -math.inf, "solved_at": None}
+    if resume:
+        counters.update(restore(run_dir, agent, buffer, cfg))
+        print(f"quad-mj train: resumed {run_dir} at {counters['episodes']} episodes, "
+              f"{counters['env_steps']} env steps")
+    elif cfg.init_from:
+        copied = warm_start(agent, cfg.init_from, task, cfg)
+        print(f"quad-mj train: warm start from {cfg.init_from} ({len(copied)} tensors)")
+    log = RunLog(run_dir, cfg, counters["env_steps"] if resume else None)
+
+    env = make_train_env(cfg, task)
+    frames_per_batch = (cfg.algo.steps_per_env * cfg.env.num_envs if not off_policy
+                        else int(cfg.collector.frames_per_batch))
+    init_random = max(0, int(cfg.collector.init_random_frames) - (len(buffer) if buffer is not None else 0)) \
+        if off_policy and not cfg.init_from else 0
+    collector = Collector(env, agent.collector_policy, frames_per_batch=frames_per_batch, total_frames=-1,
+                          init_random_frames=init_random or None)
+
+    progress = None
+    if cfg.train.progress:
+        from tqdm import tqdm
+        progress = tqdm(total=budget, initial=counters["episodes"], unit="ep",
+                        desc=f"{cfg.algo.name}/{task.name}", dynamic_ncols=True, mininterval=1.0)
+    last_train, last_eval, fractional, stats = float("nan"), float("nan"), 0.0, {}
+    start, wall0, steps0 = time.time(), counters["wall_time"], counters["env_steps"]
+    max_seconds = None if cfg.train.max_minutes is None else 60.0 * float(cfg.train.max_minutes)
+    stop_reason = "budget"
+    try:
+        for data in collector:
+            n_frames = data.numel()
+            counters["env_steps"] += n_frames
+            done = data["next", "done"].squeeze(-1)
+            finished = data["next", "episode_reward"][done].flatten()
+            if finished.numel():
+                counters["episodes"] += int(finished.numel())
+                last_train = float(finished.mean())
+                log.write("train", {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
+                                    "wall_time": round(wall0 + time.time() - start, 3),
+                                    "train_return": last_train}, counters["env_steps"])
+                if progress is not None:
+                    progress.update(int(finished.numel()))
+
+            data["next", "reward"] = data["next", "reward"] * cfg.optim.reward_scale
+            if off_policy:
+                buffer.extend(data.reshape(-1))
+                if len(buffer) >= max(cfg.optim.batch_size, cfg.collector.init_random_frames if not resume else 0):
+                    fractional += cfg.optim.utd_ratio * n_frames
+                    n_updates, fractional = int(fractional), fractional - int(fractional)
+                    for _ in range(n_updates):
+                        stats = off_policy_update(agent, buffer.sample(), cfg, counters["updates"])
+                        counters["updates"] += 1
+                if agent.exploration is not None and hasattr(agent.exploration, "step"):
+                    agent.exploration.step(n_frames)
+            else:
+                stats = ppo_update(agent, data, cfg)
+                counters["updates"] += 1
+            elapsed = time.time() - start
+            counters["wall_time"] = wall0 + elapsed
+
+            if progress is not None:
+                rate = (counters["env_steps"] - steps0) / max(elapsed, 1e-9)
+                progress.set_postfix_str(f"{rate:,.0f} steps/s | train {last_train:,.1f} | eval {last_eval:,.1f}",
+                                         refresh=False)
+            if stats and counters["updates"] % 100 == 0:
+                for k, v in stats.items():
+                    log.scalar(f"loss/{k}", v, counters["env_steps"])
+
+            while counters["episodes"] >= counters["next_eval"]:
+                result = evaluate_agent(agent, task, cfg, run_dir, counters["episodes"])
+                last_eval = result["eval_return_mean"]
+                row = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
+                       "wall_time": round(counters["wall_time"], 3), **result}
+                log.write("eval", row, counters["env_steps"])
+                if result["eval_return_mean"] > counters["best_eval"] or (result["solved"] and counters["solved_at"] is None):
+                    counters["best_eval"] = max(result["eval_return_mean"], counters["best_eval"])
+                    save_best_policy(run_dir, agent, cfg, task, row, counters)
+                if result["solved"] and counters["solved_at"] is None:
+                    counters["solved_at"] = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
+                                             "wall_time": round(counters["wall_time"], 1)}
+                    save_best_policy(run_dir, agent, cfg, task, row, counters)
+                counters["next_eval"] += int(cfg.eval.every_episodes)
+                save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
+                if progress is not None:
+                    progress.write(f"eval @ {counters['episodes']} ep, {counters['env_steps']} steps: return "
+                                   f"{result['eval_return_mean']:.1f}, final error {result['eval_final_error_mean']:.3f} m "
+                                   f"(max {result['eval_final_error_max']:.3f}), crash {result['eval_crash_rate']:.0%}"
+                                   + (" -- SOLVED" if result["solved"] else ""))
+            if cfg.train.stop_on_success and counters["solved_at"] is not None:
+                stop_reason = "solved"
+                break
+            if counters["episodes"] >= budget:
+                break
+            if max_seconds is not None and counters["wall_time"] >= max_seconds:
+                stop_reason = "max_minutes"
+                break
+    except KeyboardInterrupt:
+        stop_reason = "interrupted"
+    finally:
+        collector.shutdown()
+        if progress is not None:
+            progress.close()
+    if not (run_dir / ckpt.BEST_POLICY).is_file():  # no evaluation happened yet
+        result = evaluate_agent(agent, task, cfg, run_dir, counters["episodes"])
+        save_best_policy(run_dir, agent, cfg, task, result, counters)
+    save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
+    log.close()
+    summary = {"run_dir": str(run_dir), "stop_reason": stop_reason, "last_losses": stats, **{k: counters[k] for k in
+               ("env_steps", "episodes", "updates", "wall_time", "best_eval", "solved_at")}}
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"quad-mj train: {stop_reason}; {counters['episodes']} episodes, {counters['env_steps']} env steps, "
+          f"{counters['wall_time']:.0f} s; solved at {counters['solved_at']}; run in {run_dir}")
+    return summary
+
+
+def main(args: list[str]) -> int:
+    overrides = [a for a in args if "=" in a and not a.startswith("-")]
+    rest = [a for a in args if a not in overrides]
+    if rest:
+        raise ValueError(f"unexpected argument(s) {rest}; use key=value overrides (e.g. algo=sac task=pitch)")
+    try:
+        cfg = load_config(overrides)
+    except Exception as err:
+        if type(err).__name__ in ("ConfigCompositionException", "OverrideParseException",
+                                  "ConfigAttributeError", "MissingConfigException"):
+            raise ValueError(f"bad config override: {err}") from err
+        raise
+    train(cfg)
+    return 0

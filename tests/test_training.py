@@ -1,0 +1,135 @@
+"""Training with TorchRL: every algorithm end to end, checkpoints, resume, SIGKILL, warm start."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from quad_mj.rl import checkpoint as ckpt
+from quad_mj.rl.agents import make_agent
+from quad_mj.rl.train import load_config, make_train_env, off_policy_update, restore, save_checkpoint, train
+from quad_mj.tasks import get_task
+
+TINY = ["env.num_envs=4", "env.horizon=0.25", "collector.frames_per_batch=64",
+        "collector.init_random_frames=128", "optim.batch_size=32", "optim.utd_ratio=0.25",
+        "network.hidden_sizes=[16,16]", "replay.size=5000", "eval.every_episodes=8", "eval.rollouts=2",
+        "eval.record=false", "logger.tensorboard=false", "train.progress=false", "train.max_minutes=null",
+        "train.stop_on_success=false"]
+
+
+def tiny(tmp_path, *extra):
+    return load_config(TINY + [f"out={tmp_path}", *extra])
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "sac", "ppo"])
+def test_each_algorithm_trains_end_to_end(tmp_path, algo):
+    extra = ["algo.steps_per_env=50", "algo.epochs=2", "algo.minibatch_size=64"] if algo == "ppo" else []
+    cfg = tiny(tmp_path / algo, f"algo={algo}", "task=pitch", "train.episodes=24", *extra)
+    summary = train(cfg)
+    assert summary["episodes"] >= 24 and summary["updates"] > 0
+    assert summary["last_losses"] and all(math.isfinite(v) for v in summary["last_losses"].values())
+    run = Path(summary["run_dir"])
+    for name in ("config.yaml", "checkpoint.pt", "best_policy.pt", "train.csv", "eval.csv", "summary.json"):
+        assert (run / name).is_file(), name
+    evals = (run / "eval.csv").read_text().strip().splitlines()
+    assert len(evals) >= 1 + 3  # header + an evaluation every 8 episodes
+    policy = ckpt.load_policy(run, get_task("pitch"))
+    action = policy(np.zeros((3, 16), dtype=np.float32))
+    assert action.shape == (3, 2) and np.all(np.abs(action) <= 1)
+
+
+def test_checkpoint_round_trip_is_exact(tmp_path):
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    cfg = tiny(tmp_path, "algo=sac", "task=hover")
+    task = get_task("hover")
+    agent = make_agent("sac", 16, 1, cfg)
+    env = make_train_env(cfg, task)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(5000), batch_size=32)
+    buffer.extend(env.rollout(40, break_when_any_done=False).reshape(-1))
+    for i in range(5):
+        off_policy_update(agent, buffer.sample(), cfg, i)
+    counters = {"env_steps": 160, "episodes": 3, "updates": 5, "wall_time": 1.0, "next_eval": 8,
+                "best_eval": -1.0, "solved_at": None}
+    save_checkpoint(tmp_path, agent, buffer, counters, cfg, task)
+    expected_draw = torch.rand(3)                       # the RNG stream right after the save
+
+    other = make_agent("sac", 16, 1, cfg)
+    buffer2 = ReplayBuffer(storage=LazyTensorStorage(5000), batch_size=32)
+    restored = restore(tmp_path, other, buffer2, cfg)
+    assert restored == counters
+    torch.testing.assert_close(torch.rand(3), expected_draw, rtol=0, atol=0)
+    for (k, a), (_, b) in zip(agent.loss.state_dict().items(), other.loss.state_dict().items()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=k)
+    for name, opt in agent.optimizers.items():
+        sa, sb = opt.state_dict()["state"], other.optimizers[name].state_dict()["state"]
+        assert sa.keys() == sb.keys()
+        for k in sa:
+            torch.testing.assert_close(sa[k]["exp_avg"], sb[k]["exp_avg"], rtol=0, atol=0)
+    assert len(buffer2) == len(buffer) == 160
+    torch.testing.assert_close(buffer2.storage[:160]["observation"], buffer.storage[:160]["observation"])
+
+
+def test_corrupt_and_mismatched_checkpoints_give_clear_errors(tmp_path):
+    cfg = tiny(tmp_path, "algo=td3", "task=hover", "train.episodes=8")
+    train(cfg)
+    good = (tmp_path / "checkpoint.pt").read_bytes()
+    mismatched = tiny(tmp_path, "algo=td3", "task=pitch", "resume=true")
+    with pytest.raises(ValueError, match="task: checkpoint has 'hover'"):
+        train(mismatched)
+    (tmp_path / "checkpoint.pt").write_bytes(good[: len(good) // 2])
+    with pytest.raises(ValueError, match="corrupt or truncated"):
+        train(tiny(tmp_path, "algo=td3", "task=hover", "resume=true"))
+    with pytest.raises(ValueError, match="already holds a run"):
+        train(tiny(tmp_path, "algo=td3", "task=hover"))
+
+
+def test_sigkilled_run_resumes(tmp_path):
+    run = tmp_path / "run"
+    args = [sys.executable, "-m", "quad_mj.cli", "train", "algo=td3", "task=hover", "train.episodes=400",
+            f"out={run}", *TINY]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (run / "checkpoint.pt").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)  # let it get past its first checkpoint, then kill it mid-flight
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    saved = ckpt.safe_torch_load(run / "checkpoint.pt")
+    assert saved["counters"]["episodes"] < 400
+    out = subprocess.run([*args, "resume=true"], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "resumed" in out.stdout
+    final = ckpt.safe_torch_load(run / "checkpoint.pt")["counters"]
+    assert final["episodes"] >= 400 and final["env_steps"] > saved["counters"]["env_steps"]
+    lines = (run / "train.csv").read_text().strip().splitlines()[1:]
+    steps = [int(float(line.split(",")[1])) for line in lines]
+    assert steps == sorted(steps) and len(set(steps)) == len(steps)  # no duplicated or cut rows
+
+
+def test_warm_start_maps_action_channels(tmp_path):
+    hover = tiny(tmp_path / "hover", "algo=td3", "task=hover", "train.episodes=8")
+    train(hover)
+    pitch = tiny(tmp_path / "pitch", "algo=td3", "task=pitch", "train.episodes=8",
+                 f"init_from={tmp_path / 'hover'}")
+    task = get_task("pitch")
+    agent = make_agent("td3", 16, 2, pitch)
+    from quad_mj.rl.train import warm_start
+    warm_start(agent, tmp_path / "hover", task, pitch)
+    src = ckpt.safe_torch_load(tmp_path / "hover" / "checkpoint.pt")["loss"]
+    dst = agent.loss.state_dict()
+    out_w = [k for k in dst if k.startswith("actor_network_params") and k.endswith("weight")][-1]
+    torch.testing.assert_close(dst[out_w][0], src[out_w][0])     # thrust row copied
+    assert torch.all(dst[out_w][1] == 0)                          # new tau_y row starts at zero
+    q_in = [k for k in dst if k.startswith("qvalue_network_params") and k.endswith("weight")][0]
+    torch.testing.assert_close(dst[q_in][..., :17], src[q_in][..., :17])  # obs + thrust columns
+    assert torch.all(dst[q_in][..., 17] == 0)
+    summary = train(pitch)
+    assert summary["episodes"] >= 8
