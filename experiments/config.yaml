@@ -19,6 +19,7 @@ env:
   motor_model: rpm     # rpm: the paper's lag (30) on rotor speed; thrust: lag on thrust
   rotor_speed_observation: false
   horizon: null        # episode length [s]; null = the task's (10 s)
+  crash_penalty: 0.0   # reward on an out-of-bounds step; 0 = the paper's reward (docs/tasks.md)
 
 train:
   episodes: 5000       # budget in training episodes: a number, or a map task -> number

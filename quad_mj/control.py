@@ -27,8 +27,9 @@ The lag state (the torque already on its way) is not observed, so there are four
 five poles; but the coefficient of s^4 is fixed, so the sum of the poles is -1/Tm and **any
 four poles can be placed exactly**, the fifth landing at ``-1/Tm - sum(others)``
 (:func:`place_chain`). The motor lag is thereby part of the design, not an afterthought: with
-Tm = 76 ms, -1/Tm = -13.2 rad/s, and a rate loop designed without it (say
-4 rad/s bandwidth) would meet the lag pole and ring. The same holds for the 3-state chains
+Tm = 76 ms, -1/Tm = -13.2 rad/s, and a rate loop of gain k tuned as if the torque were
+instant has the closed loop ``Tm s^2 + s + k``, damping ``1 / (2 sqrt(k Tm))``: 0.57 at
+k = 10 rad/s, 0.41 at 20 rad/s, so it rings. The same holds for the 3-state chains
 (two poles placed, the third at ``-1/Tm - p1 - p2``). Why not PID: an integrator would add a
 pole for an offset the plant does not have (the mixer inverts the allocation exactly, hover
 thrust is fed forward), and the derivative terms are already the measured rates and
@@ -43,10 +44,10 @@ speed (``v_max``), horizontal acceleration, i.e. tilt (``tilt_max``), and tilt r
 (``tilt_rate_max``); each limit is chosen so that the loop inside it can still follow it with
 the authority it has (a tilt rate the torque can reverse in a fraction of the tilt loop's time
 constant, a tilt the rate loop can reach). Inside those limits the controller is the linear
-pole-placement design; outside them it cruises at the limits. The default poles come from the
-task's authority (:func:`default_gains`), and every inner sub-cascade (e.g. speed -> tilt ->
-rate with the position loop saturated) is checked stable at construction
-(:func:`nested_poles`).
+pole-placement design; outside them it cruises at the limits. The default poles and limits
+come from the task's authority (:func:`default_gains` says how they were chosen), and every
+inner sub-cascade (e.g. speed -> tilt -> rate with the position loop saturated) is checked
+stable at construction (:func:`nested_poles`).
 
 Nonlinear parts: the horizontal acceleration and the vertical one are turned into a thrust
 vector, so tilt is ``atan(a_forward / (g + a_z))`` and the thrust is
@@ -134,13 +135,13 @@ class Gains:
 
     xy_poles: tuple = (-0.8, -0.8, -0.8, -0.8)
     """Horizontal chain (position, speed, tilt, tilt rate): four poles."""
-    z_poles: tuple = (-2.0, -2.0)
+    z_poles: tuple = (-3.0 + 2.0j, -3.0 - 2.0j)
     """Vertical chain (altitude, climb rate): two poles."""
     yaw_poles: tuple = (-2.0, -2.0)
     """Yaw chain (heading, yaw rate): two poles."""
     v_max_xy: float = 0.6
     """Horizontal speed reference limit [m/s]."""
-    v_max_z: float = 1.0
+    v_max_z: float = 1.5
     """Climb/sink rate reference limit [m/s]."""
     tilt_max: float = 0.1
     """Tilt reference limit [rad] (sets the horizontal acceleration limit g tan(tilt_max))."""
@@ -170,25 +171,44 @@ class Gains:
 
 
 def default_gains(task: Task, airframe: Airframe | None = None) -> Gains:
-    """Gains sized to the task's actuator authority.
+    """Gains sized to the task's actuator authority ``alpha = tau_max / J`` [rad/s^2].
 
-    The tilt axis: with ``alpha = tau_max / J`` the largest angular acceleration,
-    the tilt-rate limit is what ``alpha`` reverses in about 1 s for weak actuators
-    (``tilt_rate_max = alpha``, i.e. 0.105 rad/s for the pitch task) and the tilt limit is
-    what that rate reaches in about one second; the poles are chosen so that a 1 m position
-    error alone asks at most about the full torque (the linear range covers the nominal
-    1 m pitch manoeuvre). For strong actuators (the full-3D task, 5.3 rad/s^2) the poles are
-    capped where the lag pole would come too close (-2 rad/s, fifth pole at -5.2 rad/s).
+    Weak tilt authority (the paper's pitch stage, alpha = 0.001 / 0.0095 = 0.105 rad/s^2):
+    ``tilt_rate_max = 0.8 alpha`` (0.084 rad/s), a tilt rate that full torque builds up or
+    removes in 0.8 s, kept below alpha so the rate loop inside the limit is never asked for
+    more than it can do (at 1.0 alpha one start in 40 limit-cycles when the plant's inertia is
+    50 % above the model's; at 1.5 alpha starts fail on the nominal plant); ``tilt_max = 0.1``
+    rad (1 m/s^2 of forward acceleration); ``v_max_xy = 1`` m/s; four poles at -1.2 rad/s,
+    the fifth (lag) pole at -8.36 rad/s. A 1 m error then asks 1.3 times the full torque for a
+    moment, so the nested limits are active at the start of the nominal flight. The poles were
+    picked by simulation over the task's start distribution (``benchmarks/baseline_table.py
+    --sweep``): faster poles fail from some starts (-1.6 on the nominal plant, -1.3 with +50 %
+    inertia), -1.2 is the fastest with no failure over 40 starts on both plants; slower poles
+    only lose time.
+
+    Strong authority (the full-3D task, 5.3 rad/s^2): saturation is not the limit, the motor
+    lag is. The four placed poles must sum to more than -1/Tm = -13.2 rad/s, and the fifth pole
+    lands at -1/Tm - sum; the default (-2 +- 1.5j, -2.5, -2.5) (sum -9, damping 0.8 on the
+    pair, fifth pole at -4.16 rad/s) with tilt <= 0.35 rad, tilt rate <= 1.5 rad/s and speed
+    <= 1.5 m/s. Thrust only (hover): the horizontal loops are unused.
+
+    Vertical (every task): poles -3 +- 2j (damping 0.83), third pole at -7.16 rad/s, climb
+    rate <= 1.5 m/s, vertical acceleration within 80 % of the thrust headroom (alpha_T g
+    = 1.96 m/s^2) so the tilt compensation keeps some. Yaw: -2, -2 (third at -9.16), yaw rate
+    <= 0.5 rad/s.
     """
     airframe = airframe or Airframe()
     limits = _ActuatorLimits(task, airframe)
     horizontal = [limits.alpha[i] for i in (0, 1) if limits.torque_unlocked[i]]
     alpha = min(horizontal) if horizontal else 0.0
-    if alpha and alpha < 1.0:  # weak tilt authority (the paper's pitch stage)
-        return Gains(xy_poles=(-0.9, -0.9, -0.9, -0.9), v_max_xy=0.6,
-                     tilt_max=min(0.1, 0.95 * alpha), tilt_rate_max=min(0.12, alpha))
-    return Gains(xy_poles=(-1.6, -1.6, -2.0, -2.0), v_max_xy=1.5, tilt_max=0.35,
-                 tilt_rate_max=1.5, z_poles=(-2.0, -2.0))
+    if not horizontal:  # thrust only (hover): the horizontal loops are not used
+        return Gains()
+    if alpha < 1.0:  # weak tilt authority (the paper's pitch stage)
+        return Gains(xy_poles=(-1.2, -1.2, -1.2, -1.2), v_max_xy=1.0,
+                     tilt_max=float(min(0.1, 0.95 * alpha)),
+                     tilt_rate_max=float(0.8 * alpha))
+    return Gains(xy_poles=(-2.0 + 1.5j, -2.0 - 1.5j, -2.5, -2.5), v_max_xy=1.5, tilt_max=0.35,
+                 tilt_rate_max=1.5)
 
 
 # ---- the controller ---------------------------------------------------------------------------

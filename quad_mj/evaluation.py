@@ -22,7 +22,6 @@ from typing import Callable
 import numpy as np
 
 from quad_mj.airframe import Airframe
-from quad_mj.envs.core import QuadTaskCore
 from quad_mj.tasks import InitialStateSampler, Task, get_task
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -46,65 +45,35 @@ def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, s
         motor_model: str = "rpm", reset_policy: Callable[[], None] | None = None) -> list[dict]:
     """Fly ``episodes`` noise-free episodes at once; returns one flight dict per episode.
 
-    A flight holds arrays sampled every Ts from t = 0 (after reset): time, position, goal,
-    quaternion, euler, body_velocity, body_rates, rpm_command, rotor_rpm, action (NaN at t=0),
-    reward (0 at t=0), reward_terms; and scalars crashed, end_reason, success, steps.
+    Starts and goals are the env's first episodes for ``seed`` (the task's samplers, row k's
+    generator), or ``start`` for all. A flight holds arrays sampled every Ts from t = 0 (after
+    reset): time, position, goal, quaternion, euler, body_velocity, body_rates, rpm_command,
+    rotor_rpm, action (NaN at t=0), reward (0 at t=0), reward_terms; and the scalars crashed,
+    end_reason, success, steps.
     """
+    from quad_mj.rollouts import episodes as split_episodes
+    from quad_mj.rollouts import fly_batch, sample_starts
+
     base = get_task(task)
     dwell_time = base.dwell_time if math.isfinite(base.dwell_time) else 1.0
     task = evaluation_task(base, horizon, start)
-    core = QuadTaskCore(task, episodes, airframe=airframe, seed=seed, motor_model=motor_model)
+    starts, goals = sample_starts(task, episodes, seed)
     if reset_policy is not None:
         reset_policy()
-    obs = core.reset()
-    n, T = episodes, task.max_steps + 1
-    rec = {
-        "position": np.full((n, T, 3), np.nan), "quaternion": np.full((n, T, 4), np.nan),
-        "euler": np.full((n, T, 3), np.nan), "body_velocity": np.full((n, T, 3), np.nan),
-        "body_rates": np.full((n, T, 3), np.nan), "rotor_rpm": np.full((n, T, 4), np.nan),
-        "rpm_command": np.full((n, T, 4), np.nan), "action": np.full((n, T, task.action_dim), np.nan),
-        "reward": np.zeros((n, T)),
-    }
-    terms: dict[str, np.ndarray] = {}
-    alive = np.ones(n, dtype=bool)
-    last = np.zeros(n, dtype=np.int64)
-    end_reason = np.zeros(n, dtype=np.int64)
-
-    def store(t, rows):
-        s = core.state()
-        for key in ("position", "quaternion", "euler", "body_velocity", "body_rates", "rotor_rpm"):
-            rec[key][rows, t] = getattr(s, key)[rows]
-        rec["rpm_command"][rows, t] = core.rpm_command[rows]
-
-    store(0, alive)
-    for t in range(1, T):
-        action = np.asarray(policy(obs), dtype=np.float64).reshape(n, task.action_dim)
-        obs, reward, terminated, truncated, info = core.step(action)
-        rows = alive.copy()
-        rec["action"][rows, t] = np.clip(action[rows], -1, 1)
-        rec["reward"][rows, t] = reward[rows]
-        for key, value in info.items():
-            if key.startswith("reward/"):
-                terms.setdefault(key[7:], np.zeros((n, T)))[rows, t] = value[rows]
-        store(t, rows)
-        last[rows] = t
-        ended = rows & (terminated | truncated)
-        end_reason[ended] = info["end_reason"][ended]
-        alive &= ~terminated
-        if not alive.any():
-            break
+    rec = fly_batch(policy, task, starts, goals, task.horizon, airframe, motor_model)
     dwell = max(1, int(round(dwell_time / task.control_period)))
     flights = []
-    for i in range(n):
-        k = last[i] + 1
-        error = np.linalg.norm(rec["position"][i, :k] - core.goal[i], axis=-1)
-        crashed = bool(end_reason[i] in (2, 3))
+    for ep in split_episodes(rec):
+        k = len(ep["time"])
+        pad = lambda a: np.concatenate([np.full((1,) + a.shape[1:], np.nan), a])
         flights.append({
-            "time": np.arange(k) * task.control_period, "goal": core.goal[i].copy(),
-            **{key: rec[key][i, :k].copy() for key in rec},
-            "reward_terms": {name: v[i, :k].copy() for name, v in terms.items()},
-            "crashed": crashed, "end_reason": int(end_reason[i]), "steps": int(k - 1),
-            "success": bool(not crashed and np.all(error[-dwell:] <= task.goal_radius)),
+            **{key: ep[key] for key in ("time", "goal", "position", "quaternion", "euler",
+                                        "body_velocity", "body_rates", "rotor_rpm", "rpm_command")},
+            "action": pad(ep["action"]),
+            "reward": np.concatenate([[0.0], ep["reward"]]),
+            "reward_terms": {name: np.concatenate([[0.0], v]) for name, v in ep["reward_terms"].items()},
+            "crashed": ep["crashed"], "end_reason": ep["end_reason"], "steps": k - 1,
+            "success": bool(not ep["crashed"] and np.all(ep["distance"][-dwell:] <= task.goal_radius)),
             "task": task.name,
         })
     return flights

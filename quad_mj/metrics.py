@@ -234,16 +234,24 @@ def _fmt(value, count=None, n=None) -> str:
     return text
 
 
-def format_table(metrics: Mapping, reference: Mapping | None = None, *,
+def format_table(metrics: Mapping, reference: Mapping | Sequence[Mapping] | None = None, *,
                  names: Sequence[str] = ("value", "paper SAC")) -> str:
     """A Markdown table of Table II metrics, one row per metric, readable as plain text too.
 
     ``metrics`` is one episode's :func:`table2_metrics` or an :func:`aggregate`; for an aggregate
     a time reached in only some episodes shows ``mean (count/num_episodes)``. ``reference`` (for
-    example :data:`PAPER_SAC_STAGE2`) adds a second column; ``names`` heads the value columns.
-    Rates and the episode count of an aggregate are appended as rows.
+    example :data:`PAPER_SAC_STAGE2`), or a list of such mappings, adds columns; ``names``
+    heads the value columns. Rates and the episode count of an aggregate are appended as rows.
     """
-    columns = [metrics] + ([reference] if reference is not None else [])
+    if reference is None:
+        others = []
+    elif isinstance(reference, Mapping):
+        others = [reference]
+    else:
+        others = list(reference)
+    columns = [metrics] + others
+    if len(names) < len(columns):
+        raise ValueError(f"format_table: {len(columns)} columns but only {len(names)} names")
     heads = list(names[:len(columns)])
     rows = []
     for label, key in _ROWS:

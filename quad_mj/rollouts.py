@@ -20,8 +20,8 @@ import numpy as np
 
 from quad_mj.airframe import Airframe
 from quad_mj.mixer import check_action, expand_action
-from quad_mj.physics import CONTROL_PERIOD, BatchSimulator, body_velocity, euler_zyx, rpm_from_thrust
-from quad_mj.tasks import EndReason, Task, episode_end, get_task, observation
+from quad_mj.physics import CONTROL_PERIOD, rpm_from_thrust
+from quad_mj.tasks import EndReason, Task, get_task
 
 START_KEYS = ("position", "euler", "velocity", "body_rates", "rotor_rpm")
 
@@ -36,101 +36,98 @@ def _start_dict(start) -> dict:
 
 
 def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, seconds: float,
-              airframe: Airframe | None = None) -> dict:
-    """Fly N drones at once; returns arrays with a leading time axis.
+              airframe: Airframe | None = None, motor_model: str = "rpm") -> dict:
+    """Fly N drones at once through the env core; returns arrays with a leading time axis.
 
     ``starts``: N entries, each a position (3,) or a dict with any of ``position``, ``euler``,
     ``velocity`` (inertial), ``body_rates``, ``rotor_rpm`` (defaults: level, at rest, rotors at
     hover speed). ``goals``: (N, 3) or (3,).
 
+    The drones are a :class:`~quad_mj.envs.core.QuadTaskCore` of the task with the success
+    ending switched off and the horizon set to ``seconds``, so the physics, observation, reward
+    and out-of-bounds ends are the env's own.
+
     Returns a dict: ``time`` (K+1,), ``position``, ``euler``, ``velocity``, ``body_velocity``,
-    ``body_rates`` (K+1, N, 3), ``rotor_rpm`` (K+1, N, 4), ``action`` (K, N, k), ``full_action``
-    (K, N, 4), ``goal`` (N, 3), ``length`` (N,) the number of valid samples of each drone (after
-    a crash its rows hold the last valid sample repeated), ``crashed`` (N,) bool and
-    ``end_reason`` (N,) (:class:`~quad_mj.tasks.EndReason`: TIME_LIMIT when it flew the whole
-    time).
+    ``body_rates`` (K+1, N, 3), ``quaternion`` (K+1, N, 4), ``rotor_rpm``, ``rpm_command``
+    (K+1, N, 4), ``action`` (K, N, k), ``full_action`` (K, N, 4), ``reward`` (K, N),
+    ``reward_terms`` name -> (K, N), ``goal`` (N, 3), ``length`` (N,) the number of valid samples
+    of each drone (after a crash its rows hold the last valid sample repeated), ``crashed`` (N,)
+    bool and ``end_reason`` (N,) (:class:`~quad_mj.tasks.EndReason`: TIME_LIMIT when it flew the
+    whole time).
     """
+    import math
+
+    from quad_mj.envs.core import QuadTaskCore
+
     task = get_task(task)
     starts = [_start_dict(s) for s in starts]
     n = len(starts)
     if n == 0:
         raise ValueError("fly_batch needs at least one start")
-    goals = np.broadcast_to(np.asarray(goals, dtype=float), (n, 3)).copy()
     steps = int(round(seconds / CONTROL_PERIOD))
     if steps < 1:
         raise ValueError(f"seconds must be at least one control period ({CONTROL_PERIOD} s)")
-    sim = BatchSimulator(airframe, n)
-    airframe = sim.airframe
-    mixer = task.mixer(airframe)
+    core = QuadTaskCore(task.with_options(dwell_time=math.inf, horizon=steps * CONTROL_PERIOD), n,
+                        airframe=airframe, motor_model=motor_model)
+    core.reset()
     for i, s in enumerate(starts):
-        sim.reset([i], **s)
+        core.sim.reset([i], **s)
+    core.goal[:] = np.broadcast_to(np.asarray(goals, dtype=float), (n, 3))
+    core.rpm_command[:] = rpm_from_thrust(core.sim.act, core.airframe.ct)
 
-    def kinematics():
-        quat = sim.qpos[:, 3:7]
-        return (sim.qpos[:, 0:3].copy(), euler_zyx(quat), body_velocity(quat, sim.qvel[:, 0:3]),
-                sim.qvel[:, 3:6].copy(), sim.qvel[:, 0:3].copy(),
-                rpm_from_thrust(sim.act, airframe.ct))
-
-    shape3 = (steps + 1, n, 3)
-    rec = {k: np.zeros(shape3) for k in ("position", "euler", "velocity", "body_velocity",
-                                         "body_rates")}
-    rec["rotor_rpm"] = np.zeros((steps + 1, n, 4))
-    rec["action"] = np.zeros((steps, n, task.action_dim))
-    rec["full_action"] = np.zeros((steps, n, 4))
+    keys = ("position", "euler", "velocity", "body_velocity", "body_rates", "quaternion", "rotor_rpm")
+    rec = {k: [] for k in keys}
+    rec["rpm_command"] = []
     alive = np.ones(n, bool)
     length = np.full(n, steps + 1)
     reason = np.full(n, int(EndReason.TIME_LIMIT))
-    previous = np.zeros((n, 4))
+    actions, fulls, rewards, terms = [], [], [], {}
 
-    def record(k, kin):
-        pos, eul, vel_b, rates, vel, rpm = kin
-        for key, val in (("position", pos), ("euler", eul), ("body_velocity", vel_b),
-                         ("body_rates", rates), ("velocity", vel), ("rotor_rpm", rpm)):
-            rec[key][k] = np.where(alive[:, None], val, rec[key][k - 1] if k else val)
+    def record():
+        s = core.state()
+        for key in keys:
+            value = getattr(s, key)
+            rec[key].append(value if not rec[key] else np.where(alive[:, None], value, rec[key][-1]))
+        cmd = core.rpm_command.copy()
+        rec["rpm_command"].append(cmd if not rec["rpm_command"] else
+                                  np.where(alive[:, None], cmd, rec["rpm_command"][-1]))
 
-    kin = kinematics()
-    record(0, kin)
+    obs = core.observe()
+    record()
     for k in range(steps):
-        pos, eul, vel_b, rates, _, rpm = kin
-        obs = observation(pos - goals, eul, vel_b, rates, previous,
-                          rpm if task.rotor_speed_observation else None, airframe.hover_rpm)
-        obs[~alive] = 0.0
         action = check_action(policy(obs), task.action_dim, "policy output")
         action = np.broadcast_to(action, (n, task.action_dim)) if action.ndim == 1 else action
         if action.shape != (n, task.action_dim):
             raise ValueError(f"policy returned shape {action.shape}, expected {(n, task.action_dim)}")
         action = np.where(alive[:, None], action, 0.0)
-        full = np.clip(expand_action(action, task.channels), -1.0, 1.0)
-        sim.apply_rotor_command(mixer.rpm_from_full_action(full))
-        sim.advance()
-        previous = full
-        rec["action"][k] = action
-        rec["full_action"][k] = full
-        kin = kinematics()
-        pos, eul, vel_b, rates, vel, rpm = kin
-        finite = (np.isfinite(sim.qpos).all(1) & np.isfinite(sim.qvel).all(1)
-                  & np.isfinite(sim.act).all(1))
-        safe = [np.where(finite[:, None], a, 0.0) for a in (pos - goals, eul, rates)]
-        terminated, _, why = episode_end(task, np.linalg.norm(safe[0], axis=-1), safe[1], safe[2],
-                                         finite, np.zeros(n, np.int64), np.zeros(n, np.int64))
+        obs, reward, terminated, _, info = core.step(action)
+        actions.append(action)
+        fulls.append(np.clip(expand_action(action, task.channels), -1.0, 1.0))
+        rewards.append(np.where(alive, reward, 0.0))
+        for key, value in info.items():
+            if key.startswith("reward/"):
+                terms.setdefault(key[7:], []).append(np.where(alive, value, 0.0))
         ended = terminated & alive
         if ended.any():
-            reason[ended] = why[ended]
-            length[ended] = k + 1      # samples 0..k are valid
-            alive &= ~ended
-        record(k + 1, kin)
+            reason[ended] = info["end_reason"][ended]
+            length[ended] = k + 2      # samples 0..k+1 are valid: the crash state is recorded
+        record()
+        alive &= ~ended
         if not alive.any():
-            for j in range(k + 2, steps + 1):
-                for key in ("position", "euler", "velocity", "body_velocity", "body_rates",
-                            "rotor_rpm"):
-                    rec[key][j] = rec[key][j - 1]
             break
-    rec["time"] = np.arange(steps + 1) * CONTROL_PERIOD
-    rec["goal"] = goals
-    rec["length"] = length
-    rec["crashed"] = reason != int(EndReason.TIME_LIMIT)
-    rec["end_reason"] = reason
-    return rec
+    pad = steps + 1 - len(rec["position"])
+    out = {key: np.array(v + [v[-1]] * pad) for key, v in rec.items()}
+    zeros = lambda a: np.zeros_like(a[-1])
+    out["action"] = np.array(actions + [zeros(actions)] * pad)
+    out["full_action"] = np.array(fulls + [zeros(fulls)] * pad)
+    out["reward"] = np.array(rewards + [zeros(rewards)] * pad)
+    out["reward_terms"] = {k: np.array(v + [zeros(v)] * pad) for k, v in terms.items()}
+    out["time"] = np.arange(steps + 1) * CONTROL_PERIOD
+    out["goal"] = core.goal.copy()
+    out["length"] = length
+    out["crashed"] = reason != int(EndReason.TIME_LIMIT)
+    out["end_reason"] = reason
+    return out
 
 
 def fly(controller: Callable, task: str | Task, start, goal, seconds: float,
@@ -150,10 +147,12 @@ def fly(controller: Callable, task: str | Task, start, goal, seconds: float,
 def _episode(rec: dict, i: int) -> dict:
     n = int(rec["length"][i])
     out = {"time": rec["time"][:n]}
-    for key in ("position", "euler", "velocity", "body_velocity", "body_rates", "rotor_rpm"):
+    for key in ("position", "euler", "velocity", "body_velocity", "body_rates", "quaternion",
+                "rotor_rpm", "rpm_command"):
         out[key] = rec[key][:n, i]
-    for key in ("action", "full_action"):
+    for key in ("action", "full_action", "reward"):
         out[key] = rec[key][:n - 1, i]
+    out["reward_terms"] = {k: v[:n - 1, i] for k, v in rec["reward_terms"].items()}
     out["goal"] = rec["goal"][i]
     out["distance"] = np.linalg.norm(out["position"] - out["goal"], axis=-1)
     out["crashed"] = bool(rec["crashed"][i])
@@ -181,3 +180,13 @@ def sample_starts(task: str | Task, num: int, seed: int = 0) -> tuple[list[dict]
         starts.append(s)
         goals.append(task.goal.sample(rng, s["position"]))
     return starts, np.stack(goals)
+
+
+def dwelt_in_goal(distance: np.ndarray, radius: float, steps: int) -> bool:
+    """The env's success: ``steps`` consecutive samples with ``distance <= radius``."""
+    if steps < 0:
+        return False
+    inside = np.concatenate([[0], (np.asarray(distance) <= radius).astype(np.int8), [0]])
+    edges = np.diff(inside)
+    runs = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
+    return bool(runs.size and runs.max() >= max(steps, 1))

@@ -155,6 +155,9 @@ class QuadTask(base.Task):
             self.task, np.array([self._distance]), self._euler[None], self._rates[None], finite,
             np.array([self.steps_in_goal]), np.array([0]))
         self._end_reason = EndReason(int(reason[0]))
+        total, self.reward_terms = task_reward(self.task, self._err, self._euler, self._vel, self._rates,
+                                               reason[0])
+        self._reward = float(total)
 
     def _evaluate(self, physics):
         self._err = physics.position() - self.goal
@@ -162,8 +165,6 @@ class QuadTask(base.Task):
         self._vel = physics.body_velocity()
         self._rates = physics.body_rates()
         self._distance = float(position_distance(self._err))
-        total, self.reward_terms = task_reward(self.task, self._err, self._euler, self._vel, self._rates)
-        self._reward = float(total)
 
     def get_observation(self, physics):
         if self._err is None:  # dm_control asks for the spec before the first episode
@@ -180,7 +181,7 @@ class QuadTask(base.Task):
         return obs
 
     def get_reward(self, physics):
-        return 0.0 if self._end_reason == EndReason.NON_FINITE else self._reward
+        return self._reward
 
     def get_termination(self, physics):
         if self._end_reason in (EndReason.OUT_OF_BOUNDS, EndReason.NON_FINITE):

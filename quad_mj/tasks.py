@@ -156,6 +156,10 @@ class Task:
     """Radius of the goal ball [m]."""
     dwell_time: float = 1.0
     """Time to stay in the goal ball for success [s]; ``math.inf`` disables success endings."""
+    crash_penalty: float = 0.0
+    """Reward added on the step that ends out of bounds or diverged. 0 is the paper's reward;
+    a negative value is the named variant ``crash_penalty`` (docs/tasks.md explains why the
+    paper's reward, negative far from the goal, can make an early crash the best return)."""
     rotor_speed_observation: bool = False
     """Append the realized rotor speeds, (w - w_hover) / w_hover, to the observation."""
     description: str = ""
@@ -273,7 +277,17 @@ def episode_end(task: Task, distance: np.ndarray, euler: np.ndarray, body_rates:
     return non_finite | out, success | timeout, reason
 
 
-def task_reward(task: Task, position_error, euler, body_velocity, body_rates):
-    """(32) with the task's weights; non-finite states get reward 0 (they end the episode)."""
+def task_reward(task: Task, position_error, euler, body_velocity, body_rates, reason):
+    """The task's reward for one step: (32) with the task's weights, plus ``crash_penalty`` on
+    the step that ends out of bounds or diverged (0 by default: the paper's reward).
+
+    A diverged drone's shaped terms are 0 (its state is meaningless). Returns (total, terms);
+    the terms are those of :func:`quad_mj.reward.shaped_reward` and ``crash``.
+    """
     total, terms = shaped_reward(position_error, euler, body_velocity, body_rates, task.reward_weights)
+    ended_badly = (reason == EndReason.OUT_OF_BOUNDS) | (reason == EndReason.NON_FINITE)
+    finite = reason != EndReason.NON_FINITE
+    terms = {k: np.where(finite, v, 0.0) for k, v in terms.items()}
+    terms["crash"] = np.where(ended_badly, task.crash_penalty, 0.0)
+    total = np.where(finite, total, 0.0) + terms["crash"]
     return total, terms

@@ -112,17 +112,16 @@ class QuadTaskCore:
         if not finite.all():  # keep the others' arithmetic clean; the row's episode ends
             err, euler, vel_b, rates = (np.where(finite[:, None], a, 0.0) for a in (err, euler, vel_b, rates))
         distance = position_distance(err)
-        reward, terms = task_reward(self.task, err, euler, vel_b, rates)
-        reward = np.where(finite, reward, 0.0)
         inside = distance <= self.task.goal_radius
         self.steps_in_goal = np.where(inside, self.steps_in_goal + 1, 0)
         terminated, truncated, reason = episode_end(self.task, distance, euler, rates, finite,
                                                     self.steps_in_goal, self.step_count)
+        reward, terms = task_reward(self.task, err, euler, vel_b, rates, reason)
         rotor = rpm_from_thrust(self.sim.act, self.airframe.ct) if self.task.rotor_speed_observation else None
         obs = observation(err, euler, vel_b, rates, self.previous_action, rotor, self.airframe.hover_rpm)
         info = {"end_reason": reason, "distance": distance,
                 "success": reason == EndReason.SUCCESS,
-                **{f"reward/{k}": np.where(finite, v, 0.0) for k, v in terms.items()}}
+                **{f"reward/{k}": v for k, v in terms.items()}}
         return obs, reward, terminated, truncated, info
 
     def state(self):

@@ -99,6 +99,8 @@ def train_task(cfg: DictConfig):
     task = get_task(cfg.task)
     if cfg.env.rotor_speed_observation:
         task = task.with_options(rotor_speed_observation=True)
+    if cfg.env.get("crash_penalty"):
+        task = task.with_options(crash_penalty=float(cfg.env.crash_penalty))
     if cfg.env.get("horizon"):
         task = task.with_options(horizon=float(cfg.env.horizon))
     return task

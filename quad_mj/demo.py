@@ -1,0 +1,65 @@
+"""``quad-mj demo``: the main job on an embedded default, end to end.
+
+1. a short training run (TD3, Stage 1 hover, the ``fast`` profile, stopped at the stage's
+   success criterion or after ``minutes``);
+2. an evaluation of its best policy through ``quad-mj eval`` (Table II metrics, .rrd records);
+3. the figures: training curves and the replay report of the first evaluation flight.
+
+    quad-mj demo [out=demo_run] [algo=td3] [task=hover] [minutes=6] [seed=0]
+
+Everything lands under ``out``; the paths are printed at the end.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def main(args: list[str]) -> int:
+    from quad_mj.cli import parse_overrides
+    from quad_mj.evaluation import make_policy
+    from quad_mj.evaluation import main as eval_main
+    from quad_mj.rl.train import load_config, train
+    from quad_mj.tasks import get_task
+
+    pairs, _ = parse_overrides(args)
+    known = {"out", "algo", "task", "minutes", "seed"}
+    if set(pairs) - known:
+        raise ValueError(f"unknown demo option(s) {sorted(set(pairs) - known)}; known: {sorted(known)}")
+    out = Path(pairs.get("out", "demo_run"))
+    algo, task = pairs.get("algo", "td3"), pairs.get("task", "hover")
+    run_dir = out / f"{algo}_{task}"
+    overrides = [f"algo={algo}", f"task={task}", "profile=fast", f"seed={pairs.get('seed', 0)}",
+                 f"out={run_dir}", f"train.max_minutes={pairs.get('minutes', 6)}",
+                 "train.stop_on_success=true"]
+    if (run_dir / "checkpoint.pt").is_file():
+        overrides.append("resume=true")
+    print(f"[1/3] training {algo} on {task} (fast profile) -> {run_dir}")
+    summary = train(load_config(overrides))
+
+    eval_dir = out / "eval"
+    print(f"\n[2/3] evaluating the best policy over 5 episodes -> {eval_dir}")
+    eval_main([f"checkpoint={run_dir}", f"task={task}", "episodes=5", "seed=0", f"out={eval_dir}"])
+
+    print("\n[3/3] figures")
+    written = []
+    try:
+        from quad_mj.viz import plots
+        written += plots.plot_runs([run_dir], out / "training_curves.png")
+    except (ImportError, AttributeError) as err:
+        print(f"  training curves skipped: {err}")
+    try:
+        from quad_mj.viz import replay
+        first = sorted(eval_dir.glob("*.rrd"))
+        if first:
+            written += replay.write_report(first[0], out / "flight_report")
+    except (ImportError, AttributeError) as err:
+        print(f"  flight report skipped: {err}")
+    print("\nquad-mj demo done:")
+    print(f"  run directory   {run_dir}  (solved at: {summary['solved_at']})")
+    print(f"  metrics         {eval_dir / 'metrics.json'}")
+    for rrd in sorted(eval_dir.glob("*.rrd")):
+        print(f"  recording       {rrd}")
+    for path in written:
+        print(f"  figure          {path}")
+    return 0
