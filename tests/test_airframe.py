@@ -1,0 +1,193 @@
+"""Airframe (Table I), the allocation matrix M of (27), and the MJCF built from the airframe.
+
+Expected values are written out by hand from the paper's Table I and the geometry, never read
+back from the code under test.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from quad_mj.airframe import Airframe
+from quad_mj.model import asset_path, build_model
+
+CT, CQ, D = 1.4865e-7, 2.9250e-9, 0.2223
+L = D / math.sqrt(2.0)          # x/y offset of a rotor in the 'x' layout
+
+
+def test_table1_defaults():
+    af = Airframe()
+    assert af.mass == 1.0230
+    assert af.arm_length == 0.2223
+    assert af.inertia == (0.0095, 0.0095, 0.0186)
+    assert af.rotor_inertia == 3.7882e-6
+    assert af.motor_time_constant == 0.0760
+    assert af.ct == 1.4865e-7
+    assert af.cq == 2.9250e-9
+    assert (af.rpm_min, af.rpm_max) == (1500.0, 9000.0)
+    assert af.g == 9.810
+    assert af.layout == "x"
+    assert tuple(af.spin_directions) == (1.0, -1.0, 1.0, -1.0)
+
+
+def test_hover_rpm_by_hand():
+    af = Airframe()
+    # sqrt(1.023 * 9.81 / (4 * 1.4865e-7)) = sqrt(16,877,956) = 4108.28 RPM
+    assert af.hover_rpm == pytest.approx(math.sqrt(1.023 * 9.81 / (4 * 1.4865e-7)), rel=1e-14)
+    assert af.hover_rpm == pytest.approx(4108.28, abs=0.01)
+    assert af.hover_thrust == pytest.approx(1.023 * 9.81)
+    assert af.thrust_min == pytest.approx(0.3344625, rel=1e-12)    # 1.4865e-7 * 1500^2
+    assert af.thrust_max == pytest.approx(12.04065, rel=1e-12)     # 1.4865e-7 * 9000^2
+
+
+def test_allocation_matrix_x_layout_by_hand():
+    # Rotors 1 (+L, +L), 2 (-L, +L), 3 (-L, -L), 4 (+L, -L); Mx = y F, My = -x F,
+    # yaw reaction -s_i cq w^2 with s = (+1, -1, +1, -1).
+    expected = np.array([
+        [CT, CT, CT, CT],
+        [CT * L, CT * L, -CT * L, -CT * L],
+        [-CT * L, CT * L, CT * L, -CT * L],
+        [-CQ, CQ, -CQ, CQ],
+    ])
+    M = Airframe().allocation_matrix
+    assert M.shape == (4, 4)
+    np.testing.assert_allclose(M, expected, rtol=1e-12, atol=1e-24)
+    assert CT * L == pytest.approx(2.33662e-8, rel=1e-5)   # a number to look at
+
+
+def test_allocation_matrix_plus_layout_by_hand():
+    # Rotors 1 front (+d, 0), 2 left (0, +d), 3 rear (-d, 0), 4 right (0, -d).
+    expected = np.array([
+        [CT, CT, CT, CT],
+        [0.0, CT * D, 0.0, -CT * D],
+        [-CT * D, 0.0, CT * D, 0.0],
+        [-CQ, CQ, -CQ, CQ],
+    ])
+    M = Airframe(layout="+").allocation_matrix
+    np.testing.assert_allclose(M, expected, rtol=1e-12, atol=1e-20)
+
+
+def test_rotor_positions_x_layout():
+    pos = Airframe().rotor_positions
+    expected = np.array([[L, L, 0], [-L, L, 0], [-L, -L, 0], [L, -L, 0]])
+    np.testing.assert_allclose(pos, expected, rtol=0, atol=1e-15)
+
+
+def test_allocation_pinv_inverts():
+    af = Airframe()
+    np.testing.assert_allclose(af.allocation_pinv @ af.allocation_matrix, np.eye(4), atol=1e-9)
+
+
+@pytest.mark.parametrize("field, value", [
+    ("mass", 0.0), ("mass", -1.0), ("mass", float("nan")),
+    ("arm_length", 0.0), ("motor_time_constant", 0.0), ("motor_time_constant", -0.076),
+    ("ct", 0.0), ("cq", -1e-9), ("rotor_inertia", 0.0),
+])
+def test_non_positive_scalars_raise_naming_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        Airframe(**{field: value})
+
+
+@pytest.mark.parametrize("inertia", [(0.0, 0.0095, 0.0186), (0.0095, -0.0095, 0.0186),
+                                     (0.0095, 0.0095), (0.001, 0.001, 0.1)])
+def test_bad_inertia_raises(inertia):
+    with pytest.raises(ValueError, match="inertia"):
+        Airframe(inertia=inertia)
+
+
+def test_rpm_range_errors():
+    with pytest.raises(ValueError, match="rpm_max"):
+        Airframe(rpm_min=9000.0, rpm_max=9000.0)
+    with pytest.raises(ValueError, match="rpm_max"):
+        Airframe(rpm_min=5000.0, rpm_max=4000.0)
+    with pytest.raises(ValueError, match="rpm_min"):
+        Airframe(rpm_min=-1.0)
+
+
+def test_hover_outside_range_raises():
+    # hover at 4108 RPM: above rpm_max=4000, below rpm_min=4500
+    with pytest.raises(ValueError, match="hover"):
+        Airframe(rpm_max=4000.0)
+    with pytest.raises(ValueError, match="hover"):
+        Airframe(rpm_min=4500.0)
+    with pytest.raises(ValueError, match="hover"):
+        Airframe(mass=10.0)          # needs 12,846 RPM
+
+
+def test_bad_layout_raises():
+    with pytest.raises(ValueError, match="layout"):
+        Airframe(layout="h")
+
+
+def test_replace_builds_a_different_model():
+    af = dataclasses.replace(Airframe(), mass=1.5, inertia=(0.01, 0.012, 0.02), arm_length=0.3,
+                             motor_time_constant=0.05, ct=2.0e-7, cq=4.0e-9, rpm_min=1000.0,
+                             rpm_max=10000.0)
+    assert af != Airframe()
+    assert af.mass == 1.5 and Airframe().mass == 1.0230
+    m = build_model(af)
+    body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "quad")
+    assert m.body_mass[body] == pytest.approx(1.5)
+    np.testing.assert_allclose(m.body_inertia[body], [0.01, 0.012, 0.02], rtol=1e-12)
+    l = 0.3 / math.sqrt(2.0)
+    for i, (sx, sy) in enumerate([(1, 1), (-1, 1), (-1, -1), (1, -1)]):
+        site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"rotor{i + 1}")
+        np.testing.assert_allclose(m.site_pos[site], [sx * l, sy * l, 0.0], atol=1e-12)
+        assert np.linalg.norm(m.site_pos[site]) == pytest.approx(0.3)
+    np.testing.assert_allclose(m.actuator_dynprm[:, 0], 0.05)
+    # gear: thrust along +z plus the drag reaction -s_i cq/ct about z
+    yaw = 4.0e-9 / 2.0e-7
+    np.testing.assert_allclose(m.actuator_gear, [[0, 0, 1, 0, 0, -yaw], [0, 0, 1, 0, 0, yaw],
+                                                 [0, 0, 1, 0, 0, -yaw], [0, 0, 1, 0, 0, yaw]],
+                               rtol=1e-12)
+    np.testing.assert_allclose(m.actuator_ctrlrange, [[2.0e-7 * 1000.0**2, 2.0e-7 * 10000.0**2]] * 4,
+                               rtol=1e-12)
+    np.testing.assert_allclose(m.key_act[0], [1.5 * 9.81 / 4] * 4, rtol=1e-12)
+    np.testing.assert_allclose(m.opt.gravity, [0, 0, -9.81])
+
+
+def test_plus_layout_model_sites():
+    m = build_model(Airframe(layout="+"))
+    expected = [(D, 0), (0, D), (-D, 0), (0, -D)]
+    for i, (x, y) in enumerate(expected):
+        site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"rotor{i + 1}")
+        np.testing.assert_allclose(m.site_pos[site], [x, y, 0.0], atol=1e-12)
+
+
+def test_default_gear_and_ctrlrange_by_hand():
+    m = build_model(Airframe())
+    yaw = 2.9250e-9 / 1.4865e-7          # 0.019677... m
+    assert yaw == pytest.approx(0.0196771, rel=1e-5)
+    np.testing.assert_allclose(m.actuator_gear[:, 5], [-yaw, yaw, -yaw, yaw], rtol=1e-12)
+    np.testing.assert_allclose(m.actuator_gear[:, :5], [[0, 0, 1, 0, 0]] * 4)
+    np.testing.assert_allclose(m.actuator_ctrlrange, [[0.3344625, 12.04065]] * 4, rtol=1e-12)
+    np.testing.assert_allclose(m.actuator_dynprm[:, 0], 0.076)
+    assert all(m.actuator_dyntype == mujoco.mjtDyn.mjDYN_FILTEREXACT)
+
+
+def test_template_as_is_equals_default_build():
+    """The readable XML, compiled unpatched, is the model of the default Airframe()."""
+    t = mujoco.MjModel.from_xml_path(str(asset_path()))
+    m = build_model(Airframe())
+    for field in ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_gear",
+                  "actuator_dynprm", "actuator_ctrlrange", "key_qpos", "key_act", "key_ctrl"):
+        a, b = getattr(t, field), getattr(m, field)
+        assert a.shape == b.shape, field
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15, err_msg=field)
+    np.testing.assert_allclose(t.opt.gravity, m.opt.gravity)
+    assert t.opt.timestep == m.opt.timestep == 0.005
+    assert t.opt.integrator == m.opt.integrator
+    assert (t.nbody, t.njnt, t.nu, t.na, t.nsite) == (m.nbody, m.njnt, m.nu, m.na, m.nsite)
+
+
+def test_missing_template_raises(monkeypatch, tmp_path):
+    missing = tmp_path / "nowhere" / "quadcopter.xml"
+    monkeypatch.setenv("QUAD_MJ_MJCF", str(missing))
+    with pytest.raises(FileNotFoundError, match="QUAD_MJ_MJCF") as info:
+        build_model(Airframe())
+    assert str(missing) in str(info.value)
