@@ -31,6 +31,27 @@ train:
 collector:
   frames_per_batch: 8  # env steps (summed over drones) between update phases
   init_random_frames: 10000   # uniform random actions before learning starts (off-policy)
+  # Where the env steps run (docs/scaling.md). The trainer (updates, replay, evaluation) is
+  # always this process; the policy weights go to the workers before every batch.
+  #   inprocess    one batched env of env.num_envs drones in this process (TorchRL Collector)
+  #   multisync    `workers` processes, env.num_envs // workers drones each; every batch holds
+  #                all workers' frames (MultiSyncCollector)
+  #   multiasync   the same, but each batch is whichever worker is ready (MultiAsyncCollector;
+  #                workers step while the trainer updates, on weights one batch old)
+  #   distributed  DistributedCollector over torch.distributed (gloo): worker processes on this
+  #                machine (launcher: mp) or Slurm jobs (launcher: submitit)
+  #   ray          RayCollector on a local or remote Ray cluster (ray_address)
+  # distributed/submitit and ray need the optional extra: pip install -e ".[distributed]"
+  backend: inprocess
+  workers: 2           # worker processes (all backends but inprocess); must divide env.num_envs
+  launcher: mp         # distributed: mp (local processes) | submitit (one Slurm job per worker)
+  tcp_port: null       # distributed: trainer's rendezvous port; null = a free one (mp), 10003 (submitit)
+  slurm:               # distributed + submitit: submitit executor parameters of the worker jobs
+    timeout_min: 240
+    slurm_partition: null
+    slurm_cpus_per_task: 2
+    slurm_mem: null    # e.g. 8G
+  ray_address: null    # ray: null = start a local Ray; "auto" or ray://HEAD:10001 to join a cluster
 
 optim:
   lr: 3.0e-4
@@ -41,6 +62,7 @@ optim:
   reward_scale: 1.0    # the learner sees reward * reward_scale (logs show the true reward)
   max_grad_norm: null
   weight_decay: 0.0
+  actor_preactivation_l2: 0.0  # DDPG/TD3: penalty on the actor's pre-tanh output (0 = none)
 
 network:
   hidden_sizes: [256, 256]
@@ -58,3 +80,19 @@ eval:
 logger:
   tensorboard: true
   csv: true
+
+# Sweeps (quad-mj sweep, docs/scaling.md): Hydra multirun over any keys, e.g.
+#   quad-mj sweep name=td3_vs_sac seed=0,1,2 algo=td3,sac task=hover,pitch
+# puts one run directory per job under sweeps/NAME/ (quad-mj plot sweeps/NAME plots them all).
+# Launchers: Hydra's basic one (jobs one after another, here) by default;
+# hydra/launcher=local (parallel local jobs) or hydra/launcher=slurm (one Slurm job per run)
+# from experiments/hydra/launcher/ need the extra: pip install -e ".[distributed]".
+# `quad-mj train` ignores this section.
+hydra:
+  run:                 # python -m quad_mj.rl.sweep without --multirun: one run, as quad-mj train
+    dir: runs/${algo.name}_${task}_${hydra:runtime.choices.profile}_s${seed}
+  sweep:
+    dir: sweeps/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${algo.name}_${task}_s${seed}
+  job:
+    chdir: false

@@ -1,11 +1,9 @@
 # @package _global_
 # What reaches the same evaluation quality in the least wall time on 2 CPU cores
 # (docs/training.md: what differs from `paper` and why). Shared by all algorithms.
-env:
-  num_envs: 32
 collector:
   frames_per_batch: 256
-  init_random_frames: 8192
+  init_random_frames: 32768
 optim:
   lr: 1.0e-3
   batch_size: 256
@@ -13,6 +11,9 @@ optim:
   reward_scale: 0.01
 network:
   hidden_sizes: [64, 64]
+env:
+  num_envs: 32
+  crash_penalty: -1000.0   # the named reward variant `crash_penalty` (docs/tasks.md)
 train:
   episodes: 2000
   max_minutes: 10

@@ -87,12 +87,190 @@ def run_dir_of(cfg: DictConfig) -> Path:
 
 # ---- env -------------------------------------------------------------------------------------
 
-def make_train_env(cfg: DictConfig, task):
+def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offset: int = 0):
+    """The batched training env: ``num_envs`` drones (default ``env.num_envs``) of ``task``.
+
+    ``row_offset`` numbers the drones from there, so that a worker holding drones k..k+n-1 of
+    a split batch sees the same episodes as those rows of the whole batch (same seed).
+    """
     from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 
     from quad_mj.envs.torchrl_env import QuadTorchEnv
-    env = QuadTorchEnv(task, cfg.env.num_envs, seed=cfg.seed, motor_model=cfg.env.motor_model)
+    env = QuadTorchEnv(task, cfg.env.num_envs if num_envs is None else int(num_envs), seed=cfg.seed,
+                       motor_model=cfg.env.motor_model)
+    if row_offset:
+        env.core.row_offset = int(row_offset)
+        env.core.seed(cfg.seed)
     return TransformedEnv(env, Compose(InitTracker(), RewardSum()))
+
+
+class TrainEnvFactory:
+    """A picklable ``make_train_env`` for collector workers (spawned processes, Slurm jobs, Ray).
+
+    Called in a process other than the one that made it (a worker), it also seeds that
+    process's torch/numpy streams (the policy's exploration noise) from ``(seed, worker)`` and
+    keeps torch to one thread.
+    """
+
+    def __init__(self, cfg: DictConfig, task, num_envs: int | None = None, row_offset: int = 0,
+                 worker: int = 0):
+        self.cfg = OmegaConf.to_container(cfg, resolve=True)
+        self.task, self.worker = task, int(worker)
+        self.num_envs = int(cfg.env.num_envs if num_envs is None else num_envs)
+        self.row_offset = int(row_offset)
+        self.parent_pid = os.getpid()
+
+    def split(self, workers: int) -> list["TrainEnvFactory"]:
+        """One factory per worker, each with ``num_envs // workers`` consecutive drones."""
+        if self.num_envs % workers:
+            raise ValueError(f"config: env.num_envs ({self.num_envs}) must be a multiple of "
+                             f"collector.workers ({workers})")
+        n = self.num_envs // workers
+        cfg = OmegaConf.create(self.cfg)
+        return [TrainEnvFactory(cfg, self.task, n, self.row_offset + i * n, worker=i) for i in range(workers)]
+
+    def __call__(self):
+        cfg = OmegaConf.create(self.cfg)
+        if os.getpid() != self.parent_pid:
+            torch.set_num_threads(1)
+            seed = int(np.random.SeedSequence([int(cfg.seed), self.worker]).generate_state(1)[0])
+            torch.manual_seed(seed)
+            np.random.seed(seed)
+        return make_train_env(cfg, self.task, self.num_envs, self.row_offset)
+
+
+# ---- collection backends ---------------------------------------------------------------------
+
+BACKENDS = ("inprocess", "multisync", "multiasync", "distributed", "ray")
+_EXTRA_HINT = "pip install 'quad_mj[distributed]'  (or: pip install -e '.[distributed]')"
+
+
+class MissingDependency(ImportError, ValueError):
+    """A backend's optional dependency is not installed (a ValueError too: the CLI prints it)."""
+
+
+class WorkerCollector:
+    """A collector whose workers hold copies of the policy: before each batch it pushes the
+    trainer's current weights to them (``update_policy_weights_``), and it hands batches over
+    in the in-process layout (``[drones, time]``)."""
+
+    def __init__(self, collector, backend: str):
+        self.collector, self.backend = collector, backend
+
+    def __iter__(self):
+        iterator = iter(self.collector)
+        while True:
+            self.collector.update_policy_weights_()
+            try:
+                data = next(iterator)
+            except StopIteration:
+                return
+            if data.batch_dims > 2:        # [workers, drones, time] -> [workers * drones, time]
+                data = torch.cat([d.contiguous() for d in data.unbind(0)], 0)
+            yield data
+
+    def shutdown(self) -> None:
+        self.collector.shutdown()
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("localhost", 0))
+        return int(s.getsockname()[1])
+
+
+def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int, init_random: int):
+    """The TorchRL collector that ``collector.backend`` names (docs/scaling.md).
+
+    ``inprocess``: one batched env in this process (``Collector``). ``multisync`` /
+    ``multiasync``: ``collector.workers`` processes, each stepping its own batched env of
+    ``env.num_envs // workers`` drones (``MultiSyncCollector`` / ``MultiAsyncCollector``).
+    ``distributed``: ``DistributedCollector`` over torch.distributed (gloo), its workers
+    launched as local processes (``collector.launcher: mp``) or Slurm jobs (``submitit``).
+    ``ray``: ``RayCollector``. ``env_fn_or_env`` is an env (``inprocess`` only), a
+    :class:`TrainEnvFactory` (split across the workers) or a callable building one worker's env.
+    """
+    from torchrl.collectors import Collector
+    from torchrl.envs import EnvBase
+
+    c = cfg.collector
+    backend = str(c.get("backend", "inprocess") or "inprocess").lower()
+    if backend not in BACKENDS:
+        raise ValueError(f"config: collector.backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "inprocess":
+        env = env_fn_or_env if isinstance(env_fn_or_env, EnvBase) else env_fn_or_env()
+        return Collector(env, policy, frames_per_batch=frames_per_batch, total_frames=-1,
+                         init_random_frames=init_random or None)
+
+    workers = int(c.get("workers", 2))
+    if workers < 1:
+        raise ValueError(f"config: collector.workers = {workers} is out of range")
+    if isinstance(env_fn_or_env, EnvBase):
+        raise ValueError(f"collector.backend={backend} builds one env per worker: pass an env factory "
+                         "(quad_mj.rl.train.TrainEnvFactory), not an env")
+    if isinstance(env_fn_or_env, TrainEnvFactory):
+        env_fns = env_fn_or_env.split(workers)
+    else:
+        env_fns = [env_fn_or_env] * workers
+    if frames_per_batch % workers:
+        raise ValueError(f"config: collector.frames_per_batch ({frames_per_batch}) must be a multiple of "
+                         f"collector.workers ({workers})")
+    per_worker = frames_per_batch // workers
+    endless = 2 ** 62   # the distributed collectors stop at total_frames; -1 would yield nothing
+
+    # Building a collector may run the policy here (DistributedCollector collects a dummy batch
+    # to size its buffers): keep the trainer's random streams where they were.
+    torch_state, np_state = torch.get_rng_state(), np.random.get_state()
+    try:
+        if backend in ("multisync", "multiasync"):
+            from torchrl.collectors import MultiAsyncCollector, MultiSyncCollector
+            if backend == "multisync":
+                # frames_per_batch is the total over the workers; cat along drones: [W * n, T]
+                collector = MultiSyncCollector(env_fns, policy, frames_per_batch=frames_per_batch,
+                                               total_frames=-1, init_random_frames=init_random or None,
+                                               cat_results=0)
+            else:
+                # each batch comes from one worker: frames_per_batch // workers frames of it
+                collector = MultiAsyncCollector(env_fns, policy, frames_per_batch=per_worker,
+                                                total_frames=-1, init_random_frames=init_random or None)
+        elif backend == "distributed":
+            import torch.distributed as dist
+            if not dist.is_available():
+                raise MissingDependency("collector.backend=distributed: this torch build has no torch.distributed")
+            launcher = str(c.get("launcher", "mp"))
+            if launcher not in ("mp", "submitit"):
+                raise ValueError(f"config: collector.launcher must be 'mp' or 'submitit', got {launcher!r}")
+            slurm_kwargs = None
+            if launcher == "submitit":
+                try:
+                    import submitit  # noqa: F401
+                except ImportError as err:
+                    raise MissingDependency("collector.backend=distributed with collector.launcher=submitit "
+                                      f"needs submitit: {_EXTRA_HINT}") from err
+                slurm_kwargs = OmegaConf.to_container(c.get("slurm") or {}, resolve=True)
+            from torchrl.collectors.distributed import DistributedCollector
+            port = c.get("tcp_port") or (_free_port() if launcher == "mp" else 10003)
+            collector = DistributedCollector(env_fns, policy, frames_per_batch=frames_per_batch,
+                                             total_frames=endless, init_random_frames=init_random or 0,
+                                             collector_class=Collector, launcher=launcher, backend="gloo",
+                                             tcp_port=int(port), sync=True, slurm_kwargs=slurm_kwargs)
+        else:  # ray
+            try:
+                import ray  # noqa: F401
+            except ImportError as err:
+                raise MissingDependency(f"collector.backend=ray needs ray: {_EXTRA_HINT}") from err
+            from torchrl.collectors.distributed import RayCollector
+            address = c.get("ray_address")
+            collector = RayCollector(env_fns, policy, frames_per_batch=frames_per_batch,
+                                     total_frames=endless, init_random_frames=init_random or 0,
+                                     collector_class=Collector, sync=True,
+                                     ray_init_config={"address": address} if address else None,
+                                     remote_configs={"num_cpus": 1, "num_gpus": 0})
+    finally:
+        torch.set_rng_state(torch_state)
+        np.random.set_state(np_state)
+    return WorkerCollector(collector, backend)
 
 
 def train_task(cfg: DictConfig):
@@ -231,6 +409,12 @@ def off_policy_update(agent: Agent, batch, cfg: DictConfig, update_index: int) -
         agent.target_updater.step()
     else:
         update_actor = agent.algo == "ddpg" or update_index % cfg.algo.policy_delay == 0
+        l2 = cfg.optim.get("actor_preactivation_l2", 0.0)
+        if update_actor and l2:
+            # keeps the tanh of a deterministic actor out of saturation, where its gradient
+            # vanishes and the policy can no longer move (docs/training.md)
+            param = agent.actor(batch.select("observation").clone())["param"]
+            losses["loss_actor"] = losses["loss_actor"] + l2 * param.pow(2).mean()
         critic_params = [p for g in opt["critic"].param_groups for p in g["params"]]
         actor_params = [p for g in opt["actor"].param_groups for p in g["params"]]
         opt["critic"].zero_grad(set_to_none=True)
@@ -367,7 +551,6 @@ def train(cfg: DictConfig) -> dict:
     """Train one agent; returns a summary (also written to RUN_DIR/summary.json)."""
     import json
 
-    from torchrl.collectors import Collector
     from torchrl.data import LazyTensorStorage, ReplayBuffer
 
     torch.set_num_threads(max(1, int(os.environ.get("QUAD_MJ_TORCH_THREADS", 1))))
@@ -401,13 +584,12 @@ def train(cfg: DictConfig) -> dict:
         print(f"quad-mj train: warm start from {cfg.init_from} ({len(copied)} tensors)")
     log = RunLog(run_dir, cfg, counters["env_steps"] if resume else None)
 
-    env = make_train_env(cfg, task)
+    env = TrainEnvFactory(cfg, task)
     frames_per_batch = (cfg.algo.steps_per_env * cfg.env.num_envs if not off_policy
                         else int(cfg.collector.frames_per_batch))
     init_random = max(0, int(cfg.collector.init_random_frames) - (len(buffer) if buffer is not None else 0)) \
         if off_policy and not cfg.init_from else 0
-    collector = Collector(env, agent.collector_policy, frames_per_batch=frames_per_batch, total_frames=-1,
-                          init_random_frames=init_random or None)
+    collector = make_collector(cfg, env, agent.collector_policy, frames_per_batch, init_random)
 
     progress = None
     if cfg.train.progress:
