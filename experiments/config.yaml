@@ -32,7 +32,7 @@ collector:
   frames_per_batch: 8  # env steps (summed over drones) between update phases
   init_random_frames: 10000   # uniform random actions before learning starts (off-policy)
   # Where the env steps run (docs/scaling.md). The trainer (updates, replay, evaluation) is
-  # always this process; the policy weights go to the workers before every batch.
+  # always this process; it sends the policy weights to the workers (weight_sync_every).
   #   inprocess    one batched env of env.num_envs drones in this process (TorchRL Collector)
   #   multisync    `workers` processes, env.num_envs // workers drones each; every batch holds
   #                all workers' frames (MultiSyncCollector)
@@ -44,6 +44,7 @@ collector:
   # distributed/submitit and ray need the optional extra: pip install -e ".[distributed]"
   backend: inprocess
   workers: 2           # worker processes (all backends but inprocess); must divide env.num_envs
+  weight_sync_every: 1 # push the trainer's weights to the workers before every Nth batch
   launcher: mp         # distributed: mp (local processes) | submitit (one Slurm job per worker)
   tcp_port: null       # distributed: trainer's rendezvous port; null = a free one (mp), 10003 (submitit)
   slurm:               # distributed + submitit: submitit executor parameters of the worker jobs

@@ -14,6 +14,7 @@ COMMANDS = {
     "bench": ("quad_mj.bench", "main", "env steps/s of every front end against raw MuJoCo"),
     "eval": ("quad_mj.evaluation", "main", "evaluate a policy (pid or checkpoint=RUN_DIR), Table II metrics"),
     "train": ("quad_mj.rl.train", "main", "train ddpg|td3|sac|ppo with TorchRL"),
+    "sweep": ("quad_mj.rl.sweep", "main", "Hydra multirun of train over seeds/algos/tasks into sweeps/NAME"),
     "replay": ("quad_mj.viz.replay", "main", "replay a .rrd recording, or write its report"),
     "plot": ("quad_mj.viz.plots", "main", "training curves of one or more runs as PNG"),
     "export-mjcf": ("quad_mj.model", "export_main", "write the MJCF of an airframe to a file"),

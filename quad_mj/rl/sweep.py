@@ -72,10 +72,29 @@ def hydra_args(args: list[str]) -> list[str]:
     return out
 
 
+SUBMITIT_LAUNCHERS = ("slurm", "local", "submitit_slurm", "submitit_local")
+
+
+def check_launcher(args: list[str]) -> None:
+    """A clear error when a submitit launcher is asked for and the plugin is not installed."""
+    import importlib.util
+
+    for arg in args:
+        if arg.startswith("hydra/launcher=") and arg.split("=", 1)[1] in SUBMITIT_LAUNCHERS:
+            try:
+                found = importlib.util.find_spec("hydra_plugins.hydra_submitit_launcher") is not None
+            except ModuleNotFoundError:       # no hydra_plugins namespace at all
+                found = False
+            if not found:
+                raise ValueError(f"{arg} needs hydra-submitit-launcher (and submitit): "
+                                 "pip install 'quad_mj[distributed]'  (or: pip install -e '.[distributed]')")
+
+
 def main(args: list[str]) -> int:
     if not args or args[0] in ("-h", "--help"):
         print(__doc__)
         return 0
+    check_launcher(args)
     argv = sys.argv
     sys.argv = ["quad-mj sweep", *hydra_args(args)]
     try:

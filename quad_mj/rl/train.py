@@ -12,6 +12,7 @@ through :func:`quad_mj.evaluation.fly` (the same path as ``quad-mj eval``).
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 import os
 import time
@@ -87,17 +88,19 @@ def run_dir_of(cfg: DictConfig) -> Path:
 
 # ---- env -------------------------------------------------------------------------------------
 
-def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offset: int = 0):
+def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offset: int = 0,
+                   nthread: int | None = None):
     """The batched training env: ``num_envs`` drones (default ``env.num_envs``) of ``task``.
 
     ``row_offset`` numbers the drones from there, so that a worker holding drones k..k+n-1 of
     a split batch sees the same episodes as those rows of the whole batch (same seed).
+    ``nthread``: MuJoCo batch threads (default: 1 below 256 drones, else one per CPU).
     """
     from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 
     from quad_mj.envs.torchrl_env import QuadTorchEnv
     env = QuadTorchEnv(task, cfg.env.num_envs if num_envs is None else int(num_envs), seed=cfg.seed,
-                       motor_model=cfg.env.motor_model)
+                       motor_model=cfg.env.motor_model, nthread=nthread)
     if row_offset:
         env.core.row_offset = int(row_offset)
         env.core.seed(cfg.seed)
@@ -109,7 +112,7 @@ class TrainEnvFactory:
 
     Called in a process other than the one that made it (a worker), it also seeds that
     process's torch/numpy streams (the policy's exploration noise) from ``(seed, worker)`` and
-    keeps torch to one thread.
+    keeps torch and MuJoCo to one thread each: the worker is the unit of parallelism.
     """
 
     def __init__(self, cfg: DictConfig, task, num_envs: int | None = None, row_offset: int = 0,
@@ -131,12 +134,14 @@ class TrainEnvFactory:
 
     def __call__(self):
         cfg = OmegaConf.create(self.cfg)
+        nthread = None
         if os.getpid() != self.parent_pid:
             torch.set_num_threads(1)
             seed = int(np.random.SeedSequence([int(cfg.seed), self.worker]).generate_state(1)[0])
             torch.manual_seed(seed)
             np.random.seed(seed)
-        return make_train_env(cfg, self.task, self.num_envs, self.row_offset)
+            nthread = 1
+        return make_train_env(cfg, self.task, self.num_envs, self.row_offset, nthread)
 
 
 # ---- collection backends ---------------------------------------------------------------------
@@ -150,17 +155,19 @@ class MissingDependency(ImportError, ValueError):
 
 
 class WorkerCollector:
-    """A collector whose workers hold copies of the policy: before each batch it pushes the
-    trainer's current weights to them (``update_policy_weights_``), and it hands batches over
-    in the in-process layout (``[drones, time]``)."""
+    """A collector whose workers hold copies of the policy: before every ``sync_every``-th
+    batch it pushes the trainer's current weights to them (``update_policy_weights_``), and it
+    hands batches over in the in-process layout (``[drones, time]``)."""
 
-    def __init__(self, collector, backend: str):
+    def __init__(self, collector, backend: str, torch_threads: int | None = None, sync_every: int = 1):
         self.collector, self.backend = collector, backend
+        self.torch_threads, self.sync_every = torch_threads, max(1, int(sync_every))
 
     def __iter__(self):
         iterator = iter(self.collector)
-        while True:
-            self.collector.update_policy_weights_()
+        for i in itertools.count():
+            if i % self.sync_every == 0:
+                self.collector.update_policy_weights_()
             try:
                 data = next(iterator)
             except StopIteration:
@@ -171,6 +178,8 @@ class WorkerCollector:
 
     def shutdown(self) -> None:
         self.collector.shutdown()
+        if self.torch_threads:     # the multiprocess collectors reset this process's torch threads
+            torch.set_num_threads(self.torch_threads)
 
 
 def _free_port() -> int:
@@ -203,9 +212,11 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
         return Collector(env, policy, frames_per_batch=frames_per_batch, total_frames=-1,
                          init_random_frames=init_random or None)
 
-    workers = int(c.get("workers", 2))
+    workers, sync_every = int(c.get("workers", 2)), int(c.get("weight_sync_every", 1))
     if workers < 1:
         raise ValueError(f"config: collector.workers = {workers} is out of range")
+    if sync_every < 1:
+        raise ValueError(f"config: collector.weight_sync_every = {sync_every} is out of range")
     if isinstance(env_fn_or_env, EnvBase):
         raise ValueError(f"collector.backend={backend} builds one env per worker: pass an env factory "
                          "(quad_mj.rl.train.TrainEnvFactory), not an env")
@@ -222,6 +233,7 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
     # Building a collector may run the policy here (DistributedCollector collects a dummy batch
     # to size its buffers): keep the trainer's random streams where they were.
     torch_state, np_state = torch.get_rng_state(), np.random.get_state()
+    threads = torch.get_num_threads()
     try:
         if backend in ("multisync", "multiasync"):
             from torchrl.collectors import MultiAsyncCollector, MultiSyncCollector
@@ -229,11 +241,12 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
                 # frames_per_batch is the total over the workers; cat along drones: [W * n, T]
                 collector = MultiSyncCollector(env_fns, policy, frames_per_batch=frames_per_batch,
                                                total_frames=-1, init_random_frames=init_random or None,
-                                               cat_results=0)
+                                               cat_results=0, num_threads=threads)
             else:
                 # each batch comes from one worker: frames_per_batch // workers frames of it
                 collector = MultiAsyncCollector(env_fns, policy, frames_per_batch=per_worker,
-                                                total_frames=-1, init_random_frames=init_random or None)
+                                                total_frames=-1, init_random_frames=init_random or None,
+                                                num_threads=threads)
         elif backend == "distributed":
             import torch.distributed as dist
             if not dist.is_available():
@@ -270,7 +283,8 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
     finally:
         torch.set_rng_state(torch_state)
         np.random.set_state(np_state)
-    return WorkerCollector(collector, backend)
+        torch.set_num_threads(threads)
+    return WorkerCollector(collector, backend, threads, sync_every)
 
 
 def train_task(cfg: DictConfig):
