@@ -1,11 +1,11 @@
 """``quad-mj demo``: the main job on an embedded default, end to end.
 
-1. a short training run (SAC, Stage 1 hover, the ``fast`` profile, stopped at the stage's
+1. a short training run (PPO, Stage 1 hover, the ``fast`` profile, stopped at the stage's
    success criterion or after ``minutes``);
 2. an evaluation of its best policy through ``quad-mj eval`` (Table II metrics, .rrd records);
 3. the figures: training curves and the replay report of the first evaluation flight.
 
-    quad-mj demo [out=demo_run] [algo=sac] [task=hover] [minutes=8] [seed=0]
+    quad-mj demo [out=demo_run] [algo=ppo] [task=hover] [minutes=5] [seed=0]
 
 Everything lands under ``out``; the paths are printed at the end.
 """
@@ -27,10 +27,10 @@ def main(args: list[str]) -> int:
     if set(pairs) - known:
         raise ValueError(f"unknown demo option(s) {sorted(set(pairs) - known)}; known: {sorted(known)}")
     out = Path(pairs.get("out", "demo_run"))
-    algo, task = pairs.get("algo", "sac"), pairs.get("task", "hover")
+    algo, task = pairs.get("algo", "ppo"), pairs.get("task", "hover")
     run_dir = out / f"{algo}_{task}"
     overrides = [f"algo={algo}", f"task={task}", "profile=fast", f"seed={pairs.get('seed', 0)}",
-                 f"out={run_dir}", f"train.max_minutes={pairs.get('minutes', 8)}",
+                 f"out={run_dir}", f"train.max_minutes={pairs.get('minutes', 5)}",
                  "train.stop_on_success=true"]
     if (run_dir / "checkpoint.pt").is_file():
         overrides.append("resume=true")

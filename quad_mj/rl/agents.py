@@ -36,12 +36,6 @@ class Agent:
     exploration: nn.Module | None = None
     advantage: GAE | None = None
 
-    def modules(self) -> dict[str, nn.Module]:
-        out = {"loss": self.loss}
-        if self.exploration is not None:
-            out["exploration"] = self.exploration
-        return out
-
 
 def _mlp(in_features: int, out_features: int, cfg) -> MLP:
     act = cfg.network.activation
