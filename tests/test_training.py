@@ -133,3 +133,21 @@ def test_warm_start_maps_action_channels(tmp_path):
     assert torch.all(dst[q_in][..., 17] == 0)
     summary = train(pitch)
     assert summary["episodes"] >= 8
+
+
+def test_sigterm_stops_cleanly_with_a_final_checkpoint(tmp_path):
+    import json
+
+    run = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "quad_mj.cli", "train", "algo=sac", "task=hover",
+                             "train.episodes=100000", f"out={run}", *TINY],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (run / "checkpoint.pt").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err[-2000:]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["stop_reason"] == "terminated"
+    assert ckpt.safe_torch_load(run / "checkpoint.pt")["counters"]["episodes"] == summary["episodes"]

@@ -561,6 +561,27 @@ def restore(run_dir: Path, agent: Agent, buffer, cfg: DictConfig) -> dict:
 
 # ---- the loop --------------------------------------------------------------------------------
 
+class _TerminateFlag:
+    """SIGTERM (a cluster's pre-emption, ``kill``) ends the run cleanly at the next batch, with
+    a final checkpoint; Ctrl-C does the same through KeyboardInterrupt."""
+
+    def __init__(self):
+        import signal
+        import threading
+        self.raised, self._old = False, None
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGTERM, self._handle)
+
+    def _handle(self, signum, frame):
+        self.raised = True
+
+    def restore(self):
+        import signal
+        if self._old is not None:
+            signal.signal(signal.SIGTERM, self._old)
+            self._old = None
+
+
 def train(cfg: DictConfig) -> dict:
     """Train one agent; returns a summary (also written to RUN_DIR/summary.json)."""
     import json
@@ -614,6 +635,7 @@ def train(cfg: DictConfig) -> dict:
     start, wall0, steps0 = time.time(), counters["wall_time"], counters["env_steps"]
     max_seconds = None if cfg.train.max_minutes is None else 60.0 * float(cfg.train.max_minutes)
     stop_reason = "budget"
+    terminate = _TerminateFlag()
     try:
         for data in collector:
             n_frames = data.numel()
@@ -679,12 +701,16 @@ def train(cfg: DictConfig) -> dict:
                 break
             if counters["episodes"] >= budget:
                 break
+            if terminate.raised:
+                stop_reason = "terminated"
+                break
             if max_seconds is not None and counters["wall_time"] >= max_seconds:
                 stop_reason = "max_minutes"
                 break
     except KeyboardInterrupt:
         stop_reason = "interrupted"
     finally:
+        terminate.restore()
         collector.shutdown()
         if progress is not None:
             progress.close()
