@@ -42,19 +42,12 @@ def main(args: list[str]) -> int:
     eval_main([f"checkpoint={run_dir}", f"task={task}", "episodes=5", "seed=0", f"out={eval_dir}"])
 
     print("\n[3/3] figures")
-    written = []
-    try:
-        from quad_mj.viz import plots
-        written += plots.plot_runs([run_dir], out / "training_curves.png")
-    except (ImportError, AttributeError) as err:
-        print(f"  training curves skipped: {err}")
-    try:
-        from quad_mj.viz import replay
-        first = sorted(eval_dir.glob("*.rrd"))
-        if first:
-            written += replay.write_report(first[0], out / "flight_report")
-    except (ImportError, AttributeError) as err:
-        print(f"  flight report skipped: {err}")
+    from quad_mj.viz import plots, replay
+
+    written = [str(plots.plot_training([run_dir], out / "training_curves.png"))]
+    recordings = sorted(eval_dir.glob("*.rrd"))
+    if recordings:
+        written += replay.write_report(recordings[0], out / "flight_report")["figures"]
     print("\nquad-mj demo done:")
     print(f"  run directory   {run_dir}  (solved at: {summary['solved_at']})")
     print(f"  metrics         {eval_dir / 'metrics.json'}")
