@@ -91,7 +91,9 @@ class QuadTaskCore:
                 qvel[:, 3:6])
 
     def observe(self) -> np.ndarray:
-        err, euler, vel_b, rates = self._kinematics()
+        return self._observation(*self._kinematics())
+
+    def _observation(self, err, euler, vel_b, rates) -> np.ndarray:
         rotor = rpm_from_thrust(self.sim.act, self.airframe.ct) if self.task.rotor_speed_observation else None
         return observation(err, euler, vel_b, rates, self.previous_action, rotor, self.airframe.hover_rpm)
 
@@ -117,8 +119,7 @@ class QuadTaskCore:
         terminated, truncated, reason = episode_end(self.task, distance, euler, rates, finite,
                                                     self.steps_in_goal, self.step_count)
         reward, terms = task_reward(self.task, err, euler, vel_b, rates, reason)
-        rotor = rpm_from_thrust(self.sim.act, self.airframe.ct) if self.task.rotor_speed_observation else None
-        obs = observation(err, euler, vel_b, rates, self.previous_action, rotor, self.airframe.hover_rpm)
+        obs = self._observation(err, euler, vel_b, rates)
         info = {"end_reason": reason, "distance": distance,
                 "success": reason == EndReason.SUCCESS,
                 **{f"reward/{k}": v for k, v in terms.items()}}
