@@ -187,8 +187,11 @@ def initial_state_arrays(airframe: Airframe, n: int, position=None, euler=None, 
     Defaults: at (0, 0, 1) m, level, at rest, rotors at hover speed. ``velocity`` is inertial.
     """
     def rows(value, default, width, name):
-        arr = np.broadcast_to(np.asarray(default if value is None else value, dtype=np.float64),
-                              (n, width)) if _broadcastable(value if value is not None else default, n, width) else None
+        try:
+            arr = np.broadcast_to(np.asarray(default if value is None else value, dtype=np.float64),
+                                  (n, width))
+        except (ValueError, TypeError):
+            arr = None
         if arr is None or not np.all(np.isfinite(arr)):
             raise ValueError(f"reset: {name} must be finite and broadcast to ({n}, {width}), got {value!r}")
         return arr
@@ -202,14 +205,6 @@ def initial_state_arrays(airframe: Airframe, n: int, position=None, euler=None, 
     if np.any(rpm < 0):
         raise ValueError(f"reset: rotor_rpm must be >= 0, got {rotor_rpm!r}")
     return qpos, qvel, thrust_from_rpm(rpm, airframe.ct)
-
-
-def _broadcastable(value, n, width) -> bool:
-    try:
-        np.broadcast_to(np.asarray(value, dtype=np.float64), (n, width))
-        return True
-    except (ValueError, TypeError):
-        return False
 
 
 # ---- the batched simulator ---------------------------------------------------------------------
