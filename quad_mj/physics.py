@@ -116,6 +116,17 @@ def rpm_lag_control(thrust: np.ndarray, rpm_command: np.ndarray, decay: float, c
     return (ct * w1 * w1 - thrust * decay) / (1.0 - decay)
 
 
+def rotor_command(rpm_command: np.ndarray, airframe: Airframe, motor_model: str):
+    """(clamped command, ctrl or None) of a new rotor command, held for the control period.
+
+    The command is clamped to [rpm_min, rpm_max]; with ``motor_model='thrust'`` the ctrl is
+    ct w_cmd^2 for the whole period, with 'rpm' it is recomputed at every physics step by
+    :func:`substep_inputs` (None here).
+    """
+    clamped = np.clip(rpm_command, airframe.rpm_min, airframe.rpm_max)
+    return clamped, (thrust_from_rpm(clamped, airframe.ct) if motor_model == "thrust" else None)
+
+
 def substep_inputs(qpos, qvel, act, rpm_command, airframe: Airframe, decay: float, motor_model: str,
                    force_world=None, torque_body=None):
     """The inputs of one physics step: (ctrl or None, xfrc_applied wrench of the body).
@@ -276,9 +287,9 @@ class BatchSimulator:
 
     def apply_rotor_command(self, rpm_command: np.ndarray) -> None:
         """Set the (N, 4) commanded rotor speeds, clamped to [rpm_min, rpm_max], held until changed."""
-        self._rpm_command[:] = np.clip(rpm_command, self.airframe.rpm_min, self.airframe.rpm_max)
-        if self.motor_model == "thrust":
-            self._ctrl[:] = thrust_from_rpm(self._rpm_command, self.airframe.ct)
+        self._rpm_command[:], ctrl = rotor_command(rpm_command, self.airframe, self.motor_model)
+        if ctrl is not None:
+            self._ctrl[:] = ctrl
 
     def step_rpm(self, rpm_command) -> None:
         """Hold the (N, 4) commanded rotor speeds [RPM] for one control period Ts."""

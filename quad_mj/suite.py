@@ -31,7 +31,8 @@ from quad_mj.airframe import Airframe
 from quad_mj.mixer import check_action, expand_action
 from quad_mj.model import BODY_NAME, build_model
 from quad_mj.physics import (_BAD_STATE_WARNINGS, CONTROL_PERIOD, body_velocity, euler_zyx,
-                             initial_state_arrays, rpm_from_thrust, substep_inputs)
+                             initial_state_arrays, rotor_command, rpm_from_thrust,
+                             substep_inputs)
 from quad_mj.reward import position_distance
 from quad_mj.tasks import (OBSERVATION_LAYOUT, EndReason, Task, episode_end, get_task,
                            observation, task_reward)
@@ -72,10 +73,9 @@ class Physics(dm_mujoco.Physics):
             mujoco.mj_step(self.model.ptr, d)
 
     def set_rpm_command(self, rpm: np.ndarray) -> None:
-        a = self.airframe
-        self.rpm_command = np.clip(np.reshape(rpm, (1, 4)), a.rpm_min, a.rpm_max)
-        if self.motor_model == "thrust":
-            self.data.ctrl[:] = a.ct * self.rpm_command[0] ** 2
+        self.rpm_command, ctrl = rotor_command(np.reshape(rpm, (1, 4)), self.airframe, self.motor_model)
+        if ctrl is not None:
+            self.data.ctrl[:] = ctrl[0]
 
     def set_state(self, position, euler, velocity, body_rates, rotor_rpm=None) -> None:
         qpos, qvel, act = initial_state_arrays(self.airframe, 1, position, euler, velocity,
