@@ -20,12 +20,15 @@ env:
   rotor_speed_observation: false
   horizon: null        # episode length [s]; null = the task's (10 s)
   crash_penalty: 0.0   # reward on an out-of-bounds step; 0 = the paper's reward (docs/tasks.md)
+  action_repeat: 1     # control periods each action is held; 1 = the paper (docs/tasks.md)
 
 train:
   episodes: 5000       # budget in training episodes: a number, or a map task -> number
   max_minutes: null    # wall-clock cap (stops cleanly, with a checkpoint)
   stop_on_success: false   # stop at the first evaluation that meets the stage criterion
   success_final_error: 0.05  # stage criterion: every eval rollout ends within this [m], no crash
+  curriculum: null     # e.g. {goal_scale_from: 0.25, episodes: 3000}: goals start at 1/4 of
+                       # their distance from the start, growing to the task's over 3000 episodes
   progress: true       # tqdm progress bar
 
 collector:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -129,6 +129,46 @@ def _json_default(value):
     raise TypeError(f"not JSON serializable: {type(value).__name__}")
 
 
+# ---- stage criteria ---------------------------------------------------------------------------
+
+TABLE2_TARGETS = {"final_error": 0.054, "t_reach_0_10": 13.305, "rmse_3d": 0.562}
+"""The paper's best SAC on Stage 2 (Table II): to beat it, a flight from (0, 0, 0) to
+(1, 0, 1) must end closer, reach the 0.10 m ball sooner and have a lower 3D RMSE."""
+
+
+def nominal_pitch_flight(policy: Policy, task: str | Task = "pitch", seconds: float = 20.0) -> dict:
+    """Table II's flight: from rest at (0, 0, 0) to the pitch goal (1, 0, 1) m, ``seconds`` long;
+    returns its :func:`flight_metrics`."""
+    return flight_metrics(fly(policy, task, 1, start=(0.0, 0.0, 0.0), horizon=seconds)[0])
+
+
+def beats_table2(metrics: Mapping) -> dict[str, bool]:
+    """Which of :data:`TABLE2_TARGETS` a nominal pitch flight beats (strictly), and ``all``."""
+    reach = metrics.get("t_reach_0_10")
+    verdict = {"final_error": metrics["final_error"] < TABLE2_TARGETS["final_error"],
+               "t_reach_0_10": reach is not None and reach < TABLE2_TARGETS["t_reach_0_10"],
+               "rmse_3d": metrics["rmse_3d"] < TABLE2_TARGETS["rmse_3d"],
+               "crashed": bool(metrics.get("crashed"))}
+    verdict["all"] = (verdict["final_error"] and verdict["t_reach_0_10"] and verdict["rmse_3d"]
+                      and not verdict["crashed"])
+    return verdict
+
+
+def goal_reaching(policy: Policy, task: str | Task = "goal3d", episodes: int = 100, *,
+                  seed: int = 1, horizon: float | None = None) -> dict:
+    """Stage 3's criterion: of ``episodes`` random (start, goal) pairs of the task (the env's
+    first episodes for ``seed``, not the training seed), the fraction that reach the goal and
+    hold it, i.e. are within ``task.goal_radius`` (0.10 m) for the whole last dwell time (1 s)
+    of a ``horizon``-second flight (default the task's 10 s), and the fraction that crash."""
+    flights = fly(policy, task, episodes, seed=seed, horizon=horizon)
+    final = np.array([np.linalg.norm(f["position"][-1] - f["goal"]) for f in flights])
+    return {"episodes": episodes, "seed": seed,
+            "success_rate": float(np.mean([f["success"] for f in flights])),
+            "crash_rate": float(np.mean([f["crashed"] for f in flights])),
+            "final_error_median": float(np.median(final)), "final_error_max": float(final.max()),
+            "flights": flights}
+
+
 # ---- policies ---------------------------------------------------------------------------------
 
 def make_policy(name: str | None, task: Task, checkpoint: str | None = None,
@@ -169,7 +209,11 @@ def main(args: list[str]) -> int:
     if task_name is None and checkpoint:
         from quad_mj.rl.checkpoint import run_task_name
         task_name = run_task_name(checkpoint)
-    task = get_task(task_name or "hover")
+    if checkpoint:   # the task the run trained on: its observation, action repeat, variants
+        from quad_mj.rl.checkpoint import run_task
+        task = run_task(checkpoint, task_name)
+    else:
+        task = get_task(task_name or "hover")
     if not checkpoint and "policy" not in pairs:
         raise ValueError("give policy=pid (the baseline controller) or checkpoint=RUN_DIR")
     policy, reset = make_policy(pairs.get("policy"), task, checkpoint)

@@ -5,7 +5,7 @@ period the observation is built by :func:`quad_mj.tasks.observation` from the po
 Euler angles, body velocity, body rates and the previous full (clipped) 4-channel action
 (plus the rotor speeds when the task observes them); the policy's action of the unlocked
 channels is clipped into the full action, Action2RPM'd by ``task.mixer(airframe)`` and held for
-Ts on the batched simulator. Out-of-bounds and non-finite states end a flight
+Ts (``task.action_repeat`` periods when the task repeats actions) on the batched simulator. Out-of-bounds and non-finite states end a flight
 (:func:`quad_mj.tasks.episode_end`); success (dwelling in the goal ball) and the task's own
 horizon do not, so a flight always lasts ``seconds`` unless it crashes.
 
@@ -67,7 +67,9 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
     steps = int(round(seconds / CONTROL_PERIOD))
     if steps < 1:
         raise ValueError(f"seconds must be at least one control period ({CONTROL_PERIOD} s)")
-    core = QuadTaskCore(task.with_options(dwell_time=math.inf, horizon=steps * CONTROL_PERIOD), n,
+    repeat = task.action_repeat      # the policy decides every `repeat` periods; the record is per Ts
+    core = QuadTaskCore(task.with_options(dwell_time=math.inf, horizon=steps * CONTROL_PERIOD,
+                                          action_repeat=1), n,
                         airframe=airframe, motor_model=motor_model)
     core.reset()
     for i, s in enumerate(starts):
@@ -95,10 +97,11 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
     obs = core.observe()
     record()
     for k in range(steps):
-        action = check_action(policy(obs), task.action_dim, "policy output")
-        action = np.broadcast_to(action, (n, task.action_dim)) if action.ndim == 1 else action
-        if action.shape != (n, task.action_dim):
-            raise ValueError(f"policy returned shape {action.shape}, expected {(n, task.action_dim)}")
+        if k % repeat == 0:
+            action = check_action(policy(obs), task.action_dim, "policy output")
+            action = np.broadcast_to(action, (n, task.action_dim)) if action.ndim == 1 else action
+            if action.shape != (n, task.action_dim):
+                raise ValueError(f"policy returned shape {action.shape}, expected {(n, task.action_dim)}")
         action = np.where(alive[:, None], action, 0.0)
         obs, reward, terminated, _, info = core.step(action)
         actions.append(action)

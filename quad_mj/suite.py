@@ -197,6 +197,11 @@ class QuadTask(base.Task):
 
 def _make(task: Task, time_limit=None, random=None, environment_kwargs=None, airframe=None,
           motor_model="rpm"):
+    if task.action_repeat != 1:
+        raise ValueError(f"Task.action_repeat={task.action_repeat}: the dm_control front end "
+                         "steps one control period per action (dm_control's Environment does not "
+                         "sum rewards over sub-steps); use action_repeat=1 here, or the gymnasium "
+                         "or TorchRL env, which repeat actions in the shared core")
     physics = Physics.from_airframe(airframe, motor_model)
     environment_kwargs = dict(environment_kwargs or {})
     environment_kwargs.setdefault("control_timestep", CONTROL_PERIOD)

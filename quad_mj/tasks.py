@@ -162,6 +162,12 @@ class Task:
     paper's reward, negative far from the goal, can make an early crash the best return)."""
     rotor_speed_observation: bool = False
     """Append the realized rotor speeds, (w - w_hover) / w_hover, to the observation."""
+    action_repeat: int = 1
+    """Control periods each action is held for: the agent decides every ``action_repeat * Ts``
+    while the mixer, motor lag, reward and episode end still run every Ts. 1 is the paper (a
+    new action every 5 ms); an env step with k > 1 returns the sum of the k rewards (so an
+    episode's undiscounted return is unchanged) and stops at the control period that ends the
+    episode. docs/tasks.md explains why this helps learning at 200 Hz."""
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -173,6 +179,11 @@ class Task:
                              "(the physics step is built around it)")
         if self.goal_radius <= 0 or self.dwell_time < 0:
             raise ValueError("Task.goal_radius must be > 0 and Task.dwell_time >= 0")
+        if isinstance(self.action_repeat, bool) or int(self.action_repeat) != self.action_repeat \
+                or self.action_repeat < 1:
+            raise ValueError(f"Task.action_repeat must be an integer >= 1 (1 = a new action every "
+                             f"Ts, the paper), got {self.action_repeat!r}")
+        object.__setattr__(self, "action_repeat", int(self.action_repeat))
 
     @property
     def action_dim(self) -> int:

@@ -261,3 +261,74 @@ def test_rotor_speed_observation_option():
     np.testing.assert_allclose(obs[16:], 0.0, atol=1e-6)  # at hover speed after reset
     obs, *_ = env.step(np.array([1.0, 0.0, 0.0, 0.0]))
     assert (obs[16:] > 0).all()
+
+
+# ---- action repeat ----------------------------------------------------------------------------
+
+def test_action_repeat_equals_held_actions_with_summed_rewards():
+    k = 10
+    repeated = QuadTaskCore(get_task("goal3d").with_options(action_repeat=k), 3, seed=5)
+    plain = QuadTaskCore("goal3d", 3, seed=5)
+    repeated.reset(), plain.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        action = rng.uniform(-0.3, 0.3, (3, 4))
+        obs_r, rew_r, term_r, trunc_r, info_r = repeated.step(action)
+        total, terms = 0.0, 0.0
+        for _ in range(k):
+            obs_p, rew_p, term_p, trunc_p, info_p = plain.step(action)
+            total, terms = total + rew_p, terms + info_p["reward/attitude"]
+        np.testing.assert_array_equal(obs_r, obs_p)
+        np.testing.assert_allclose(rew_r, total, rtol=1e-12)
+        np.testing.assert_allclose(info_r["reward/attitude"], terms, rtol=1e-12)
+        assert not (term_r | trunc_r).any()
+
+
+def test_action_repeat_stops_each_drone_at_the_period_that_ends_it():
+    # drone 0 climbs out of bounds at full thrust; drone 1 idles at hover
+    task = get_task("hover").with_options(
+        initial_state=InitialStateSampler(position_mean=(0, 0, 1.0), position_std=(0, 0, 0)),
+        action_repeat=7)
+    plain_task = task.with_options(action_repeat=1)
+    repeated, plain = QuadTaskCore(task, 2, seed=0), QuadTaskCore(plain_task, 2, seed=0)
+    repeated.reset(), plain.reset()
+    action = np.array([[1.0], [0.0]])
+    history = []
+    for _ in range(7 * 400):
+        history.append(plain.step(action))
+        if history[-1][2][0]:
+            break
+    end = len(history)              # the control period that ended drone 0
+    assert history[-1][4]["end_reason"][0] == EndReason.OUT_OF_BOUNDS and end % 7 != 0
+    for _ in range(end // 7 + 1):
+        obs, rew, term, trunc, info = repeated.step(action)
+    assert term[0] and not term[1] and info["end_reason"][0] == EndReason.OUT_OF_BOUNDS
+    np.testing.assert_array_equal(obs[0], history[-1][0][0])
+    expected = sum(h[1][0] for h in history[7 * (end // 7):])
+    np.testing.assert_allclose(rew[0], expected, rtol=1e-12)
+
+
+def test_action_repeat_flights_are_recorded_per_control_period():
+    task = get_task("pitch").with_options(action_repeat=5)
+    calls = []
+
+    def policy(obs):
+        calls.append(obs.copy())
+        return np.full((obs.shape[0], 2), 0.1 * len(calls))
+
+    from quad_mj.rollouts import fly_batch
+    rec = fly_batch(policy, task, [np.zeros(3)], np.array([1.0, 0, 1.0]), 0.5)
+    assert rec["action"].shape[0] == 100 and len(calls) == 20
+    np.testing.assert_allclose(rec["action"][:5, 0], 0.1)     # held for 5 periods
+    np.testing.assert_allclose(rec["action"][5:10, 0], 0.2)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 2.5, True])
+def test_action_repeat_rejects_bad_values(bad):
+    with pytest.raises(ValueError, match="action_repeat"):
+        get_task("pitch").with_options(action_repeat=bad)
+
+
+def test_dm_control_refuses_action_repeat_with_a_clear_error():
+    with pytest.raises(ValueError, match="action_repeat=4.*gymnasium or TorchRL"):
+        suite.load("quadcopter", get_task("pitch").with_options(action_repeat=4))

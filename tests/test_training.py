@@ -151,3 +151,41 @@ def test_sigterm_stops_cleanly_with_a_final_checkpoint(tmp_path):
     summary = json.loads((run / "summary.json").read_text())
     assert summary["stop_reason"] == "terminated"
     assert ckpt.safe_torch_load(run / "checkpoint.pt")["counters"]["episodes"] == summary["episodes"]
+
+
+def test_goal_curriculum_pulls_goals_towards_starts():
+    from quad_mj.envs.core import QuadTaskCore
+    full, near = QuadTaskCore("goal3d", 6, seed=4), QuadTaskCore("goal3d", 6, seed=4)
+    near.goal_scale = 0.25
+    full.reset(), near.reset()
+    start = full.sim.qpos[:, 0:3]
+    np.testing.assert_allclose(near.sim.qpos[:, 0:3], start)
+    np.testing.assert_allclose(near.goal, start + 0.25 * (full.goal - start), atol=1e-12)
+
+
+def test_goal_curriculum_ramps_with_episodes_and_evaluates_on_the_task(tmp_path):
+    from quad_mj.rl.train import GoalCurriculum
+    cfg = tiny(tmp_path, "algo=ddpg", "task=goal3d", "train.episodes=16",
+               "train.curriculum={goal_scale_from:0.2,episodes:40}")
+    summary = train(cfg)
+    assert summary["episodes"] >= 16
+    curriculum = GoalCurriculum(None, 0.2, 40)
+    assert curriculum.scale(0) == pytest.approx(0.2) and curriculum.scale(20) == pytest.approx(0.6)
+    assert curriculum.scale(40) == 1.0 and curriculum.scale(400) == 1.0
+    with pytest.raises(ValueError, match="train.curriculum needs collector.backend=inprocess"):
+        train(tiny(tmp_path / "b", "algo=ddpg", "task=goal3d", "collector.backend=multisync",
+                   "train.curriculum={goal_scale_from:0.2,episodes:40}"))
+    with pytest.raises(ValueError, match="goal_scale_from in"):
+        train(tiny(tmp_path / "c", "algo=ddpg", "task=goal3d", "train.curriculum={goal_scale_from:2}"))
+
+
+def test_action_repeat_config_trains_and_evaluates_through_held_actions(tmp_path):
+    cfg = tiny(tmp_path, "algo=td3", "task=pitch", "train.episodes=12", "env.action_repeat=5",
+               "env.horizon=0.5")
+    summary = train(cfg)
+    saved = ckpt.safe_torch_load(Path(summary["run_dir"]) / ckpt.CHECKPOINT)
+    assert saved["config"]["env"]["action_repeat"] == 5
+    # 0.5 s episodes at 5 periods per decision: 20 decisions each
+    assert summary["env_steps"] <= 20 * summary["episodes"] + cfg.collector.frames_per_batch
+    with pytest.raises(ValueError, match="env.action_repeat: checkpoint has 5, this run has 1"):
+        train(tiny(tmp_path, "algo=td3", "task=pitch", "train.episodes=24", "resume=true"))

@@ -50,6 +50,9 @@ class QuadTaskCore:
         self.step_count = np.zeros(n, dtype=np.int64)
         self.steps_in_goal = np.zeros(n, dtype=np.int64)
         self.rpm_command = np.full((n, 4), self.airframe.hover_rpm)
+        self.goal_scale = 1.0
+        """Curriculum on goal distance: new goals are ``start + goal_scale (goal - start)``
+        (1 = the task's own goals; the trainer's ``train.curriculum`` ramps it)."""
         self.seed(seed)
 
     @property
@@ -75,8 +78,11 @@ class QuadTaskCore:
         if idx.size:
             samples = [self.task.initial_state.sample(self._rngs[i]) for i in idx]
             starts = {k: np.stack([s[k] for s in samples]) for k in samples[0]}
-            self.goal[idx] = np.stack([self.task.goal.sample(self._rngs[i], starts["position"][j])
-                                       for j, i in enumerate(idx)])
+            goals = np.stack([self.task.goal.sample(self._rngs[i], starts["position"][j])
+                              for j, i in enumerate(idx)])
+            if self.goal_scale != 1.0:
+                goals = starts["position"] + self.goal_scale * (goals - starts["position"])
+            self.goal[idx] = goals
             self.sim.reset(idx, **starts)
             self.previous_action[idx] = 0.0
             self.step_count[idx] = 0
@@ -98,11 +104,43 @@ class QuadTaskCore:
         return observation(err, euler, vel_b, rates, self.previous_action, rotor, self.airframe.hover_rpm)
 
     def step(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """One decision: the action held for ``task.action_repeat`` control periods.
+
+        With a repeat k > 1 the reward (and each ``reward/<term>``) is the sum over the control
+        periods flown; a drone whose episode ends at period j < k returns its observation,
+        flags and info of period j (the later periods of that drone are flown but discarded:
+        the front end resets it).
+        """
         action = check_action(action, self.action_dim)
         if action.shape != (self.num_envs, self.action_dim):
             raise ValueError(f"action must have shape ({self.num_envs}, {self.action_dim}) for "
                              f"task {self.task.name!r} (channels {self.task.channels}), got {action.shape}")
         full = np.clip(expand_action(action, self.task.channels), -1.0, 1.0)
+        repeat = self.task.action_repeat
+        if repeat == 1:
+            return self._control_period(full)
+        out = None
+        ended = np.zeros(self.num_envs, dtype=bool)
+        for _ in range(repeat):
+            obs, reward, terminated, truncated, info = self._control_period(full)
+            if out is None:
+                out = [obs, reward, terminated, truncated, info]
+            else:
+                live = ~ended
+                out[0] = np.where(live[:, None], obs, out[0])
+                out[1] = out[1] + np.where(live, reward, 0.0)
+                out[2] = np.where(live, terminated, out[2])
+                out[3] = np.where(live, truncated, out[3])
+                for key, value in info.items():
+                    prev = out[4][key]
+                    out[4][key] = (prev + np.where(live, value, 0.0) if key.startswith("reward/")
+                                   else np.where(live, value, prev))
+            ended |= terminated | truncated
+            if ended.all():
+                break
+        return tuple(out)
+
+    def _control_period(self, full: np.ndarray):
         self.rpm_command[:] = self.mixer.rpm_from_full_action(full)
         self.sim.apply_rotor_command(self.rpm_command)
         self.sim.advance()

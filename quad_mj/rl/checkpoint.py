@@ -27,7 +27,9 @@ FORMAT_VERSION = 1
 CHECKPOINT = "checkpoint.pt"
 BEST_POLICY = "best_policy.pt"
 MUST_MATCH = ("algo.name", "task", "network.hidden_sizes", "network.activation",
-              "env.rotor_speed_observation")
+              "env.rotor_speed_observation", "env.action_repeat")
+DEFAULTS = {"env.action_repeat": 1}
+"""Values of keys that configs written before the key existed imply."""
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -81,7 +83,7 @@ def _get(cfg: dict, dotted: str):
     node = cfg
     for part in dotted.split("."):
         if not isinstance(node, dict) or part not in node:
-            return None
+            return DEFAULTS.get(dotted)
         node = node[part]
     return node
 
@@ -123,6 +125,18 @@ def run_config(run_dir: str | Path) -> dict:
 
 def run_task_name(run_dir: str | Path) -> str:
     return run_config(run_dir)["task"]
+
+
+def run_task(run_dir: str | Path, task_name: str | None = None):
+    """The task a run trained on, with its options (rotor-speed observation, action repeat,
+    reward variants); ``task_name`` evaluates the run on another task with the same options."""
+    from omegaconf import OmegaConf
+
+    from quad_mj.rl.train import train_task
+    cfg = OmegaConf.create(run_config(run_dir))
+    if task_name:
+        cfg.task = task_name
+    return train_task(cfg)
 
 
 def load_policy(run_dir: str | Path, task=None):

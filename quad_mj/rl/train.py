@@ -144,6 +144,45 @@ class TrainEnvFactory:
         return make_train_env(cfg, self.task, self.num_envs, self.row_offset, nthread)
 
 
+class GoalCurriculum:
+    """Curriculum on goal distance (``train.curriculum``): training goals are pulled towards
+    their starts, ``goal = start + s (goal - start)``, with ``s`` ramped linearly from
+    ``goal_scale_from`` to 1 over ``episodes`` training episodes. Evaluations always use the
+    task's own goals. Needs the in-process collector (it sets the env's
+    :attr:`~quad_mj.envs.core.QuadTaskCore.goal_scale` between batches)."""
+
+    def __init__(self, core, scale_from: float, episodes: int):
+        self.core, self.scale_from, self.episodes = core, float(scale_from), int(episodes)
+
+    @staticmethod
+    def check(cfg: DictConfig) -> None:
+        """Raise for a bad ``train.curriculum`` before any worker is started."""
+        spec = cfg.train.get("curriculum")
+        if not spec:
+            return
+        scale_from, episodes = spec.get("goal_scale_from"), spec.get("episodes")
+        if scale_from is None or episodes is None or not (0 <= float(scale_from) <= 1) or int(episodes) < 1:
+            raise ValueError("config: train.curriculum needs goal_scale_from in [0, 1] and episodes >= 1, "
+                             f"got {OmegaConf.to_container(spec)}")
+        if str(cfg.collector.get("backend", "inprocess")) != "inprocess":
+            raise ValueError("config: train.curriculum needs collector.backend=inprocess "
+                             "(it changes the env's goal distance between batches)")
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig, collector) -> "GoalCurriculum | None":
+        cls.check(cfg)
+        spec = cfg.train.get("curriculum")
+        if not spec:
+            return None
+        return cls(collector.env.base_env.core, spec.goal_scale_from, spec.episodes)
+
+    def scale(self, episodes: int) -> float:
+        return min(1.0, self.scale_from + (1.0 - self.scale_from) * episodes / self.episodes)
+
+    def update(self, episodes: int) -> None:
+        self.core.goal_scale = self.scale(episodes)
+
+
 # ---- collection backends ---------------------------------------------------------------------
 
 BACKENDS = ("inprocess", "multisync", "multiasync", "distributed", "ray")
@@ -295,6 +334,8 @@ def train_task(cfg: DictConfig):
         task = task.with_options(crash_penalty=float(cfg.env.crash_penalty))
     if cfg.env.get("horizon"):
         task = task.with_options(horizon=float(cfg.env.horizon))
+    if cfg.env.get("action_repeat", 1) != 1:
+        task = task.with_options(action_repeat=int(cfg.env.action_repeat))
     return task
 
 
@@ -624,7 +665,9 @@ def train(cfg: DictConfig) -> dict:
                         else int(cfg.collector.frames_per_batch))
     init_random = max(0, int(cfg.collector.init_random_frames) - (len(buffer) if buffer is not None else 0)) \
         if off_policy and not cfg.init_from else 0
+    GoalCurriculum.check(cfg)
     collector = make_collector(cfg, env, agent.collector_policy, frames_per_batch, init_random)
+    curriculum = GoalCurriculum.from_config(cfg, collector)
 
     progress = None
     if cfg.train.progress:
@@ -651,6 +694,8 @@ def train(cfg: DictConfig) -> dict:
                 if progress is not None:
                     progress.update(int(finished.numel()))
 
+            if curriculum is not None:
+                curriculum.update(counters["episodes"])
             data["next", "reward"] = data["next", "reward"] * cfg.optim.reward_scale
             if off_policy:
                 buffer.extend(data.reshape(-1))

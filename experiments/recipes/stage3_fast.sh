@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Stage 3 (goal3d), profile fast3d, then the criterion on 100 held-out goals.
+# Usage: bash experiments/recipes/stage3_fast.sh [OUT=runs/stage3/td3_s0] [ALGO=td3] [SEED=0] [extra overrides...]
+set -euo pipefail
+OUT=${1:-runs/stage3/td3_s0}
+ALGO=${2:-td3}
+SEED=${3:-0}
+shift $(( $# < 3 ? $# : 3 ))
+QUAD_MJ=${QUAD_MJ:-quad-mj}
+PYTHON=${PYTHON:-python}
+mkdir -p "$(dirname "$OUT")"
+"$QUAD_MJ" train algo="$ALGO" task=goal3d profile=fast3d seed="$SEED" out="$OUT" "$@"
+"$PYTHON" benchmarks/stage3_eval.py "$OUT" --episodes 100 --seed 1 --json "$OUT/stage3_eval.json"
