@@ -1,6 +1,6 @@
 """Stage 2 (pitch) against the paper's Table II: every run of a campaign flown from (0, 0, 0).
 
-    python benchmarks/stage2_table.py runs/stage2 [--json stage2.json]
+    python benchmarks/stage2_table.py runs/stage2 [--json stage2.json] [--plot stage2_flights.png]
 
 For each run under CAMPAIGN (``warm/`` and ``scratch/`` from experiments/recipes/stage2_fast.sh,
 or any run directories below it), its best policy (the training protocol's best evaluation
@@ -16,6 +16,7 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from quad_mj.control import CascadedController
@@ -47,6 +48,39 @@ def evaluate_run(run: Path, seconds: float) -> dict:
             "beats": beats_table2(metrics)}
 
 
+def plot_flights(picks: dict, seconds: float, out: Path) -> None:
+    """x(t), z(t) and the distance to the goal of Table II's flight, one line per policy."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from quad_mj.evaluation import fly
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for name, source in picks.items():
+        if isinstance(source, str):
+            task = ckpt.run_task(source)
+            policy = ckpt.load_policy(source, task)
+        else:
+            task, policy = "pitch", source
+        f = fly(policy, task, 1, start=(0.0, 0.0, 0.0), horizon=seconds)[0]
+        t, p = f["time"], f["position"]
+        axes[0].plot(t, p[:, 0], label=name)
+        axes[1].plot(t, p[:, 2], label=name)
+        axes[2].semilogy(t, np.maximum(np.linalg.norm(p - f["goal"], axis=1), 1e-4), label=name)
+    for ax, label in zip(axes, ("x (m)", "z (m)", "distance to goal (m)")):
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[2].axhline(TABLE2_TARGETS["final_error"], color="k", ls=":", lw=1, label="paper's final error")
+    axes[2].axhline(0.10, color="grey", ls="--", lw=1, label="0.10 m")
+    axes[2].legend(fontsize=7)
+    fig.suptitle("Table II flight: (0, 0, 0) to (1, 0, 1) m")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+
+
 def fmt(v, spec=".3f"):
     return "never" if v is None else format(v, spec)
 
@@ -56,6 +90,8 @@ def main(argv=None) -> dict:
     parser.add_argument("campaign", type=Path)
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--plot", type=Path, default=None, help="PNG of the flights of the best SAC, "
+                        "the closest run beating Table II and the baseline")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     rows = [evaluate_run(r, args.seconds) for r in run_dirs(args.campaign)]
@@ -92,6 +128,16 @@ def main(argv=None) -> dict:
               f"best policy found after {best['best_at_wall_time']:.0f} s of training\n")
         print(format_table(best["metrics"], [PAPER_SAC_STAGE2, baseline],
                            names=("SAC (this run)", "paper, best SAC", "cascaded controller")))
+    if args.plot:
+        picks = {"cascaded controller": CascadedController(get_task("pitch"))}
+        if best is not None:
+            picks[f"best SAC ({best['init']}, seed {best['seed']})"] = best["run"]
+        beating = [r for r in rows if r["beats"]["all"]]
+        if beating:
+            top = min(beating, key=lambda r: r["metrics"]["final_error"])
+            picks[f"closest run beating Table II ({top['algo']}, {top['init']}, seed {top['seed']})"] = top["run"]
+        plot_flights(picks, args.seconds, args.plot)
+        print(f"wrote {args.plot}")
     result = {"rows": rows, "best_sac": best and best["run"], "baseline": baseline}
     if args.json:
         args.json.write_text(json.dumps(result, indent=2, default=str))

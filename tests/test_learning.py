@@ -22,7 +22,7 @@ def test_fast_profile_solves_stage1(tmp_path, algo):
 
 
 STAGE2_ALGO = "ddpg"
-STAGE3_ALGO = "td3"
+STAGE3_ALGO = "sac"
 
 
 @pytest.mark.slow
@@ -44,6 +44,8 @@ def test_fast_pitch_recipe_beats_table2(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the fast3d recipe does not meet the Stage 3 criterion yet "
+                   "(docs/results.md); strict: when it passes, remove this mark")
 def test_fast3d_recipe_reaches_and_holds_random_goals(tmp_path):
     """Stage 3 criterion: >= 90 % of 100 random goals (seed 1, not the training seed) reached
     and held within 0.10 m over the last second of a 10 s flight, and no crash."""

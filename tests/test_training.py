@@ -189,3 +189,16 @@ def test_action_repeat_config_trains_and_evaluates_through_held_actions(tmp_path
     assert summary["env_steps"] <= 20 * summary["episodes"] + cfg.collector.frames_per_batch
     with pytest.raises(ValueError, match="env.action_repeat: checkpoint has 5, this run has 1"):
         train(tiny(tmp_path, "algo=td3", "task=pitch", "train.episodes=24", "resume=true"))
+
+
+def test_resume_with_a_new_learning_rate_uses_it(tmp_path, capsys):
+    train(tiny(tmp_path, "algo=sac", "task=pitch", "train.episodes=8"))
+    cfg = tiny(tmp_path, "algo=sac", "task=pitch", "train.episodes=16", "resume=true", "optim.lr=1e-5")
+    from quad_mj.rl.train import make_agent
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+    task = get_task("pitch")
+    agent = make_agent("sac", task.observation_dim, task.action_dim, cfg)
+    restore(tmp_path, agent, ReplayBuffer(storage=LazyTensorStorage(5000)), cfg)
+    assert all(g["lr"] == 1e-5 for o in agent.optimizers.values() for g in o.param_groups)
+    assert "learning rate 0.001 -> 1e-05" in capsys.readouterr().out
+    assert "optim.lr 0.001 -> 1e-05" in (tmp_path / "resumes.txt").read_text()

@@ -1,26 +1,30 @@
 # @package _global_
-# Stage 3 (goal3d) recipe, beyond the paper: all four channels, random goals. What it uses
-# (docs/results.md reports what it did and did not achieve):
+# Stage 3 (goal3d) recipe, beyond the paper: all four channels, random goals. It does NOT meet
+# the Stage 3 criterion yet (docs/results.md: what was tried, what each run reached). What it
+# uses:
 # * a decision every 10 control periods (env.action_repeat, docs/tasks.md), as in Stage 2;
 # * the rotor speeds in the observation (the motor-lag state; without it the state is not
 #   Markov);
 # * the named reward variant crash_penalty, sized for 50 ms decisions: the worst in-bounds
-#   decision costs about 10 x 9 = 90, summed over a 100-decision horizon about -9000, so a
-#   crash must cost more than that (-1000, the 5 ms profiles' value, makes crashing pay);
-# * wider networks and more drones than the Stage 1-2 recipes.
+#   decision costs about 10 x 9 = 90, about -9000 summed over a 100-decision horizon, so a
+#   crash must cost more than that. With -1000 DDPG learnt to leave the bounds (every
+#   evaluation crashed for 8 minutes);
+# * [128, 128] networks for four channels.
+# The best of the attempts used SAC with these settings (runs of 64 drones, 512 decisions per
+# batch, 1/8 update per decision and lr 5e-4 learnt more slowly).
 env:
-  num_envs: 64
+  num_envs: 32
   crash_penalty: -10000.0
   rotor_speed_observation: true
   action_repeat: 10
 collector:
-  frames_per_batch: 512
+  frames_per_batch: 256
   init_random_frames: 16384
 optim:
-  lr: 5.0e-4
+  lr: 1.0e-3
   gamma: 0.99
   batch_size: 256
-  utd_ratio: 0.125     # 64 updates per 512 decisions
+  utd_ratio: 0.25      # 64 updates per 256 decisions
   reward_scale: 0.001
 network:
   hidden_sizes: [128, 128]

@@ -7,9 +7,8 @@
 # manoeuvre 100 decisions long; the mixer, the motor lag, the reward and the episode ends still
 # run every 5 ms. The reward of a decision is the sum over its 10 periods, hence reward_scale
 # 0.001 (0.01 per period, as in `fast`); gamma 0.99 per 50 ms decision is a 5 s horizon.
-# The crash penalty (named variant crash_penalty) is sized for 50 ms decisions: the worst
-# in-bounds decision costs about 10 x 9 = 90, about -9000 over the horizon, so a crash must
-# cost more (the 5 ms profiles' -1000 would make crashing pay).
+# The crash penalty stays the fast profile's -1000 (named variant crash_penalty): -10000,
+# sized for 50 ms decisions (see fast3d.yaml), made DDPG and TD3 slower here (docs/results.md).
 # The first attempt, gamma 0.995 at 200 Hz, got to 0.17 m in 30 minutes (docs/results.md).
 collector:
   frames_per_batch: 256
@@ -24,7 +23,7 @@ network:
   hidden_sizes: [64, 64]
 env:
   num_envs: 32
-  crash_penalty: -10000.0
+  crash_penalty: -1000.0
   action_repeat: 10
 train:
   episodes: 1000000

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Stage 3 (goal3d), profile fast3d, then the criterion on 100 held-out goals.
-# Usage: bash experiments/recipes/stage3_fast.sh [OUT=runs/stage3/td3_s0] [ALGO=td3] [SEED=0] [extra overrides...]
+# Usage: bash experiments/recipes/stage3_fast.sh [OUT=runs/stage3/sac_s0] [ALGO=sac] [SEED=0] [extra overrides...]
 set -euo pipefail
-OUT=${1:-runs/stage3/td3_s0}
-ALGO=${2:-td3}
+OUT=${1:-runs/stage3/sac_s0}
+ALGO=${2:-sac}
 SEED=${3:-0}
 shift $(( $# < 3 ? $# : 3 ))
 QUAD_MJ=${QUAD_MJ:-quad-mj}

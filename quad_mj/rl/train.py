@@ -593,6 +593,13 @@ def restore(run_dir: Path, agent: Agent, buffer, cfg: DictConfig) -> dict:
     agent.loss.load_state_dict(saved["loss"])
     for k, o in agent.optimizers.items():
         o.load_state_dict(saved["optimizers"][k])
+        for group in o.param_groups:    # resume=true optim.lr=X continues at the new rate
+            group["lr"] = float(cfg.optim.lr)
+    old_lr = saved["config"]["optim"]["lr"]
+    if float(old_lr) != float(cfg.optim.lr):
+        print(f"quad-mj train: learning rate {old_lr} -> {cfg.optim.lr} from here on")
+        with open(run_dir / "resumes.txt", "a") as f:
+            f.write(f"env_steps {saved['counters']['env_steps']}: optim.lr {old_lr} -> {cfg.optim.lr}\n")
     if agent.exploration is not None and saved["exploration"] is not None:
         agent.exploration.load_state_dict(saved["exploration"])
     ckpt.load_buffer_state(buffer, saved["buffer"])
