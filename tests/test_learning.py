@@ -21,7 +21,7 @@ def test_fast_profile_solves_stage1(tmp_path, algo):
     assert summary["solved_at"] is not None, summary
 
 
-STAGE2_ALGO = "ddpg"
+STAGE2_ALGO = "td3"
 STAGE3_ALGO = "sac"
 
 
@@ -33,7 +33,7 @@ def test_fast_pitch_recipe_beats_table2(tmp_path):
     from quad_mj.rl.checkpoint import load_policy, run_task
 
     cfg = load_config([f"algo={STAGE2_ALGO}", "task=pitch", "profile=fast_pitch", "seed=0",
-                       f"out={tmp_path}", "train.max_minutes=15", "train.progress=false",
+                       f"out={tmp_path}", "train.max_minutes=10", "train.progress=false",
                        "eval.record=false"])
     summary = train(cfg)
     task = run_task(tmp_path)
