@@ -206,9 +206,6 @@ def main(args: list[str]) -> int:
         raise ValueError(f"unknown eval option(s) {sorted(unknown)}; known: {sorted(known)}")
     checkpoint = pairs.get("checkpoint")
     task_name = pairs.get("task")
-    if task_name is None and checkpoint:
-        from quad_mj.rl.checkpoint import run_task_name
-        task_name = run_task_name(checkpoint)
     if checkpoint:   # the task the run trained on: its observation, action repeat, variants
         from quad_mj.rl.checkpoint import run_task
         task = run_task(checkpoint, task_name)

@@ -117,30 +117,17 @@ class QuadTaskCore:
                              f"task {self.task.name!r} (channels {self.task.channels}), got {action.shape}")
         full = np.clip(expand_action(action, self.task.channels), -1.0, 1.0)
         repeat = self.task.action_repeat
-        if repeat == 1:
-            return self._control_period(full)
-        out = None
-        ended = np.zeros(self.num_envs, dtype=bool)
-        for _ in range(repeat):
-            obs, reward, terminated, truncated, info = self._control_period(full)
-            if out is None:
-                out = [obs, reward, terminated, truncated, info]
-            else:
-                live = ~ended
-                out[0] = np.where(live[:, None], obs, out[0])
-                out[1] = out[1] + np.where(live, reward, 0.0)
-                out[2] = np.where(live, terminated, out[2])
-                out[3] = np.where(live, truncated, out[3])
-                for key, value in info.items():
-                    prev = out[4][key]
-                    out[4][key] = (prev + np.where(live, value, 0.0) if key.startswith("reward/")
-                                   else np.where(live, value, prev))
-            ended |= terminated | truncated
+        result = self._control_period(full, observe=repeat == 1)
+        for period in range(2, repeat + 1):
+            ended = result[2] | result[3]
             if ended.all():
                 break
-        return tuple(out)
+            result = _keep_ended(result, self._control_period(full, observe=period == repeat), ended)
+        return result
 
-    def _control_period(self, full: np.ndarray):
+    def _control_period(self, full: np.ndarray, observe: bool = True):
+        """One control period; the observation is built only when ``observe`` or when some
+        drone's episode ends here (otherwise ``obs`` is None: the decision is not over)."""
         self.rpm_command[:] = self.mixer.rpm_from_full_action(full)
         self.sim.apply_rotor_command(self.rpm_command)
         self.sim.advance()
@@ -157,7 +144,7 @@ class QuadTaskCore:
         terminated, truncated, reason = episode_end(self.task, distance, euler, rates, finite,
                                                     self.steps_in_goal, self.step_count)
         reward, terms = task_reward(self.task, err, euler, vel_b, rates, reason)
-        obs = self._observation(err, euler, vel_b, rates)
+        obs = self._observation(err, euler, vel_b, rates) if observe or (terminated | truncated).any() else None
         info = {"end_reason": reason, "distance": distance,
                 "success": reason == EndReason.SUCCESS,
                 **{f"reward/{k}": v for k, v in terms.items()}}
@@ -165,3 +152,19 @@ class QuadTaskCore:
 
     def state(self):
         return self.sim.state()
+
+
+def _keep_ended(previous: tuple, latest: tuple, ended: np.ndarray) -> tuple:
+    """Merge two control periods of one decision: drones that ``ended`` before ``latest`` keep
+    their observation, flags and info; rewards (and ``reward/<term>``) add up for the others."""
+    live = ~ended
+    obs_prev, reward_prev, term_prev, trunc_prev, info_prev = previous
+    obs, reward, terminated, truncated, info = latest
+    if obs is None:                 # nobody ended in `latest`: only the ended rows' obs matter
+        obs = obs_prev
+    elif obs_prev is not None:
+        obs = np.where(live[:, None], obs, obs_prev)
+    merged_info = {key: info_prev[key] + np.where(live, value, 0.0) if key.startswith("reward/")
+                   else np.where(live, value, info_prev[key]) for key, value in info.items()}
+    return (obs, reward_prev + np.where(live, reward, 0.0), np.where(live, terminated, term_prev),
+            np.where(live, truncated, trunc_prev), merged_info)

@@ -123,10 +123,6 @@ def run_config(run_dir: str | Path) -> dict:
     return yaml.safe_load(path.read_text())
 
 
-def run_task_name(run_dir: str | Path) -> str:
-    return run_config(run_dir)["task"]
-
-
 def run_task(run_dir: str | Path, task_name: str | None = None):
     """The task a run trained on, with its options (rotor-speed observation, action repeat,
     reward variants); ``task_name`` evaluates the run on another task with the same options."""

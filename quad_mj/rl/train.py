@@ -170,7 +170,7 @@ class GoalCurriculum:
 
     @classmethod
     def from_config(cls, cfg: DictConfig, collector) -> "GoalCurriculum | None":
-        cls.check(cfg)
+        """The curriculum of a config that passed :meth:`check`, on the collector's env."""
         spec = cfg.train.get("curriculum")
         if not spec:
             return None
