@@ -21,6 +21,7 @@ env:
   horizon: null        # episode length [s]; null = the task's (10 s)
   crash_penalty: 0.0   # reward on an out-of-bounds step; 0 = the paper's reward (docs/tasks.md)
   action_repeat: 1     # control periods each action is held; 1 = the paper (docs/tasks.md)
+  position_error_clip: null  # observed position error clipped to this norm [m]; null = the paper
 
 train:
   episodes: 5000       # budget in training episodes: a number, or a map task -> number
@@ -71,6 +72,8 @@ optim:
 network:
   hidden_sizes: [256, 256]
   activation: relu
+  action_limit: null   # actor output bound per action entry in (0, 1], e.g. [1, 0.2, 0.2, 0.2]:
+                       # the policy commands at most that fraction of a channel's full scale
 
 replay:
   size: 1000000

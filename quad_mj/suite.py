@@ -171,7 +171,8 @@ class QuadTask(base.Task):
             self._evaluate(physics)
         rotor = physics.rotor_rpm()[None] if self.task.rotor_speed_observation else None
         flat = observation(self._err[None], self._euler[None], self._vel[None], self._rates[None],
-                           self.previous_action[None], rotor, physics.airframe.hover_rpm)[0]
+                           self.previous_action[None], rotor, physics.airframe.hover_rpm,
+                           self.task.position_error_clip)[0]
         names = [n for n, _ in OBSERVATION_LAYOUT] + (["rotor_speed"] if rotor is not None else [])
         sizes = [s for _, s in OBSERVATION_LAYOUT] + ([4] if rotor is not None else [])
         obs, start = collections.OrderedDict(), 0

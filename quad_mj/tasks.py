@@ -162,6 +162,12 @@ class Task:
     paper's reward, negative far from the goal, can make an early crash the best return)."""
     rotor_speed_observation: bool = False
     """Append the realized rotor speeds, (w - w_hover) / w_hover, to the observation."""
+    position_error_clip: float = math.inf
+    """The observed position error is scaled down to at most this norm [m] (the reward and
+    episode end still use the true one). ``inf`` is the paper's observation; a finite value is
+    the named observation variant ``position_error_clip``: a goal farther away looks like one
+    at this distance in the same direction, so what a policy learns near goals carries to far
+    ones."""
     action_repeat: int = 1
     """Control periods each action is held for: the agent decides every ``action_repeat * Ts``
     while the mixer, motor lag, reward and episode end still run every Ts. 1 is the paper (a
@@ -184,6 +190,9 @@ class Task:
             raise ValueError(f"Task.action_repeat must be an integer >= 1 (1 = a new action every "
                              f"Ts, the paper), got {self.action_repeat!r}")
         object.__setattr__(self, "action_repeat", int(self.action_repeat))
+        if not self.position_error_clip > 0:
+            raise ValueError(f"Task.position_error_clip must be > 0 [m] (inf = no clipping, the paper), "
+                             f"got {self.position_error_clip!r}")
 
     @property
     def action_dim(self) -> int:
@@ -254,11 +263,22 @@ def get_task(task: str | Task) -> Task:
 
 # ---- observation, reward, episode end (batched; the only implementations) ----------------------
 
+def clip_norm(vectors: np.ndarray, max_norm: float) -> np.ndarray:
+    """``vectors`` (..., 3) scaled down to at most ``max_norm``, directions kept."""
+    if not math.isfinite(max_norm):
+        return vectors
+    norm = np.sqrt(np.sum(vectors * vectors, axis=-1, keepdims=True))
+    return vectors * np.minimum(1.0, max_norm / np.maximum(norm, 1e-300))
+
+
 def observation(position_error: np.ndarray, euler: np.ndarray, body_velocity: np.ndarray,
                 body_rates: np.ndarray, previous_action: np.ndarray,
-                rotor_speed: np.ndarray | None = None, hover_rpm: float = 1.0) -> np.ndarray:
-    """The observation of Sec. V-A / VI-C, float32, (N, 16) or (N, 20) with rotor speeds."""
-    parts = [position_error, euler, body_velocity, body_rates, previous_action]
+                rotor_speed: np.ndarray | None = None, hover_rpm: float = 1.0,
+                position_error_clip: float = math.inf) -> np.ndarray:
+    """The observation of Sec. V-A / VI-C, float32, (N, 16) or (N, 20) with rotor speeds; the
+    position error clipped to ``position_error_clip`` in norm (the variant of that name)."""
+    parts = [clip_norm(position_error, position_error_clip), euler, body_velocity, body_rates,
+             previous_action]
     if rotor_speed is not None:
         parts.append(rotor_speed / hover_rpm - 1.0)
     return np.concatenate(parts, axis=-1).astype(np.float32)

@@ -263,6 +263,33 @@ def test_rotor_speed_observation_option():
     assert (obs[16:] > 0).all()
 
 
+
+def test_position_error_clip_changes_only_the_observed_error():
+    plain = QuadTaskCore("goal3d", 64, seed=3)
+    clipped = QuadTaskCore(get_task("goal3d").with_options(position_error_clip=0.5), 64, seed=3)
+    obs_p, obs_c = plain.reset(), clipped.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        error = plain.sim.qpos[:, 0:3] - plain.goal  # the true error, recomputed here
+        norm = np.linalg.norm(error, axis=1)
+        assert (norm > 0.5).sum() > 10
+        expected = np.where(norm[:, None] > 0.5, 0.5 * error / norm[:, None], error)
+        np.testing.assert_allclose(obs_c[:, 0:3], expected, rtol=1e-6, atol=1e-7)
+        np.testing.assert_array_equal(obs_c[:, 3:], obs_p[:, 3:])
+        a = rng.uniform(-0.05, 0.05, (64, 4))
+        obs_p, r_p, term_p, trunc_p, _ = plain.step(a)
+        obs_c, r_c, term_c, trunc_c, _ = clipped.step(a)
+        np.testing.assert_array_equal(r_c, r_p)  # the reward sees the true distance
+        np.testing.assert_array_equal(term_c, term_p)
+    env = suite.load("quadcopter", "goal3d", task_kwargs={"random": 5})
+    env.task.task = clipped.task
+    ts = env.reset()
+    err = env.physics.position() - env.task.goal
+    np.testing.assert_allclose(ts.observation["position_error"], err * min(1.0, 0.5 / np.linalg.norm(err)),
+                               rtol=1e-6)
+    with pytest.raises(ValueError, match="position_error_clip must be > 0"):
+        get_task("goal3d").with_options(position_error_clip=0.0)
+
 # ---- action repeat ----------------------------------------------------------------------------
 
 def test_action_repeat_equals_held_actions_with_summed_rewards():

@@ -2,7 +2,7 @@
 
     pytest -m slow tests/test_learning.py
 
-Each takes several minutes (Stage 3: an hour) on 2 CPU cores; they are not part of the
+Each takes several minutes (Stage 3: half an hour) on 2 CPU cores; they are not part of the
 default run.
 """
 
@@ -22,7 +22,7 @@ def test_fast_profile_solves_stage1(tmp_path, algo):
 
 
 STAGE2_ALGO = "td3"
-STAGE3_ALGO = "sac"
+STAGE3_ALGO = "ppo"
 
 
 @pytest.mark.slow
@@ -44,19 +44,17 @@ def test_fast_pitch_recipe_beats_table2(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the fast3d recipe does not meet the Stage 3 criterion yet "
-                   "(docs/results.md); strict: when it passes, remove this mark")
 def test_fast3d_recipe_reaches_and_holds_random_goals(tmp_path):
-    """Stage 3 criterion: >= 90 % of 100 random goals (seed 1, not the training seed) reached
+    """Stage 3 criterion: >= 90 % of 100 random goals (seed 1000, not a training seed) reached
     and held within 0.10 m over the last second of a 10 s flight, and no crash."""
     from quad_mj.evaluation import goal_reaching
     from quad_mj.rl.checkpoint import load_policy, run_task
 
     cfg = load_config([f"algo={STAGE3_ALGO}", "task=goal3d", "profile=fast3d", "seed=0",
-                       f"out={tmp_path}", "train.max_minutes=60", "train.progress=false",
+                       f"out={tmp_path}", "train.max_minutes=30", "train.progress=false",
                        "eval.record=false"])
     train(cfg)
     task = run_task(tmp_path)
-    result = goal_reaching(load_policy(tmp_path, task), task, 100, seed=1)
+    result = goal_reaching(load_policy(tmp_path, task), task, 100, seed=1000)
     assert result["crash_rate"] == 0.0 and result["success_rate"] >= 0.9, \
         {k: v for k, v in result.items() if k != "flights"}

@@ -177,6 +177,29 @@ def test_goal_curriculum_ramps_with_episodes_and_evaluates_on_the_task(tmp_path)
                    "train.curriculum={goal_scale_from:0.2,episodes:40}"))
     with pytest.raises(ValueError, match="goal_scale_from in"):
         train(tiny(tmp_path / "c", "algo=ddpg", "task=goal3d", "train.curriculum={goal_scale_from:2}"))
+    with pytest.raises(ValueError, match="exactly one of episodes"):
+        train(tiny(tmp_path / "d", "algo=ddpg", "task=goal3d",
+                   "train.curriculum={goal_scale_from:0.2,episodes:40,env_steps:100}"))
+
+
+def test_goal_curriculum_in_env_steps_follows_the_decision_count(tmp_path):
+    from quad_mj.rl.train import GoalCurriculum
+
+    class Core:
+        goal_scale = 1.0
+
+    core = Core()
+    curriculum = GoalCurriculum(core, 0.1, 1000, "env_steps")
+    curriculum.update({"episodes": 10**6, "env_steps": 500})  # many short episodes change nothing
+    assert core.goal_scale == pytest.approx(0.55)
+    curriculum.update({"episodes": 0, "env_steps": 5000})
+    assert core.goal_scale == 1.0
+    with pytest.raises(ValueError, match="unit must be one of"):
+        GoalCurriculum(core, 0.1, 1000, "seconds")
+    cfg = tiny(tmp_path, "algo=ddpg", "task=goal3d", "train.episodes=8",
+               "train.curriculum={goal_scale_from:0.2,env_steps:100000}")
+    summary = train(cfg)
+    assert summary["episodes"] >= 8
 
 
 def test_action_repeat_config_trains_and_evaluates_through_held_actions(tmp_path):
@@ -202,3 +225,31 @@ def test_resume_with_a_new_learning_rate_uses_it(tmp_path, capsys):
     assert all(g["lr"] == 1e-5 for o in agent.optimizers.values() for g in o.param_groups)
     assert "learning rate 0.001 -> 1e-05" in capsys.readouterr().out
     assert "optim.lr 0.001 -> 1e-05" in (tmp_path / "resumes.txt").read_text()
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_action_limit_bounds_the_actor_its_exploration_and_the_loaded_policy(tmp_path, algo):
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    limit = [1.0, 0.2, 0.2, 0.1]
+    cfg = tiny(tmp_path, f"algo={algo}", "task=goal3d", "train.episodes=8", f"network.action_limit={limit}")
+    agent = make_agent(algo, 16, 4, cfg)
+    obs = TensorDict({"observation": 100.0 * torch.randn(2000, 16)}, [2000])  # drives the tanh to its ends
+    with set_exploration_type(ExplorationType.RANDOM):
+        explored = agent.collector_policy(obs.clone())["action"].detach()
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        mean = agent.actor(obs.clone())["action"].detach()
+    for actions in (explored, mean):
+        peak = actions.abs().amax(0)
+        assert torch.all(peak <= torch.tensor(limit) + 1e-6)
+        assert torch.all(peak >= 0.95 * torch.tensor(limit))  # the bound is reached, not just respected
+    summary = train(cfg)
+    policy = ckpt.load_policy(Path(summary["run_dir"]), get_task("goal3d"))
+    out = policy(100.0 * np.random.default_rng(0).standard_normal((500, 16)).astype(np.float32))
+    assert np.all(np.abs(out) <= np.array(limit) + 1e-6)
+    with pytest.raises(ValueError, match="network.action_limit"):  # a resume may not change it
+        train(tiny(tmp_path, f"algo={algo}", "task=goal3d", "train.episodes=16", "resume=true"))
+    with pytest.raises(ValueError, match=r"network.action_limit must be null, one number or 4 numbers"):
+        make_agent(algo, 16, 4, tiny(tmp_path, "network.action_limit=[1,0.2]"))
+    with pytest.raises(ValueError, match=r"in \(0, 1\]"):
+        make_agent(algo, 16, 4, tiny(tmp_path, "network.action_limit=0"))

@@ -251,6 +251,26 @@ def test_plot_of_a_two_seed_sweep_writes_a_nonblank_png(tmp_path):
     nonblank(tmp_path / "cli.png")
 
 
+
+def test_final_error_plot_averages_the_eval_column_over_seeds(tmp_path):
+    for seed, error in ((0, 0.4), (1, 0.1)):
+        run = tmp_path / f"ppo_s{seed}"
+        make_run(run, "ppo", seed, task="goal3d")
+        (run / "config.yaml").write_text(f"algo: ppo\ntask: goal3d\nseed: {seed}\n"
+                                         "train:\n  success_final_error: 0.1\n")
+        rows = (run / "eval.csv").read_text().splitlines()
+        (run / "eval.csv").write_text("\n".join([rows[0]] + [",".join(r.split(",")[:5] + [str(error)]
+                                                  + r.split(",")[6:]) for r in rows[1:]]) + "\n")
+    runs = [plots.load_run(tmp_path / f"ppo_s{s}") for s in (0, 1)]
+    xs, mean, std = plots._eval_points(runs, "env_steps", "eval_final_error_mean")
+    np.testing.assert_allclose(mean, 0.25)
+    np.testing.assert_allclose(std, 0.15)
+    assert xs.size == 7
+    out = plots.plot_training([tmp_path], tmp_path / "fe.png", y="final_error", x="env_steps")
+    nonblank(out)
+    with pytest.raises(ValueError, match="y must be one of"):
+        plots.plot_training([tmp_path], tmp_path / "bad.png", y="success")
+
 def test_plot_errors_are_clear(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(ValueError, match="no train.csv"):

@@ -101,7 +101,8 @@ class QuadTaskCore:
 
     def _observation(self, err, euler, vel_b, rates) -> np.ndarray:
         rotor = rpm_from_thrust(self.sim.act, self.airframe.ct) if self.task.rotor_speed_observation else None
-        return observation(err, euler, vel_b, rates, self.previous_action, rotor, self.airframe.hover_rpm)
+        return observation(err, euler, vel_b, rates, self.previous_action, rotor, self.airframe.hover_rpm,
+                           self.task.position_error_clip)
 
     def step(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """One decision: the action held for ``task.action_repeat`` control periods.

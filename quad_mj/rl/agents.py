@@ -49,18 +49,43 @@ def _action_spec(action_dim: int) -> Bounded:
     return Bounded(-1.0, 1.0, (action_dim,), dtype=torch.float32)
 
 
+def action_limit(action_dim: int, cfg) -> torch.Tensor:
+    """The actor's output bound per action entry, ``network.action_limit`` (null = 1 for all).
+
+    The actor's tanh squashes onto ``[-limit, limit]``, a part of the env's [-1, 1] range: the
+    task is unchanged, the policy simply commands at most that fraction of a channel's full
+    scale. Goal3d's torques are sized far beyond what flying needs (the baseline controller uses
+    under 5 % of them 90 % of the time), so at full range the tanh's resolution and, worse, the
+    exploration noise are spent on torques that only tumble the drone.
+    """
+    limit = cfg.network.get("action_limit")
+    if limit is None:
+        return torch.ones(action_dim)
+    values = list(limit) if not isinstance(limit, (int, float)) else [float(limit)] * action_dim
+    if len(values) != action_dim or not all(0.0 < float(v) <= 1.0 for v in values):
+        raise ValueError(f"config: network.action_limit must be null, one number or {action_dim} numbers "
+                         f"(one per action entry of the task) in (0, 1], got {limit!r}")
+    return torch.tensor([float(v) for v in values], dtype=torch.float32)
+
+
+def _actor_spec(action_dim: int, cfg) -> Bounded:
+    limit = action_limit(action_dim, cfg)
+    return Bounded(-limit, limit, (action_dim,), dtype=torch.float32)
+
+
 def make_deterministic_actor(obs_dim: int, action_dim: int, cfg) -> TensorDictSequential:
     net = TensorDictModule(_mlp(obs_dim, action_dim, cfg), in_keys=["observation"], out_keys=["param"])
     return TensorDictSequential(net, TanhModule(in_keys=["param"], out_keys=["action"],
-                                                spec=_action_spec(action_dim)))
+                                                spec=_actor_spec(action_dim, cfg)))
 
 
 def make_stochastic_actor(obs_dim: int, action_dim: int, cfg) -> ProbabilisticActor:
     net = nn.Sequential(_mlp(obs_dim, 2 * action_dim, cfg), NormalParamExtractor())
     module = TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"])
-    return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=_action_spec(action_dim),
+    limit = action_limit(action_dim, cfg)
+    return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=_actor_spec(action_dim, cfg),
                               distribution_class=TanhNormal,
-                              distribution_kwargs={"low": -1.0, "high": 1.0},
+                              distribution_kwargs={"low": -limit, "high": limit},
                               default_interaction_type=InteractionType.RANDOM,
                               return_log_prob=True)
 
@@ -105,6 +130,7 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
         return Agent(algo, actor, actor, loss, optimizers, SoftUpdate(loss, tau=o.polyak))
 
     actor = make_deterministic_actor(obs_dim, action_dim, cfg)
+    actor_spec = _actor_spec(action_dim, cfg)  # exploration stays within the actor's bound
     qnet = make_qvalue(obs_dim, action_dim, cfg)
     if algo == "td3":
         loss = TD3Loss(actor, qnet, action_spec=spec, num_qvalue_nets=2, policy_noise=a.policy_noise,
@@ -115,12 +141,12 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
         critic_params = loss.value_network_params
     loss.make_value_estimator(gamma=gamma)
     if algo == "ddpg" and a.noise == "ou":
-        exploration = OrnsteinUhlenbeckProcessModule(spec=spec, sigma=a.exploration_sigma,
+        exploration = OrnsteinUhlenbeckProcessModule(spec=actor_spec, sigma=a.exploration_sigma,
                                                      annealing_num_steps=1, eps_init=1.0, eps_end=1.0)
     elif algo == "ddpg" and a.noise != "gaussian":
         raise ValueError(f"algo.noise must be 'gaussian' or 'ou', got {a.noise!r}")
     else:
-        exploration = AdditiveGaussianModule(spec=spec, sigma_init=a.exploration_sigma,
+        exploration = AdditiveGaussianModule(spec=actor_spec, sigma_init=a.exploration_sigma,
                                              sigma_end=a.exploration_sigma, annealing_num_steps=1)
     optimizers = {"actor": adam(loss.actor_network_params.flatten_keys().values()),
                   "critic": adam(critic_params.flatten_keys().values())}

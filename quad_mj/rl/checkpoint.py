@@ -27,8 +27,9 @@ FORMAT_VERSION = 1
 CHECKPOINT = "checkpoint.pt"
 BEST_POLICY = "best_policy.pt"
 MUST_MATCH = ("algo.name", "task", "network.hidden_sizes", "network.activation",
-              "env.rotor_speed_observation", "env.action_repeat")
-DEFAULTS = {"env.action_repeat": 1}
+              "env.rotor_speed_observation", "env.action_repeat", "network.action_limit",
+              "env.position_error_clip")
+DEFAULTS = {"env.action_repeat": 1, "network.action_limit": None, "env.position_error_clip": None}
 """Values of keys that configs written before the key existed imply."""
 
 

@@ -1,6 +1,7 @@
 """Training curves of one or more runs, in the style of the paper's Figs. 2-3.
 
-``quad-mj plot RUN_DIR... [out=FILE.png] [labels=a,b] [smooth=N] [x=episodes|env_steps|wall_time]``
+``quad-mj plot RUN_DIR... [out=FILE.png] [labels=a,b] [smooth=N] [x=episodes|env_steps|wall_time]
+[y=return|final_error]``
 
 A run directory holds ``config.yaml`` (with ``algo`` (a name, or a map with ``name``), ``task``
 and ``seed``), ``train.csv`` (``episodes,env_steps,wall_time,train_return``: one row per
@@ -164,21 +165,22 @@ def _mean_band(curves: list[tuple[np.ndarray, np.ndarray]], points: int = 400):
     return grid, ys.mean(0), ys.std(0)
 
 
-def _eval_points(runs: list[dict], x: str):
-    """(x, mean, std or None) of the evaluation returns over a group's runs."""
-    evals = [r["eval"] for r in runs if r["eval"] and r["eval"].get(x) is not None and r["eval"][x].size]
+def _eval_points(runs: list[dict], x: str, column: str = "eval_return_mean"):
+    """(x, mean, std or None) of an eval.csv column (the returns by default) over a group's runs."""
+    evals = [r["eval"] for r in runs if r["eval"] and r["eval"].get(x) is not None and r["eval"][x].size
+             and r["eval"].get(column) is not None]
     if not evals:
         return None
     if len(evals) == 1:
         e = evals[0]
-        xs, ys = _monotone(e[x], e["eval_return_mean"])
+        xs, ys = _monotone(e[x], e[column])
         return xs, ys, None
-    first = _monotone(evals[0][x], evals[0]["eval_return_mean"])[0]
-    same = all(np.array_equal(_monotone(e[x], e["eval_return_mean"])[0], first) for e in evals)
+    first = _monotone(evals[0][x], evals[0][column])[0]
+    same = all(np.array_equal(_monotone(e[x], e[column])[0], first) for e in evals)
     if same:
-        ys = np.stack([_monotone(e[x], e["eval_return_mean"])[1] for e in evals])
+        ys = np.stack([_monotone(e[x], e[column])[1] for e in evals])
         return first, ys.mean(0), ys.std(0)
-    curves = [_monotone(e[x], e["eval_return_mean"]) for e in evals]
+    curves = [_monotone(e[x], e[column]) for e in evals]
     hi = min(c[0][-1] for c in curves)
     lo = max(c[0][0] for c in curves)
     grid = first[(first >= lo) & (first <= hi)]
@@ -188,8 +190,12 @@ def _eval_points(runs: list[dict], x: str):
     return grid, ys.mean(0), ys.std(0)
 
 
+Y_AXES = ("return", "final_error")
+
+
 def plot_training(run_dirs: Sequence, out=None, *, labels: Sequence[str] | None = None,
-                  smooth: int | None = None, x: str = "episodes", title: str | None = None) -> Path:
+                  smooth: int | None = None, x: str = "episodes", title: str | None = None,
+                  y: str = "return") -> Path:
     """Draw the training curves of ``run_dirs`` (runs or folders of runs) to the PNG ``out``.
 
     ``labels``: one per entry of ``run_dirs`` (every run found under that entry gets it); by
@@ -197,10 +203,15 @@ def plot_training(run_dirs: Sequence, out=None, *, labels: Sequence[str] | None 
     moving-average window in rows of train.csv (default ``max(1, rows // 50)``). ``x``: the
     horizontal axis, ``episodes`` (the paper's), ``env_steps`` or ``wall_time``. ``out``
     defaults to ``training_curves.png`` inside the single run directory given, else in the
-    current directory. Returns the path written.
+    current directory. ``y``: ``return`` (training line and evaluation markers, the paper's
+    figures) or ``final_error``: the mean final distance to the goal of each evaluation, on a
+    log scale, with the runs' stage criterion (``train.success_final_error``) dashed. Returns
+    the path written.
     """
     if x not in X_AXES:
         raise ValueError(f"x must be one of {sorted(X_AXES)}, got {x!r}")
+    if y not in Y_AXES:
+        raise ValueError(f"y must be one of {list(Y_AXES)}, got {y!r}")
     run_dirs = [Path(p) for p in (run_dirs if not isinstance(run_dirs, (str, Path)) else [run_dirs])]
     if not run_dirs:
         raise ValueError("plot_training needs at least one run directory")
@@ -230,7 +241,9 @@ def plot_training(run_dirs: Sequence, out=None, *, labels: Sequence[str] | None 
 
     fig, ax = plt.subplots(figsize=(8.0, 5.0), constrained_layout=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for k, (label, members) in enumerate(groups.items()):
+    if y == "final_error":
+        _draw_final_errors(ax, groups, runs, x, colors)
+    for k, (label, members) in enumerate(groups.items() if y == "return" else ()):
         color = colors[k % len(colors)]
         curves = []
         for run in members:
@@ -248,7 +261,7 @@ def plot_training(run_dirs: Sequence, out=None, *, labels: Sequence[str] | None 
             ax.errorbar(ex, ey, yerr=es, fmt="o", ms=4.5, color=color, mec="k", mew=0.5,
                         elinewidth=1, capsize=2, label=f"{label} eval")
     ax.set_xlabel(X_AXES[x])
-    ax.set_ylabel("return per episode")
+    ax.set_ylabel("return per episode" if y == "return" else "evaluation: mean final distance to goal (m)")
     tasks = sorted({r["task"] for r in runs if r["task"]})
     ax.set_title(title or ("training curves" + (f": {', '.join(tasks)}" if tasks else "")))
     ax.grid(alpha=0.3)
@@ -263,8 +276,26 @@ def plot_training(run_dirs: Sequence, out=None, *, labels: Sequence[str] | None 
     return out
 
 
+def _draw_final_errors(ax, groups: dict, runs: list[dict], x: str, colors) -> None:
+    for k, (label, members) in enumerate(groups.items()):
+        ev = _eval_points(members, x, "eval_final_error_mean")
+        if ev is None:
+            continue
+        ex, ey, es = ev
+        n = len(members)
+        color = colors[k % len(colors)]
+        ax.plot(ex, ey, "o-", ms=3.5, lw=1.2, color=color, mec="k", mew=0.4,
+                label=label + (f" (mean of {n} seeds)" if n > 1 else ""))
+        if es is not None:
+            ax.fill_between(ex, np.maximum(ey - es, 1e-3), ey + es, color=color, alpha=0.2, lw=0)
+    criteria = {(r["config"].get("train") or {}).get("success_final_error") for r in runs} - {None}
+    for c in sorted(criteria):
+        ax.axhline(float(c), color="k", ls="--", lw=1.0, label=f"criterion {float(c):g} m")
+    ax.set_yscale("log")
+
+
 USAGE = ("usage: quad-mj plot RUN_DIR... [out=FILE.png] [labels=a,b] [smooth=N] "
-         "[x=episodes|env_steps|wall_time] [title=TEXT]")
+         "[x=episodes|env_steps|wall_time] [y=return|final_error] [title=TEXT]")
 
 
 def main(args: list[str]) -> int:
@@ -277,7 +308,7 @@ def main(args: list[str]) -> int:
     flags = [a for a in rest if a.startswith("-")]
     if flags:
         raise ValueError(f"unknown flag(s) {flags}; {USAGE}")
-    unknown = set(pairs) - {"out", "labels", "smooth", "x", "title"}
+    unknown = set(pairs) - {"out", "labels", "smooth", "x", "y", "title"}
     if unknown:
         raise ValueError(f"unknown option(s) {sorted(unknown)}; {USAGE}")
     if not rest:
@@ -292,6 +323,7 @@ def main(args: list[str]) -> int:
         if smooth < 1:
             raise ValueError("smooth must be >= 1")
     out = plot_training(rest, pairs.get("out"), labels=labels, smooth=smooth,
-                        x=pairs.get("x", "episodes"), title=pairs.get("title"))
+                        x=pairs.get("x", "episodes"), title=pairs.get("title"),
+                        y=pairs.get("y", "return"))
     print(f"wrote {out}")
     return 0
