@@ -72,7 +72,8 @@ def plot_flights(picks: dict, seconds: float, out: Path) -> None:
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[2].axhline(TABLE2_TARGETS["final_error"], color="k", ls=":", lw=1, label="paper's final error")
-    axes[2].axhline(0.10, color="grey", ls="--", lw=1, label="0.10 m")
+    radius = get_task("pitch").goal_radius
+    axes[2].axhline(radius, color="grey", ls="--", lw=1, label=f"goal ball {radius:g} m")
     axes[2].legend(fontsize=7)
     fig.suptitle("Table II flight: (0, 0, 0) to (1, 0, 1) m")
     fig.tight_layout()

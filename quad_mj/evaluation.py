@@ -22,6 +22,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from quad_mj.airframe import Airframe
+from quad_mj.metrics import PAPER_SAC_STAGE2
 from quad_mj.tasks import InitialStateSampler, Task, get_task
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -131,7 +132,7 @@ def _json_default(value):
 
 # ---- stage criteria ---------------------------------------------------------------------------
 
-TABLE2_TARGETS = {"final_error": 0.054, "t_reach_0_10": 13.305, "rmse_3d": 0.562}
+TABLE2_TARGETS = {k: PAPER_SAC_STAGE2[k] for k in ("final_error", "t_reach_0_10", "rmse_3d")}
 """The paper's best SAC on Stage 2 (Table II): to beat it, a flight from (0, 0, 0) to
 (1, 0, 1) must end closer, reach the 0.10 m ball sooner and have a lower 3D RMSE."""
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from quad_mj.airframe import Airframe
 from quad_mj.mixer import Mixer
-from quad_mj.reward import PAPER_WEIGHTS, RewardWeights, shaped_reward
+from quad_mj.reward import PAPER_WEIGHTS, RewardWeights, position_distance, shaped_reward
 
 OBSERVATION_LAYOUT = (
     ("position_error", 3), ("euler", 3), ("body_velocity", 3), ("body_rates", 3),
@@ -264,10 +264,12 @@ def get_task(task: str | Task) -> Task:
 # ---- observation, reward, episode end (batched; the only implementations) ----------------------
 
 def clip_norm(vectors: np.ndarray, max_norm: float) -> np.ndarray:
-    """``vectors`` (..., 3) scaled down to at most ``max_norm``, directions kept."""
+    """``vectors`` (..., 3) scaled down to at most ``max_norm``, directions kept. The norm is the
+    reward's :func:`~quad_mj.reward.position_distance`, so one drone and a row of a batch clip
+    to the same bits."""
     if not math.isfinite(max_norm):
         return vectors
-    norm = np.sqrt(np.sum(vectors * vectors, axis=-1, keepdims=True))
+    norm = position_distance(vectors)[..., None]
     return vectors * np.minimum(1.0, max_norm / np.maximum(norm, 1e-300))
 
 

@@ -68,22 +68,21 @@ def action_limit(action_dim: int, cfg) -> torch.Tensor:
     return torch.tensor([float(v) for v in values], dtype=torch.float32)
 
 
-def _actor_spec(action_dim: int, cfg) -> Bounded:
-    limit = action_limit(action_dim, cfg)
-    return Bounded(-limit, limit, (action_dim,), dtype=torch.float32)
+def _actor_spec(limit: torch.Tensor) -> Bounded:
+    return Bounded(-limit, limit, limit.shape, dtype=torch.float32)
 
 
 def make_deterministic_actor(obs_dim: int, action_dim: int, cfg) -> TensorDictSequential:
     net = TensorDictModule(_mlp(obs_dim, action_dim, cfg), in_keys=["observation"], out_keys=["param"])
     return TensorDictSequential(net, TanhModule(in_keys=["param"], out_keys=["action"],
-                                                spec=_actor_spec(action_dim, cfg)))
+                                                spec=_actor_spec(action_limit(action_dim, cfg))))
 
 
 def make_stochastic_actor(obs_dim: int, action_dim: int, cfg) -> ProbabilisticActor:
     net = nn.Sequential(_mlp(obs_dim, 2 * action_dim, cfg), NormalParamExtractor())
     module = TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"])
     limit = action_limit(action_dim, cfg)
-    return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=_actor_spec(action_dim, cfg),
+    return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=_actor_spec(limit),
                               distribution_class=TanhNormal,
                               distribution_kwargs={"low": -limit, "high": limit},
                               default_interaction_type=InteractionType.RANDOM,
@@ -130,7 +129,7 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
         return Agent(algo, actor, actor, loss, optimizers, SoftUpdate(loss, tau=o.polyak))
 
     actor = make_deterministic_actor(obs_dim, action_dim, cfg)
-    actor_spec = _actor_spec(action_dim, cfg)  # exploration stays within the actor's bound
+    actor_spec = _actor_spec(action_limit(action_dim, cfg))  # exploration stays within the actor's bound
     qnet = make_qvalue(obs_dim, action_dim, cfg)
     if algo == "td3":
         loss = TD3Loss(actor, qnet, action_spec=spec, num_qvalue_nets=2, policy_noise=a.policy_noise,
