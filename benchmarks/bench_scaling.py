@@ -37,7 +37,10 @@ def bench(backend: str, overrides: list[str], seconds: float, workers: int, upda
     from torchrl.data import LazyTensorStorage, ReplayBuffer
 
     from quad_mj.rl.agents import make_agent
-    from quad_mj.rl.train import TrainEnvFactory, load_config, make_collector, off_policy_update, train_task
+    from quad_mj.rl.collectors import make_collector
+    from quad_mj.rl.config import load_config, train_task
+    from quad_mj.rl.train import off_policy_update
+    from quad_mj.rl.train_env import TrainEnvFactory
 
     torch.set_num_threads(max(1, int(os.environ.get("QUAD_MJ_TORCH_THREADS", 1))))   # as quad-mj train
     cfg = load_config(["profile=fast", "algo=td3", "task=hover", *overrides,

@@ -12,7 +12,7 @@ import sys
 COMMANDS = {
     "demo": ("quad_mj.demo", "main", "a short demo flight of the baseline controller"),
     "bench": ("quad_mj.bench", "main", "env steps/s of every front end against raw MuJoCo"),
-    "eval": ("quad_mj.evaluation", "main", "evaluate a policy (pid or checkpoint=RUN_DIR), Table II metrics"),
+    "eval": ("quad_mj.rl.evaluate", "main", "evaluate a policy (pid or checkpoint=RUN_DIR), Table II metrics"),
     "train": ("quad_mj.rl.train", "main", "train ddpg|td3|sac|ppo with TorchRL"),
     "sweep": ("quad_mj.rl.sweep", "main", "Hydra multirun of train over seeds/algos/tasks into sweeps/NAME"),
     "replay": ("quad_mj.viz.replay", "main", "replay a .rrd recording, or write its report"),

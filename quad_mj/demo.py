@@ -14,14 +14,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from quad_mj.cli import parse_overrides
+from quad_mj.rl.config import load_config
+from quad_mj.rl.evaluate import main as eval_main
+from quad_mj.rl.train import train
+from quad_mj.viz import plots, replay
+
 
 def main(args: list[str]) -> int:
-    from quad_mj.cli import parse_overrides
-    from quad_mj.evaluation import make_policy
-    from quad_mj.evaluation import main as eval_main
-    from quad_mj.rl.train import load_config, train
-    from quad_mj.tasks import get_task
-
     pairs, _ = parse_overrides(args)
     known = {"out", "algo", "task", "minutes", "seed"}
     if set(pairs) - known:
@@ -42,8 +42,6 @@ def main(args: list[str]) -> int:
     eval_main([f"checkpoint={run_dir}", f"task={task}", "episodes=5", "seed=0", f"out={eval_dir}"])
 
     print("\n[3/3] figures")
-    from quad_mj.viz import plots, replay
-
     written = [str(plots.plot_training([run_dir], out / "training_curves.png"))]
     recordings = sorted(eval_dir.glob("*.rrd"))
     if recordings:

@@ -1,7 +1,8 @@
 """One evaluation path for every policy: noise-free flights, Table II metrics, records.
 
-``quad-mj eval policy=pid task=pitch episodes=5 seed=0 start=0,0,0 horizon=20 out=DIR``
-or ``quad-mj eval checkpoint=RUN_DIR ...`` for a trained agent. The flights of one call are
+A policy is any callable (N, obs_dim) -> (N, k): the baseline controller (:func:`make_policy`),
+or a trained actor that ``quad-mj eval checkpoint=RUN_DIR`` (:mod:`quad_mj.rl.evaluate`) loads
+and hands over; this module knows nothing of training. The flights of one call are
 flown together as one batch (:class:`~quad_mj.envs.core.QuadTaskCore`), so the evaluation
 uses the same physics, observation and episode-end code as training.
 
@@ -22,8 +23,12 @@ from typing import Callable, Mapping
 import numpy as np
 
 from quad_mj.airframe import Airframe
-from quad_mj.metrics import PAPER_SAC_STAGE2
+from quad_mj.control import CascadedController
+from quad_mj.metrics import PAPER_SAC_STAGE2, aggregate, table2_metrics
+from quad_mj.rollouts import episodes as split_episodes
+from quad_mj.rollouts import fly_batch, sample_starts
 from quad_mj.tasks import InitialStateSampler, Task, get_task
+from quad_mj.viz.recording import safe_record_flight
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """A policy maps (N, obs_dim) float32 observations to (N, k) actions in [-1, 1]."""
@@ -52,9 +57,8 @@ def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, s
     rotor_rpm, action (NaN at t=0), reward (0 at t=0), reward_terms; and the scalars crashed,
     end_reason, success, steps.
     """
-    from quad_mj.rollouts import episodes as split_episodes
-    from quad_mj.rollouts import fly_batch, sample_starts
-
+    if int(episodes) < 1:
+        raise ValueError(f"episodes must be at least 1, got {episodes!r}")
     base = get_task(task)
     dwell_time = base.dwell_time if math.isfinite(base.dwell_time) else 1.0
     task = evaluation_task(base, horizon, start)
@@ -81,8 +85,6 @@ def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, s
 
 
 def flight_metrics(flight: dict) -> dict:
-    from quad_mj.metrics import table2_metrics
-
     m = table2_metrics(flight["time"], flight["position"], flight["goal"], crashed=flight["crashed"])
     m.update({"success": flight["success"], "crashed": flight["crashed"],
               "return": float(np.sum(flight["reward"])), "steps": flight["steps"],
@@ -93,8 +95,6 @@ def flight_metrics(flight: dict) -> dict:
 def evaluate(policy: Policy, task: str | Task, episodes: int = 5, *, out: str | Path | None = None,
              record: bool = True, **fly_kwargs) -> dict:
     """Fly, compute Table II metrics per episode and aggregated, write DIR/metrics.json."""
-    from quad_mj.metrics import aggregate
-
     flights = fly(policy, task, episodes, **fly_kwargs)
     per_episode = [flight_metrics(f) for f in flights]
     result = {"aggregate": aggregate(per_episode), "episodes": per_episode}
@@ -109,10 +109,7 @@ def evaluate(policy: Policy, task: str | Task, episodes: int = 5, *, out: str | 
 
 
 def record_flights(flights: list[dict], out: Path, task_name: str, prefix: str = "flight") -> list[str]:
-    try:
-        from quad_mj.viz.recording import safe_record_flight
-    except ImportError:
-        return []
+    """One .rrd per flight (a recording failure warns and is skipped); the paths written."""
     paths = []
     for i, flight in enumerate(flights):
         p = safe_record_flight(out / f"{prefix}_{i:02d}.rrd", flight, task_name=task_name,
@@ -172,14 +169,14 @@ def goal_reaching(policy: Policy, task: str | Task = "goal3d", episodes: int = 1
 
 # ---- policies ---------------------------------------------------------------------------------
 
-def make_policy(name: str | None, task: Task, checkpoint: str | None = None,
-                airframe: Airframe | None = None) -> tuple[Policy, Callable[[], None] | None]:
-    """('pid' or a checkpoint run dir) -> (policy, reset function or None)."""
-    if checkpoint:
-        from quad_mj.rl.checkpoint import load_policy
-        return load_policy(checkpoint, task), None
-    if name in ("pid", "baseline", "cascaded"):
-        from quad_mj.control import CascadedController
+BASELINE_NAMES = ("pid", "baseline", "cascaded")
+
+
+def make_policy(name: str, task: Task, airframe: Airframe | None = None
+                ) -> tuple[Policy, Callable[[], None] | None]:
+    """A built-in policy by name -> (policy, reset function or None): ``pid`` (the baseline
+    cascaded controller) or ``zero`` (hover command)."""
+    if name in BASELINE_NAMES:
         controller = CascadedController(task, airframe=airframe)
         return controller, getattr(controller, "reset", None)
     if name == "zero":
@@ -187,42 +184,11 @@ def make_policy(name: str | None, task: Task, checkpoint: str | None = None,
     raise ValueError(f"unknown policy {name!r}: use policy=pid, policy=zero or checkpoint=RUN_DIR")
 
 
-def _parse_start(value: str | None):
+def parse_start(value: str | None):
+    """``start=x,y,z`` (or ``random``/empty: the task's sampler)."""
     if value in (None, "", "random"):
         return None
     parts = value.strip("()[]").split(",")
     if len(parts) != 3:
         raise ValueError(f"start must be 'random' or x,y,z, got {value!r}")
     return tuple(float(p) for p in parts)
-
-
-def main(args: list[str]) -> int:
-    from quad_mj.cli import parse_overrides
-    from quad_mj.metrics import format_table
-
-    pairs, _ = parse_overrides(args)
-    known = {"policy", "checkpoint", "task", "episodes", "seed", "start", "horizon", "out", "record"}
-    unknown = set(pairs) - known
-    if unknown:
-        raise ValueError(f"unknown eval option(s) {sorted(unknown)}; known: {sorted(known)}")
-    checkpoint = pairs.get("checkpoint")
-    task_name = pairs.get("task")
-    if checkpoint:   # the task the run trained on: its observation, action repeat, variants
-        from quad_mj.rl.checkpoint import run_task
-        task = run_task(checkpoint, task_name)
-    else:
-        task = get_task(task_name or "hover")
-    if not checkpoint and "policy" not in pairs:
-        raise ValueError("give policy=pid (the baseline controller) or checkpoint=RUN_DIR")
-    policy, reset = make_policy(pairs.get("policy"), task, checkpoint)
-    out = pairs.get("out", f"eval_{task.name}")
-    result = evaluate(policy, task, int(pairs.get("episodes", 5)), out=out,
-                      record=pairs.get("record", "true").lower() != "false",
-                      seed=int(pairs.get("seed", 0)), start=_parse_start(pairs.get("start")),
-                      horizon=float(pairs["horizon"]) if "horizon" in pairs else None,
-                      reset_policy=reset)
-    print(format_table(result["aggregate"]))
-    print(f"wrote {Path(out) / 'metrics.json'}")
-    for p in result.get("recordings", []):
-        print(f"wrote {p}")
-    return 0

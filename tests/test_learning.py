@@ -8,7 +8,8 @@ default run.
 
 import pytest
 
-from quad_mj.rl.train import load_config, train
+from quad_mj.rl.config import load_config
+from quad_mj.rl.train import train
 
 
 @pytest.mark.slow

@@ -11,8 +11,10 @@ import torch
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 
 from quad_mj.rl.agents import make_agent
-from quad_mj.rl.train import (TrainEnvFactory, load_config, make_collector, off_policy_update, train,
-                              train_task)
+from quad_mj.rl.collectors import make_collector
+from quad_mj.rl.config import load_config, train_task
+from quad_mj.rl.train import off_policy_update, train
+from quad_mj.rl.train_env import TrainEnvFactory
 
 TINY = ["env.num_envs=4", "env.horizon=0.25", "collector.frames_per_batch=64",
         "collector.init_random_frames=128", "optim.batch_size=32", "network.hidden_sizes=[16,16]",

@@ -14,7 +14,11 @@ import torch
 
 from quad_mj.rl import checkpoint as ckpt
 from quad_mj.rl.agents import make_agent
-from quad_mj.rl.train import load_config, make_train_env, off_policy_update, restore, save_checkpoint, train
+from quad_mj.rl.checkpoint import restore, save_checkpoint, warm_start
+from quad_mj.rl.config import load_config
+from quad_mj.rl.curriculum import GoalCurriculum
+from quad_mj.rl.train import off_policy_update, train
+from quad_mj.rl.train_env import make_train_env
 from quad_mj.tasks import get_task
 
 TINY = ["env.num_envs=4", "env.horizon=0.25", "collector.frames_per_batch=64",
@@ -121,7 +125,6 @@ def test_warm_start_maps_action_channels(tmp_path):
                  f"init_from={tmp_path / 'hover'}")
     task = get_task("pitch")
     agent = make_agent("td3", 16, 2, pitch)
-    from quad_mj.rl.train import warm_start
     warm_start(agent, tmp_path / "hover", task, pitch)
     src = ckpt.safe_torch_load(tmp_path / "hover" / "checkpoint.pt")["loss"]
     dst = agent.loss.state_dict()
@@ -164,7 +167,6 @@ def test_goal_curriculum_pulls_goals_towards_starts():
 
 
 def test_goal_curriculum_ramps_with_episodes_and_evaluates_on_the_task(tmp_path):
-    from quad_mj.rl.train import GoalCurriculum
     cfg = tiny(tmp_path, "algo=ddpg", "task=goal3d", "train.episodes=16",
                "train.curriculum={goal_scale_from:0.2,episodes:40}")
     summary = train(cfg)
@@ -183,7 +185,6 @@ def test_goal_curriculum_ramps_with_episodes_and_evaluates_on_the_task(tmp_path)
 
 
 def test_goal_curriculum_in_env_steps_follows_the_decision_count(tmp_path):
-    from quad_mj.rl.train import GoalCurriculum
 
     class Core:
         goal_scale = 1.0
@@ -217,7 +218,6 @@ def test_action_repeat_config_trains_and_evaluates_through_held_actions(tmp_path
 def test_resume_with_a_new_learning_rate_uses_it(tmp_path, capsys):
     train(tiny(tmp_path, "algo=sac", "task=pitch", "train.episodes=8"))
     cfg = tiny(tmp_path, "algo=sac", "task=pitch", "train.episodes=16", "resume=true", "optim.lr=1e-5")
-    from quad_mj.rl.train import make_agent
     from torchrl.data import LazyTensorStorage, ReplayBuffer
     task = get_task("pitch")
     agent = make_agent("sac", task.observation_dim, task.action_dim, cfg)

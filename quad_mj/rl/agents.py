@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import torch
+from tensordict import TensorDict
 from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import Bounded
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import (MLP, AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule,
                              ProbabilisticActor, TanhModule, TanhNormal, ValueOperator)
 from torchrl.modules.distributions import NormalParamExtractor
@@ -151,3 +154,13 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
                   "critic": adam(critic_params.flatten_keys().values())}
     policy = TensorDictSequential(actor, exploration)
     return Agent(algo, actor, policy, loss, optimizers, SoftUpdate(loss, tau=o.polyak), exploration)
+
+
+def numpy_policy(actor: TensorDictModule):
+    """``actor`` as a deterministic numpy policy, (N, obs_dim) float32 -> (N, k) float64."""
+    def policy(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)},
+                            batch_size=[obs.shape[0]])
+            return actor(td)["action"].numpy().astype(np.float64)
+    return policy

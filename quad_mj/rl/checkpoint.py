@@ -1,4 +1,4 @@
-"""Checkpoints: atomic writes, clear errors, resume, warm starts and policy loading.
+"""Checkpoints: atomic writes, clear errors, save and resume, warm starts, policy loading.
 
 Run directory layout::
 
@@ -22,6 +22,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import yaml
+from omegaconf import DictConfig, OmegaConf
+
+from quad_mj.rl.agents import Agent, make_deterministic_actor, make_stochastic_actor, numpy_policy
+from quad_mj.rl.config import train_task
+from quad_mj.tasks import Task, get_task
 
 FORMAT_VERSION = 1
 CHECKPOINT = "checkpoint.pt"
@@ -117,33 +123,23 @@ def load_buffer_state(buffer, state: dict | None) -> None:
 # ---- policies for evaluation -----------------------------------------------------------------
 
 def run_config(run_dir: str | Path) -> dict:
-    import yaml
     path = Path(run_dir) / "config.yaml"
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir} is not a quad_mj run directory (no config.yaml)")
     return yaml.safe_load(path.read_text())
 
 
-def run_task(run_dir: str | Path, task_name: str | None = None):
+def run_task(run_dir: str | Path, task_name: str | None = None) -> Task:
     """The task a run trained on, with its options (rotor-speed observation, action repeat,
     reward variants); ``task_name`` evaluates the run on another task with the same options."""
-    from omegaconf import OmegaConf
-
-    from quad_mj.rl.train import train_task
     cfg = OmegaConf.create(run_config(run_dir))
     if task_name:
         cfg.task = task_name
     return train_task(cfg)
 
 
-def load_policy(run_dir: str | Path, task=None):
-    """The best-eval actor of a run as a numpy policy (N, obs) -> (N, k), deterministic."""
-    from omegaconf import OmegaConf
-    from tensordict import TensorDict
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-    from quad_mj.rl.agents import make_deterministic_actor, make_stochastic_actor
-
+def load_actor(run_dir: str | Path, task: Task | None = None):
+    """(actor module, saved dict) of a run's best policy (or its last checkpoint)."""
     run_dir = Path(run_dir)
     path = run_dir / BEST_POLICY
     if not path.is_file():
@@ -156,12 +152,119 @@ def load_policy(run_dir: str | Path, task=None):
                          f"task {task.name!r} has ({task.observation_dim}, {task.action_dim})")
     make = make_stochastic_actor if cfg.algo.name in ("sac", "ppo") else make_deterministic_actor
     actor = make(obs_dim, action_dim, cfg)
-    actor.load_state_dict(saved["actor"])
+    actor.load_state_dict(saved["actor"] if "actor" in saved else _actor_state(saved["loss"]))
     actor.eval()
+    return actor, saved
 
-    def policy(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            td = TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)},
-                            batch_size=[obs.shape[0]])
-            return actor(td)["action"].numpy().astype(np.float64)
-    return policy
+
+def _actor_state(loss_state: dict) -> dict:
+    """The actor's parameters inside a loss module's state dict (a checkpoint.pt)."""
+    prefix = "actor_network_params."
+    return {k[len(prefix):]: v for k, v in loss_state.items() if k.startswith(prefix)}
+
+
+def load_policy(run_dir: str | Path, task: Task | None = None):
+    """The best-eval actor of a run as a numpy policy (N, obs) -> (N, k), deterministic."""
+    return numpy_policy(load_actor(run_dir, task)[0])
+
+
+# ---- save and resume --------------------------------------------------------------------------
+
+def save_checkpoint(run_dir: Path, agent: Agent, buffer, counters: dict, cfg: DictConfig, task) -> None:
+    state = {
+        "format": FORMAT_VERSION, "config": OmegaConf.to_container(cfg, resolve=True),
+        "obs_dim": task.observation_dim, "action_dim": task.action_dim,
+        "loss": agent.loss.state_dict(),
+        "optimizers": {k: o.state_dict() for k, o in agent.optimizers.items()},
+        "exploration": agent.exploration.state_dict() if agent.exploration is not None else None,
+        "counters": dict(counters), "rng": rng_state(),
+        "buffer": buffer_state(buffer),
+    }
+    atomic_torch_save(state, run_dir / CHECKPOINT)
+
+
+def save_best_policy(run_dir: Path, agent: Agent, cfg: DictConfig, task, evaluation: dict, counters) -> None:
+    atomic_torch_save({
+        "format": FORMAT_VERSION, "config": OmegaConf.to_container(cfg, resolve=True),
+        "obs_dim": task.observation_dim, "action_dim": task.action_dim,
+        "actor": agent.actor.state_dict(), "evaluation": evaluation, "counters": dict(counters),
+    }, run_dir / BEST_POLICY)
+
+
+def restore(run_dir: Path, agent: Agent, buffer, cfg: DictConfig) -> dict:
+    saved = safe_torch_load(run_dir / CHECKPOINT)
+    check_compatible(saved["config"], OmegaConf.to_container(cfg, resolve=True), run_dir / CHECKPOINT)
+    agent.loss.load_state_dict(saved["loss"])
+    for k, o in agent.optimizers.items():
+        o.load_state_dict(saved["optimizers"][k])
+        for group in o.param_groups:    # resume=true optim.lr=X continues at the new rate
+            group["lr"] = float(cfg.optim.lr)
+    old_lr = saved["config"]["optim"]["lr"]
+    if float(old_lr) != float(cfg.optim.lr):
+        print(f"quad-mj train: learning rate {old_lr} -> {cfg.optim.lr} from here on")
+        with open(run_dir / "resumes.txt", "a") as f:
+            f.write(f"env_steps {saved['counters']['env_steps']}: optim.lr {old_lr} -> {cfg.optim.lr}\n")
+    if agent.exploration is not None and saved["exploration"] is not None:
+        agent.exploration.load_state_dict(saved["exploration"])
+    load_buffer_state(buffer, saved["buffer"])
+    set_rng_state(saved["rng"])
+    return saved["counters"]
+
+
+# ---- warm start (curriculum) -----------------------------------------------------------------
+
+def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> list[str]:
+    """Copy a finished run's networks into this agent, mapping action channels by name.
+
+    The observation layout is the same for every task (it holds the full 4-channel previous
+    action), so the hidden layers copy as they are. What depends on the unlocked channels is
+    mapped channel by channel: the actor's output rows (loc and scale halves for a stochastic
+    actor) and the critic's action input columns. A channel the source did not have starts at
+    zero weight (its action starts at 0 = hover thrust / zero torque, and the critic ignores it
+    until trained). Optimizer states and SAC's temperature start fresh.
+    """
+    saved = safe_torch_load(Path(source_dir) / CHECKPOINT)
+    src_cfg = saved["config"]
+    if src_cfg["algo"]["name"] != cfg.algo.name:
+        raise ValueError(f"init_from: {source_dir} was trained with {src_cfg['algo']['name']}, "
+                         f"this run uses {cfg.algo.name}")
+    src_channels = tuple(get_task(src_cfg["task"]).channels)
+    dst_channels = tuple(task.channels)
+    obs_dim = task.observation_dim
+    if saved["obs_dim"] != obs_dim:
+        raise ValueError(f"init_from: observation sizes differ ({saved['obs_dim']} vs {obs_dim}); "
+                         "use the same env.rotor_speed_observation setting")
+    src_state = saved["loss"]
+    dst_state = agent.loss.state_dict()
+    copied = []
+    for key, dst in dst_state.items():
+        if key not in src_state or "param" not in key:
+            continue
+        src = src_state[key]
+        if src.shape == dst.shape:
+            dst_state[key] = src.clone()
+        else:
+            dst_state[key] = _map_channels(src, dst.clone(), src_channels, dst_channels, obs_dim)
+        copied.append(key)
+    agent.loss.load_state_dict(dst_state)
+    return copied
+
+
+def _map_channels(src, dst, src_channels, dst_channels, obs_dim):
+    """Copy ``src`` into ``dst`` along the one axis where they differ, channel by channel."""
+    shared = [(src_channels.index(c), j) for j, c in enumerate(dst_channels) if c in src_channels]
+    ks, kd = len(src_channels), len(dst_channels)
+    axis = next(i for i, (a, b) in enumerate(zip(src.shape, dst.shape)) if a != b)
+    src, dst = src.movedim(axis, 0), dst.movedim(axis, 0)
+    if src.shape[0] == obs_dim + ks:                             # critic input columns
+        dst[:obs_dim] = src[:obs_dim]
+        dst[obs_dim:] = 0.0
+        for i, j in shared:
+            dst[obs_dim + j] = src[obs_dim + i]
+    else:                                                        # actor output rows
+        halves = 2 if src.shape[0] == 2 * ks and dst.shape[0] == 2 * kd else 1
+        dst[:kd] = 0.0                                           # new channels' mean: 0
+        for h in range(halves):
+            for i, j in shared:
+                dst[h * kd + j] = src[h * ks + i]
+    return dst.movedim(0, axis)

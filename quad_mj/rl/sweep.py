@@ -28,7 +28,8 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, open_dict
 
-from quad_mj.rl.train import EXPERIMENTS
+from quad_mj.rl.config import EXPERIMENTS, validate
+from quad_mj.rl.train import train
 
 CONFIG_DIR = str(Path(os.environ.get("QUAD_MJ_EXPERIMENTS", EXPERIMENTS)).resolve())
 
@@ -38,8 +39,6 @@ def hydra_main(cfg: DictConfig):
     """One Hydra job: train in the job's output directory; returns the run's summary."""
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
-
-    from quad_mj.rl.train import train, validate
 
     hc = HydraConfig.get()
     job_dir = hc.runtime.output_dir

@@ -1,0 +1,117 @@
+"""Training configs: compose ``experiments/`` with overrides, validate, and the task a config builds.
+
+    cfg = load_config(["algo=td3", "task=pitch", "profile=fast_pitch", "seed=1"])
+    task = train_task(cfg)
+
+The configs are Hydra configs (``experiments/config.yaml``, ``algo/*.yaml``,
+``profile/*.yaml``). Every error a user can make in an override names the field and the fix.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from hydra.core.hydra_config import HydraConfig
+from hydra.errors import HydraException
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from quad_mj.rl.agents import ALGOS
+from quad_mj.tasks import Task, get_task
+
+EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
+GROUPS = ("algo", "profile")
+"""Config groups whose choice is a file name under ``experiments/<group>/``."""
+
+
+def config_dir() -> Path:
+    """``experiments/`` of the source tree, or ``QUAD_MJ_EXPERIMENTS``."""
+    path = Path(os.environ.get("QUAD_MJ_EXPERIMENTS", EXPERIMENTS))
+    if not (path / "config.yaml").is_file():
+        raise FileNotFoundError(f"no experiments/config.yaml at {path}; run from a source "
+                                "checkout (pip install -e .) or set QUAD_MJ_EXPERIMENTS")
+    return path
+
+
+def group_choices(group: str, directory: Path | None = None) -> list[str]:
+    """The options of a config group: the YAML files of ``experiments/<group>/`` (algorithms in
+    the paper's order)."""
+    names = [p.stem for p in ((directory or config_dir()) / group).glob("*.yaml")]
+    return sorted(names, key=lambda n: (ALGOS.index(n) if n in ALGOS else len(ALGOS), n))
+
+
+def check_group_overrides(overrides: list[str], directory: Path) -> None:
+    """``algo=foo`` or ``profile=bar`` that names no file: say what the options are."""
+    for override in overrides:
+        key, _, value = override.partition("=")
+        key = key.lstrip("+~")
+        if key in GROUPS and value not in group_choices(key, directory):
+            raise ValueError(f"unknown {key} {value!r}; known: {', '.join(group_choices(key, directory))}")
+
+
+def load_config(overrides: list[str], directory: str | Path | None = None) -> DictConfig:
+    """Compose ``experiments/config.yaml`` with Hydra overrides (``key=value`` strings)."""
+    directory = Path(directory) if directory is not None else config_dir()
+    overrides = list(overrides)
+    check_group_overrides(overrides, directory)
+    try:
+        with initialize_config_dir(config_dir=str(directory.resolve()), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=overrides)
+    except (HydraException, OmegaConfBaseException) as err:
+        raise ValueError(f"bad config override: {err}") from err
+    validate(cfg)
+    return cfg
+
+
+def validate(cfg: DictConfig) -> None:
+    """Raise ValueError naming the first field that is out of range."""
+    get_task(cfg.task)
+    checks = [("env.num_envs", cfg.env.num_envs >= 1), ("optim.lr", cfg.optim.lr > 0),
+              ("optim.batch_size", cfg.optim.batch_size >= 1), ("optim.utd_ratio", cfg.optim.utd_ratio > 0),
+              ("optim.gamma", 0 < cfg.optim.gamma <= 1), ("optim.polyak", 0 < cfg.optim.polyak <= 1),
+              ("collector.frames_per_batch", cfg.collector.frames_per_batch >= cfg.env.num_envs),
+              ("eval.every_episodes", cfg.eval.every_episodes >= 1), ("eval.rollouts", cfg.eval.rollouts >= 1),
+              ("replay.size", cfg.replay.size >= cfg.optim.batch_size)]
+    for name, ok in checks:
+        if not ok:
+            raise ValueError(f"config: {name} = {OmegaConf.select(cfg, name)!r} is out of range")
+    if cfg.collector.frames_per_batch % cfg.env.num_envs:
+        raise ValueError(f"config: collector.frames_per_batch ({cfg.collector.frames_per_batch}) must be a "
+                         f"multiple of env.num_envs ({cfg.env.num_envs})")
+
+
+def episode_budget(cfg: DictConfig) -> int:
+    """``train.episodes``: a number, or a map task -> number."""
+    budget = cfg.train.episodes
+    if isinstance(budget, (int, float)):
+        return int(budget)
+    if cfg.task not in budget:
+        raise ValueError(f"config: train.episodes has no entry for task {cfg.task!r}")
+    return int(budget[cfg.task])
+
+
+def run_dir_of(cfg: DictConfig) -> Path:
+    """``out``, or ``runs/<algo>_<task>_<profile>_s<seed>``."""
+    if cfg.out:
+        return Path(cfg.out)
+    profile = HydraConfig.get().runtime.choices.get("profile", "custom") if HydraConfig.initialized() else "custom"
+    return Path("runs") / f"{cfg.algo.name}_{cfg.task}_{profile}_s{cfg.seed}"
+
+
+def train_task(cfg: DictConfig) -> Task:
+    """The task a config trains on: ``cfg.task`` with the ``env.*`` variants it names."""
+    task = get_task(cfg.task)
+    env = cfg.env
+    if env.rotor_speed_observation:
+        task = task.with_options(rotor_speed_observation=True)
+    if env.get("crash_penalty"):
+        task = task.with_options(crash_penalty=float(env.crash_penalty))
+    if env.get("horizon"):
+        task = task.with_options(horizon=float(env.horizon))
+    if env.get("action_repeat", 1) != 1:
+        task = task.with_options(action_repeat=int(env.action_repeat))
+    if env.get("position_error_clip") is not None:
+        task = task.with_options(position_error_clip=float(env.position_error_clip))
+    return task

@@ -1,0 +1,85 @@
+"""Evaluating agents: the trainer's periodic evaluation, and the ``quad-mj eval`` command.
+
+    quad-mj eval policy=pid task=pitch episodes=5 seed=0 start=0,0,0 horizon=20 out=DIR
+    quad-mj eval checkpoint=RUN_DIR task=goal3d episodes=100 seed=777 out=DIR
+
+Both fly through :func:`quad_mj.evaluation.fly` (the same physics and episode ends as training);
+this module turns a checkpoint into a policy and hands it over.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from quad_mj.cli import parse_overrides
+from quad_mj.evaluation import evaluate, fly, make_policy, parse_start, record_flights
+from quad_mj.metrics import format_table
+from quad_mj.rl.agents import Agent, numpy_policy
+from quad_mj.rl.checkpoint import load_policy, run_task
+from quad_mj.tasks import Task, get_task
+
+EVAL_OPTIONS = ("policy", "checkpoint", "task", "episodes", "seed", "start", "horizon", "out", "record")
+
+
+def evaluate_agent(agent: Agent, task: Task, cfg: DictConfig, run_dir: Path | None, episodes: int) -> dict:
+    """The paper's periodic evaluation (Sec. VII): ``eval.rollouts`` noise-free rollouts from
+    the ``eval.seed`` starts; the first is recorded under RUN_DIR/flights/."""
+    rng_state = torch.get_rng_state()  # evaluation must not shift the training RNG streams
+    flights = fly(numpy_policy(agent.actor), task, cfg.eval.rollouts, seed=cfg.eval.seed,
+                  motor_model=cfg.env.motor_model)
+    torch.set_rng_state(rng_state)
+    returns = np.array([f["reward"].sum() for f in flights])
+    final_errors = np.array([np.linalg.norm(f["position"][-1] - f["goal"]) for f in flights])
+    crashed = np.array([f["crashed"] for f in flights])
+    success = np.array([f["success"] for f in flights])
+    if run_dir is not None and cfg.eval.record:
+        record_flights(flights[:1], run_dir / "flights", task.name, prefix=f"eval_ep{episodes:06d}")
+    solved = bool((final_errors < cfg.train.success_final_error).all() and not crashed.any())
+    return {"eval_return_mean": float(returns.mean()), "eval_return_std": float(returns.std()),
+            "eval_final_error_mean": float(final_errors.mean()),
+            "eval_final_error_max": float(final_errors.max()),
+            "eval_success_rate": float(success.mean()), "eval_crash_rate": float(crashed.mean()),
+            "solved": int(solved)}
+
+
+def _int_option(pairs: dict, key: str, default: int, minimum: int) -> int:
+    raw = pairs.get(key, default)
+    try:
+        value = int(raw)
+    except (TypeError, ValueError):
+        raise ValueError(f"{key} must be an integer, got {raw!r}") from None
+    if value < minimum:
+        raise ValueError(f"{key} must be at least {minimum}, got {value}")
+    return value
+
+
+def main(args: list[str]) -> int:
+    """``quad-mj eval``: Table II metrics, metrics.json and one .rrd per flight under ``out``."""
+    pairs, rest = parse_overrides(args)
+    unknown = set(pairs) - set(EVAL_OPTIONS)
+    if unknown or rest:
+        raise ValueError(f"unknown eval option(s) {sorted(unknown) + rest}; known: {sorted(EVAL_OPTIONS)}")
+    checkpoint = pairs.get("checkpoint")
+    if not checkpoint and "policy" not in pairs:
+        raise ValueError("give policy=pid (the baseline controller) or checkpoint=RUN_DIR")
+    episodes = _int_option(pairs, "episodes", 5, 1)
+    seed = _int_option(pairs, "seed", 0, 0)
+    if checkpoint:   # the task the run trained on: its observation, action repeat, variants
+        task = run_task(checkpoint, pairs.get("task"))
+        policy, reset = load_policy(checkpoint, task), None
+    else:
+        task = get_task(pairs.get("task") or "hover")
+        policy, reset = make_policy(pairs["policy"], task)
+    out = pairs.get("out", f"eval_{task.name}")
+    result = evaluate(policy, task, episodes, out=out, record=pairs.get("record", "true").lower() != "false",
+                      seed=seed, start=parse_start(pairs.get("start")),
+                      horizon=float(pairs["horizon"]) if "horizon" in pairs else None, reset_policy=reset)
+    print(format_table(result["aggregate"]))
+    print(f"wrote {Path(out) / 'metrics.json'}")
+    for p in result.get("recordings", []):
+        print(f"wrote {p}")
+    return 0
