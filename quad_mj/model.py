@@ -10,10 +10,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import dataclasses
+
 import mujoco
 import numpy as np
 
+from quad_mj import rotor
 from quad_mj.airframe import Airframe
+from quad_mj.cli import parse_overrides
 
 ROTOR_NAMES = ("rotor1", "rotor2", "rotor3", "rotor4")
 BODY_NAME = "quad"
@@ -42,14 +46,22 @@ def load_template(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
             f"quad_mj MJCF template not found at {path}. Install quad_mj from its source tree "
             "(pip install -e .), which keeps assets/mjcf/ beside the package, or point the "
             "QUAD_MJ_MJCF environment variable at a copy of quadcopter.xml.")
+    rotor.load()   # the template names the quad_mj.rotor plugin
     return mujoco.MjSpec.from_file(str(path))
 
 
 def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TIMESTEP,
-               integrator: str = DEFAULT_INTEGRATOR, floor: bool = False,
-               ctrl_limited: bool = True, template: str | os.PathLike | None = None) -> mujoco.MjSpec:
-    """The template with every airframe-derived number rewritten from ``airframe``."""
+               integrator: str = DEFAULT_INTEGRATOR, floor: bool = False, motor_model: str = "rpm",
+               template: str | os.PathLike | None = None) -> mujoco.MjSpec:
+    """The template with every airframe-derived number rewritten from ``airframe``.
+
+    ``motor_model='rpm'`` (the paper): the rotor activations are speeds [RPM] and ctrl is the
+    commanded speed; ``'thrust'``: the activations are thrusts [N] and lag instead, ctrl is a
+    thrust command (the rotor plugin's ``lag`` attribute).
+    """
     airframe = airframe or Airframe()
+    if motor_model not in ("rpm", "thrust"):
+        raise ValueError(f"motor_model must be 'rpm' or 'thrust', got {motor_model!r}")
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
     if not (np.isfinite(timestep) and 0 < timestep <= 0.05):
@@ -64,8 +76,14 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
     body.inertia = list(airframe.inertia)
     body.ipos = [0.0, 0.0, 0.0]
 
-    ctrl_range = [airframe.thrust_min, airframe.thrust_max]
-    hover = airframe.hover_thrust / 4.0
+    thrust = motor_model == "thrust"
+    ctrl_range = [airframe.thrust_min, airframe.thrust_max] if thrust else [airframe.rpm_min, airframe.rpm_max]
+    hover = airframe.hover_thrust / 4.0 if thrust else airframe.hover_rpm
+    spin_class = {1.0: "rotor_ccw", -1.0: "rotor_cw"}
+    for spin, name in spin_class.items():
+        spec.find_default(name).actuator.gainprm[:3] = [airframe.ct, airframe.rotor_inertia, spin]
+    spec.find_default("rotor").actuator.dynprm[0] = airframe.motor_time_constant
+    spec.find_default("rotor").actuator.ctrlrange = ctrl_range
     for i, (name, pos) in enumerate(zip(ROTOR_NAMES, airframe.rotor_positions)):
         spec.site(name).pos = pos.tolist()
         spec.geom(f"arm{i + 1}").fromto = [0.0, 0.0, 0.0, *pos.tolist()]
@@ -74,12 +92,11 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
         prop.size = [airframe.rotor_radius, prop.size[1], 0.0]
         act = spec.actuator(name)
         act.dynprm[0] = airframe.motor_time_constant
+        act.gainprm[:3] = [airframe.ct, airframe.rotor_inertia, airframe.spin_directions[i]]
         act.gear = [0.0, 0.0, 1.0, 0.0, 0.0, float(airframe.yaw_gear[i])]
         act.ctrlrange = ctrl_range
-        if not ctrl_limited:
-            # motor_model='rpm' drives the filter with ctrl outside the thrust range (see
-            # quad_mj.physics.rpm_lag_control); the realized thrust stays inside it.
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    if thrust:
+        spec.plugins[0].config = {"lag": "thrust"}
     key = spec.key("hover")
     key.act = [hover] * 4
     key.ctrl = [hover] * 4
@@ -95,7 +112,7 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
 
 def build_model(airframe: Airframe | None = None, **kwargs) -> mujoco.MjModel:
     """Compiled model for ``airframe`` (keyword arguments as :func:`build_spec`)."""
-    return build_spec(airframe, **kwargs).compile()
+    return rotor.compile_spec(build_spec(airframe, **kwargs))
 
 
 def to_xml(airframe: Airframe | None = None, **kwargs) -> str:
@@ -105,10 +122,6 @@ def to_xml(airframe: Airframe | None = None, **kwargs) -> str:
 
 def export_main(args: list[str]) -> int:
     """``quad-mj export-mjcf out=FILE [mass=.. arm_length=.. layout=x|+ ...]``."""
-    import dataclasses
-
-    from quad_mj.cli import parse_overrides
-
     pairs, _ = parse_overrides(args)
     out = pairs.pop("out", "quadcopter.xml")
     fields = {f.name: f for f in dataclasses.fields(Airframe)}

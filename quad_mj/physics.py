@@ -1,12 +1,15 @@
-"""The physics core: state readers, the gyroscopic term, and one stepping pipeline.
+"""The physics core: kinematics, state readers and the batched simulator every front end steps.
 
-Every front end (Simulator, dm_control task, gymnasium env, batched TorchRL env) steps the
-plant through :func:`apply_rotor_command` and :func:`rotor_wrench_world` and reads it through
-:func:`read_state`. All functions are batched over a leading axis and vectorized.
+The rotor model (motor lag (30), thrust (16), drag reaction, gyroscopic torque (18)) is MuJoCo's
+own: the ``quad_mj.rotor`` plugin (:mod:`quad_mj.rotor`) runs it inside ``mj_step``. Every front
+end (Simulator, dm_control task, gymnasium env, batched TorchRL env) commands rotor speeds
+through :meth:`BatchSimulator.apply_rotor_command` and flies k control periods with one
+:meth:`BatchSimulator.advance`, which returns the k states. All functions are batched over
+leading axes and vectorized.
 
 MuJoCo state layout of the free body: ``qpos = (x, y, z, qw, qx, qy, qz)``, ``qvel[0:3]`` the
-inertial linear velocity, ``qvel[3:6]`` the body rate (P, Q, R); ``act`` the four rotor thrusts
-[N] held by the actuators' first-order filters.
+inertial linear velocity, ``qvel[3:6]`` the body rate (P, Q, R); ``act`` the four rotor speeds
+[RPM] (with ``motor_model='thrust'``, the four thrusts [N]) held by the actuators' filters.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import mujoco
 import numpy as np
 from mujoco import batch as mj_batch
 
-from quad_mj.airframe import RPM_TO_RAD_S, Airframe
+from quad_mj.airframe import Airframe
 from quad_mj.mixer import Mixer, check_action
 from quad_mj.model import BODY_NAME, DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, build_model
 
@@ -77,89 +80,36 @@ def body_velocity(quat: np.ndarray, world_velocity: np.ndarray) -> np.ndarray:
 
 
 # ---- rotors -----------------------------------------------------------------------------------
+# The rotor model itself (lag (30), thrust (16), drag reaction, gyroscopic torque (18)) runs in
+# C inside MuJoCo's step: quad_mj/rotor/rotor.c. Python only converts commands and reads state.
 
 def thrust_from_rpm(rpm: np.ndarray, ct: float) -> np.ndarray:
     """Per-rotor thrust ct w^2 of (16) [N]."""
     return ct * np.square(rpm)
 
 
-def rpm_from_thrust(thrust: np.ndarray, ct: float) -> np.ndarray:
-    """Realized rotor speed from the filtered thrust, w = sqrt(act / ct) [RPM]."""
-    return np.sqrt(np.maximum(thrust, 0.0) / ct)
+def rotor_rpm_from_act(act: np.ndarray, ct: float, motor_model: str = "rpm") -> np.ndarray:
+    """Realized rotor speeds [RPM] from the actuators' activations: the speed itself
+    (``motor_model='rpm'``), or ``sqrt(act / ct)`` when the activation is the thrust."""
+    if motor_model == "thrust":
+        return np.sqrt(np.maximum(act, 0.0) / ct)
+    return act.copy()
 
 
-def gyroscopic_torque(body_rates: np.ndarray, rotor_rpm: np.ndarray, rotor_inertia: float) -> np.ndarray:
-    """Rotor gyroscopic torque (18) in the body frame, (..., 3) [N m].
-
-    tau_gyro = (Q k, -P k, 0), k = Jm (2 pi / 60)(-w1 - w3 + w2 + w4), w in RPM.
-    """
-    k = rotor_inertia * RPM_TO_RAD_S * (rotor_rpm[..., 1] + rotor_rpm[..., 3]
-                                        - rotor_rpm[..., 0] - rotor_rpm[..., 2])
-    torque = np.zeros(body_rates.shape)
-    torque[..., 0] = body_rates[..., 1] * k
-    torque[..., 1] = -body_rates[..., 0] * k
-    return torque
+def act_from_rpm(rpm: np.ndarray, ct: float, motor_model: str = "rpm") -> np.ndarray:
+    """The activation (or ctrl) that means rotor speed ``rpm``: the inverse of :func:`rotor_rpm_from_act`."""
+    return thrust_from_rpm(rpm, ct) if motor_model == "thrust" else np.array(rpm, dtype=np.float64)
 
 
-def rpm_lag_control(thrust: np.ndarray, rpm_command: np.ndarray, decay: float, ct: float) -> np.ndarray:
-    """The actuator ctrl that makes MuJoCo's thrust filter follow the RPM lag (30) exactly.
-
-    Over one physics step h the lag (30) takes the rotor from w0 to
-    w1 = w_cmd + (w0 - w_cmd) e^(-h/Tm). The ``filterexact`` actuator updates its thrust state to
-    act1 = act0 e^(-h/Tm) + ctrl (1 - e^(-h/Tm)); solving act1 = ct w1^2 for ctrl makes the
-    filtered thrust equal ct w^2 of the RPM lag at every step, for any step size, with w0 read
-    back from the state (w0 = sqrt(act0 / ct)), so MuJoCo's state stays the whole state.
-    ``decay`` is e^(-h/Tm).
-    """
-    w0 = np.sqrt(np.maximum(thrust, 0.0) / ct)
-    w1 = rpm_command + (w0 - rpm_command) * decay
-    return (ct * w1 * w1 - thrust * decay) / (1.0 - decay)
-
-
-def rotor_command(rpm_command: np.ndarray, airframe: Airframe, motor_model: str):
-    """(clamped command, ctrl or None) of a new rotor command, held for the control period.
-
-    The command is clamped to [rpm_min, rpm_max]; with ``motor_model='thrust'`` the ctrl is
-    ct w_cmd^2 for the whole period, with 'rpm' it is recomputed at every physics step by
-    :func:`substep_inputs` (None here).
-    """
-    clamped = np.clip(rpm_command, airframe.rpm_min, airframe.rpm_max)
-    return clamped, (thrust_from_rpm(clamped, airframe.ct) if motor_model == "thrust" else None)
-
-
-def substep_inputs(qpos, qvel, act, rpm_command, airframe: Airframe, decay: float, motor_model: str,
-                   force_world=None, torque_body=None):
-    """The inputs of one physics step: (ctrl or None, xfrc_applied wrench of the body).
-
-    The one stepping pipeline of every front end: with ``motor_model='rpm'`` the actuator ctrl
-    that realizes the RPM lag (30) exactly (:func:`rpm_lag_control`; with 'thrust' the ctrl is
-    ct w_cmd^2, set once per control step, and None is returned), and the gyroscopic torque (18)
-    plus disturbances from the current state (:func:`rotor_wrench_world`).
-    """
-    ctrl = rpm_lag_control(act, rpm_command, decay, airframe.ct) if motor_model == "rpm" else None
-    wrench = rotor_wrench_world(qpos[..., 3:7], qvel[..., 3:6], act, airframe, force_world, torque_body)
-    return ctrl, wrench
-
-
-def rotor_wrench_world(quat: np.ndarray, body_rates: np.ndarray, rotor_thrust: np.ndarray,
-                       airframe: Airframe, force_world: np.ndarray | None = None,
-                       torque_body: np.ndarray | None = None) -> np.ndarray:
-    """The (..., 6) xfrc_applied (force, torque; world frame, at the CoM) of one physics step.
-
-    The rotor gyroscopic torque (18) from the realized rotor speeds, plus the optional
-    disturbance force F_dist of (17), given in the inertial frame, and the disturbance torque
-    of (19)'s "+ [tau_x, tau_y, tau_z]", given in the body frame. (The thrust and the drag
-    reaction are the actuators' own.)
-    """
-    torque_b = gyroscopic_torque(body_rates, rpm_from_thrust(rotor_thrust, airframe.ct),
-                                 airframe.rotor_inertia)
-    if torque_body is not None:
-        torque_b = torque_b + torque_body
+def world_wrench(quat: np.ndarray, force_world: np.ndarray, torque_body: np.ndarray) -> np.ndarray:
+    """(..., 6) xfrc_applied (force, torque at the CoM, world frame) of the disturbances: the force
+    F_dist of (17), given in the inertial frame, and the torque of (19)'s "+ [tau_x, tau_y, tau_z]",
+    given in the body frame."""
     r = rotation_matrix(quat)
     wrench = np.empty(quat.shape[:-1] + (6,))
-    wrench[..., :3] = 0.0 if force_world is None else force_world
-    wrench[..., 3:] = (r[..., 0] * torque_b[..., 0:1] + r[..., 1] * torque_b[..., 1:2]
-                       + r[..., 2] * torque_b[..., 2:3])
+    wrench[..., :3] = force_world
+    wrench[..., 3:] = (r[..., 0] * torque_body[..., 0:1] + r[..., 1] * torque_body[..., 1:2]
+                       + r[..., 2] * torque_body[..., 2:3])
     return wrench
 
 
@@ -182,18 +132,19 @@ class QuadState:
         return np.concatenate([self.body_rates, self.euler, self.body_velocity, self.position], -1)
 
 
-def read_state(qpos: np.ndarray, qvel: np.ndarray, act: np.ndarray, ct: float) -> QuadState:
-    """QuadState from (N, 7) qpos, (N, 6) qvel and (N, 4) act."""
+def read_state(qpos: np.ndarray, qvel: np.ndarray, rotor_rpm: np.ndarray) -> QuadState:
+    """QuadState from (..., 7) qpos, (..., 6) qvel and (..., 4) realized rotor speeds [RPM]."""
     quat = qpos[..., 3:7]
     return QuadState(
         position=qpos[..., 0:3].copy(), euler=euler_zyx(quat),
         body_velocity=body_velocity(quat, qvel[..., 0:3]), body_rates=qvel[..., 3:6].copy(),
-        rotor_rpm=rpm_from_thrust(act, ct), quaternion=quat.copy(), velocity=qvel[..., 0:3].copy())
+        rotor_rpm=np.array(rotor_rpm, dtype=np.float64), quaternion=quat.copy(),
+        velocity=qvel[..., 0:3].copy())
 
 
 def initial_state_arrays(airframe: Airframe, n: int, position=None, euler=None, velocity=None,
                          body_rates=None, rotor_rpm=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(qpos, qvel, act) of n drones; each argument broadcasts to (n, 3) or (n, 4).
+    """(qpos, qvel, rotor_rpm) of n drones; each argument broadcasts to (n, 3) or (n, 4).
 
     Defaults: at (0, 0, 1) m, level, at rest, rotors at hover speed. ``velocity`` is inertial.
     """
@@ -215,18 +166,48 @@ def initial_state_arrays(airframe: Airframe, n: int, position=None, euler=None, 
     rpm = rows(rotor_rpm, (airframe.hover_rpm,) * 4, 4, "rotor_rpm")
     if np.any(rpm < 0):
         raise ValueError(f"reset: rotor_rpm must be >= 0, got {rotor_rpm!r}")
-    return qpos, qvel, thrust_from_rpm(rpm, airframe.ct)
+    return qpos, qvel, rpm.copy()
 
 
 # ---- the batched simulator ---------------------------------------------------------------------
 
+def diverged_periods(time: np.ndarray, time0: np.ndarray, period: float, qpos: np.ndarray,
+                     qvel: np.ndarray, act: np.ndarray, warned: np.ndarray) -> np.ndarray:
+    """(N, k) bool: from the first period whose state is not finite, or at which MuJoCo found a
+    bad state (it then resets the data, so the recorded time stops following t0 + (j + 1) h),
+    on. ``warned`` (N,): MuJoCo's bad-state warnings rose during the call (flags the last
+    period when nothing else shows it)."""
+    expected = time0[:, None] + np.arange(1, time.shape[1] + 1) * period
+    bad = (np.abs(time - expected) > 0.5 * period) | ~(
+        np.isfinite(qpos).all(-1) & np.isfinite(qvel).all(-1) & np.isfinite(act).all(-1))
+    if warned.any():
+        bad[warned & ~bad.any(1), -1] = True
+    return np.logical_or.accumulate(bad, axis=1)
+
+
+@dataclasses.dataclass(frozen=True)
+class Periods:
+    """The states after each of the k control periods of one :meth:`BatchSimulator.advance`.
+
+    Arrays are (N, k, ...); they are the simulator's own buffers, overwritten by the next call
+    (copy what you keep). ``diverged[n, j]``: drone n's state is not valid from period j on
+    (NaN/inf, or MuJoCo found a bad state, reset that drone and stopped stepping it).
+    """
+
+    qpos: np.ndarray          # (N, k, 7)
+    qvel: np.ndarray          # (N, k, 6)
+    rotor_rpm: np.ndarray     # (N, k, 4) realized rotor speeds [RPM]
+    act: np.ndarray           # (N, k, 4) the actuators' activations (= rotor_rpm for 'rpm')
+    diverged: np.ndarray      # (N, k) bool
+
+
 class BatchSimulator:
     """N quadcopters of one airframe, stepped together in C by ``mujoco.batch``.
 
-    One call of :meth:`step_rpm` is one control period Ts: the commanded rotor speeds are held
-    (ctrl = ct w_cmd^2), and before each of the ``n_substeps`` physics steps the gyroscopic
-    torque and the disturbances are recomputed from the current state and written to
-    xfrc_applied. Results are bit-identical whatever ``nthread`` is (mujoco.batch guarantees it).
+    The rotor model is MuJoCo's own (the ``quad_mj.rotor`` plugin): the commanded rotor speeds
+    are the actuators' ctrl, held until changed, and :meth:`advance` runs k control periods for
+    all drones in one multi-threaded call, returning every period's state. Results are
+    bit-identical whatever ``nthread`` is (mujoco.batch guarantees it).
     """
 
     def __init__(self, airframe: Airframe | None = None, num_drones: int = 1, *,
@@ -236,18 +217,17 @@ class BatchSimulator:
         if motor_model not in MOTOR_MODELS:
             raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {motor_model!r}")
         self.motor_model = motor_model
-        if int(num_drones) < 1:
-            raise ValueError(f"num_drones must be >= 1, got {num_drones!r}")
+        if isinstance(num_drones, bool) or int(num_drones) != num_drones or int(num_drones) < 1:
+            raise ValueError(f"num_drones must be an integer >= 1, got {num_drones!r}")
         self.num_drones = int(num_drones)
         self.n_substeps = int(round(CONTROL_PERIOD / timestep))
         if abs(self.n_substeps * timestep - CONTROL_PERIOD) > 1e-12:
             raise ValueError(f"timestep {timestep} must divide the control period {CONTROL_PERIOD} s")
         if motor_model == "rpm" and integrator != "Euler":
-            raise ValueError("motor_model='rpm' needs integrator='Euler' (its exact filter update)")
+            raise ValueError(f"integrator {integrator!r}: motor_model='rpm' needs integrator='Euler' "
+                             "(MuJoCo integrates the motor lag (30) exactly only there; RK4 is about 3 % off)")
         self.model = build_model(self.airframe, timestep=timestep, integrator=integrator, floor=floor,
-                                 ctrl_limited=(motor_model == "thrust"))
-        self._decay = float(np.exp(-timestep / self.airframe.motor_time_constant))
-        self._rpm_command = np.full((self.num_drones, 4), self.airframe.hover_rpm)
+                                 motor_model=motor_model)
         if nthread is None:
             nthread = 1 if self.num_drones < 256 else 0
         self.batch = mj_batch.Batch(self.model, self.num_drones, nthread=nthread)
@@ -258,10 +238,13 @@ class BatchSimulator:
         self._time = self.batch.bind("time")
         self._xfrc = self.batch.bind("xfrc_applied")
         self._body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, BODY_NAME)
+        self._records: dict[int, dict] = {}
+        self._rpm_command = np.full((self.num_drones, 4), self.airframe.hover_rpm)
         self.force_world = np.zeros((self.num_drones, 3))
         """Disturbance force F_dist of (17), inertial frame [N]; held until changed."""
         self.torque_body = np.zeros((self.num_drones, 3))
-        """Disturbance torque of (19), body frame [N m]; held until changed."""
+        """Disturbance torque of (19), body frame [N m]; held until changed (in the world frame
+        over one :meth:`advance`: it is rotated at the attitude the call starts from)."""
         self.reset()
 
     @property
@@ -274,22 +257,26 @@ class BatchSimulator:
         idx = np.arange(self.num_drones) if ids is None else np.asarray(ids, dtype=np.int64).reshape(-1)
         if idx.size == 0:
             return
-        qpos, qvel, act = initial_state_arrays(self.airframe, idx.size, position, euler, velocity,
+        qpos, qvel, rpm = initial_state_arrays(self.airframe, idx.size, position, euler, velocity,
                                                body_rates, rotor_rpm)
         self.batch.reset(idx, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._qpos[idx] = qpos
         self._qvel[idx] = qvel
-        self._act[idx] = act
-        self._ctrl[idx] = act
-        self._rpm_command[idx] = np.sqrt(act / self.airframe.ct)
+        self._act[idx] = act_from_rpm(rpm, self.airframe.ct, self.motor_model)
+        self._ctrl[idx] = self._act[idx]
+        self._rpm_command[idx] = rpm
         self.force_world[idx] = 0.0
         self.torque_body[idx] = 0.0
 
     def apply_rotor_command(self, rpm_command: np.ndarray) -> None:
-        """Set the (N, 4) commanded rotor speeds, clamped to [rpm_min, rpm_max], held until changed."""
-        self._rpm_command[:], ctrl = rotor_command(rpm_command, self.airframe, self.motor_model)
-        if ctrl is not None:
-            self._ctrl[:] = ctrl
+        """Command the (N, 4) rotor speeds, clamped to [rpm_min, rpm_max], held until changed."""
+        self._rpm_command[:] = np.clip(rpm_command, self.airframe.rpm_min, self.airframe.rpm_max)
+        self._ctrl[:] = act_from_rpm(self._rpm_command, self.airframe.ct, self.motor_model)
+
+    @property
+    def rpm_command(self) -> np.ndarray:
+        """The (N, 4) commanded rotor speeds [RPM] (after clamping)."""
+        return self._rpm_command
 
     def step_rpm(self, rpm_command) -> None:
         """Hold the (N, 4) commanded rotor speeds [RPM] for one control period Ts."""
@@ -298,25 +285,45 @@ class BatchSimulator:
             raise ValueError(f"rpm_command must have shape ({self.num_drones}, 4) or (4,), got {rpm.shape}")
         if np.any(rpm < 0):
             raise ValueError("rpm_command must be >= 0 RPM")
-        rpm = np.broadcast_to(rpm, (self.num_drones, 4))
-        self.apply_rotor_command(rpm)
+        self.apply_rotor_command(np.broadcast_to(rpm, (self.num_drones, 4)))
         self.advance()
 
-    def advance(self) -> None:
-        """n_substeps physics steps with the current commands; inputs recomputed at each."""
-        for _ in range(self.n_substeps):
-            ctrl, wrench = substep_inputs(self._qpos, self._qvel, self._act, self._rpm_command,
-                                          self.airframe, self._decay, self.motor_model,
-                                          self.force_world, self.torque_body)
-            if ctrl is not None:
-                self._ctrl[:] = ctrl
-            self._xfrc[:, self._body] = wrench
-            self.batch.step()
+    def _buffers(self, nstep: int) -> dict:
+        out = self._records.get(nstep)
+        if out is None:
+            n = self.num_drones
+            out = self._records[nstep] = {
+                "qpos": np.empty((n, nstep, self.model.nq)), "qvel": np.empty((n, nstep, self.model.nv)),
+                "act": np.empty((n, nstep, self.model.na)),
+                mujoco.mjtState.mjSTATE_TIME: np.empty((n, nstep, 1))}
+        return out
+
+    def advance(self, periods: int = 1) -> Periods:
+        """Fly ``periods`` control periods with the current commands, in one call into MuJoCo."""
+        if self.force_world.any() or self.torque_body.any():
+            self._xfrc[:, self._body] = world_wrench(self._qpos[:, 3:7], self.force_world, self.torque_body)
+        else:
+            self._xfrc[:, self._body] = 0.0
+        nstep = int(periods) * self.n_substeps
+        time0 = self._time.reshape(-1).copy()
+        warnings0 = self._warning_count()
+        rec = self.batch.rollout(nstep, record=("qpos", "qvel", "act", mujoco.mjtState.mjSTATE_TIME),
+                                 out=self._buffers(nstep))
+        sub = slice(self.n_substeps - 1, None, self.n_substeps)   # the state at each period's end
+        qpos, qvel, act = rec["qpos"][:, sub], rec["qvel"][:, sub], rec["act"][:, sub]
+        diverged = diverged_periods(rec[mujoco.mjtState.mjSTATE_TIME][:, sub, 0], time0,
+                                    self.model.opt.timestep * self.n_substeps, qpos, qvel, act,
+                                    self._warning_count() > warnings0)
+        return Periods(qpos, qvel, rotor_rpm_from_act(act, self.airframe.ct, self.motor_model), act,
+                       diverged)
+
+    def _warning_count(self) -> np.ndarray:
+        return self.batch.warning[:, _BAD_STATE_WARNINGS, 0].sum(axis=1)
 
     def diverged(self) -> np.ndarray:
         """(N,) bool: MuJoCo found a NaN/inf/huge state this episode (and reset that drone's
         data), or the state is not finite."""
-        bad_warnings = self.batch.warning[:, _BAD_STATE_WARNINGS, 0].sum(axis=1) > 0
+        bad_warnings = self._warning_count() > 0
         finite = (np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1)
                   & np.isfinite(self._act).all(1))
         return bad_warnings | ~finite
@@ -328,8 +335,13 @@ class BatchSimulator:
         self.advance()
         return rpm
 
+    @property
+    def rotor_rpm(self) -> np.ndarray:
+        """(N, 4) realized rotor speeds [RPM]."""
+        return rotor_rpm_from_act(self._act, self.airframe.ct, self.motor_model)
+
     def state(self) -> QuadState:
-        return read_state(self._qpos, self._qvel, self._act, self.airframe.ct)
+        return read_state(self._qpos, self._qvel, self.rotor_rpm)
 
     @property
     def qpos(self) -> np.ndarray:

@@ -14,13 +14,15 @@ A policy is any callable ``(N, obs_dim) float32 -> (N, k)``; it sees the whole b
 
 from __future__ import annotations
 
+import math
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
 from quad_mj.airframe import Airframe
-from quad_mj.mixer import check_action, expand_action
-from quad_mj.physics import CONTROL_PERIOD, rpm_from_thrust
+from quad_mj.envs.core import QuadTaskCore, row_generators
+from quad_mj.mixer import check_action
+from quad_mj.physics import CONTROL_PERIOD, QuadState, read_state
 from quad_mj.tasks import EndReason, Task, get_task
 
 START_KEYS = ("position", "euler", "velocity", "body_rates", "rotor_rpm")
@@ -45,7 +47,8 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
 
     The drones are a :class:`~quad_mj.envs.core.QuadTaskCore` of the task with the success
     ending switched off and the horizon set to ``seconds``, so the physics, observation, reward
-    and out-of-bounds ends are the env's own.
+    and out-of-bounds ends are the env's own; each policy decision is one core step of
+    ``task.action_repeat`` periods, recorded period by period.
 
     Returns a dict: ``time`` (K+1,), ``position``, ``euler``, ``velocity``, ``body_velocity``,
     ``body_rates`` (K+1, N, 3), ``quaternion`` (K+1, N, 4), ``rotor_rpm``, ``rpm_command``
@@ -55,10 +58,6 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
     bool and ``end_reason`` (N,) (:class:`~quad_mj.tasks.EndReason`: TIME_LIMIT when it flew the
     whole time).
     """
-    import math
-
-    from quad_mj.envs.core import QuadTaskCore
-
     task = get_task(task)
     starts = [_start_dict(s) for s in starts]
     n = len(starts)
@@ -68,69 +67,69 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
     if steps < 1:
         raise ValueError(f"seconds must be at least one control period ({CONTROL_PERIOD} s)")
     repeat = task.action_repeat      # the policy decides every `repeat` periods; the record is per Ts
-    core = QuadTaskCore(task.with_options(dwell_time=math.inf, horizon=steps * CONTROL_PERIOD,
-                                          action_repeat=1), n,
+    core = QuadTaskCore(task.with_options(dwell_time=math.inf, horizon=steps * CONTROL_PERIOD), n,
                         airframe=airframe, motor_model=motor_model)
     core.reset()
     for i, s in enumerate(starts):
         core.sim.reset([i], **s)
     core.goal[:] = np.broadcast_to(np.asarray(goals, dtype=float), (n, 3))
-    core.rpm_command[:] = rpm_from_thrust(core.sim.act, core.airframe.ct)
 
-    keys = ("position", "euler", "velocity", "body_velocity", "body_rates", "quaternion", "rotor_rpm")
-    rec = {k: [] for k in keys}
-    rec["rpm_command"] = []
+    k_dim = task.action_dim
+    rec = {key: np.empty((steps + 1, n, w)) for key, w in
+           (("position", 3), ("euler", 3), ("velocity", 3), ("body_velocity", 3), ("body_rates", 3),
+            ("quaternion", 4), ("rotor_rpm", 4), ("rpm_command", 4))}
+    actions, fulls = np.zeros((steps, n, k_dim)), np.zeros((steps, n, 4))
+    rewards = np.zeros((steps, n))
+    terms: dict[str, np.ndarray] = {}
+
+    def record(rows: slice, state: QuadState, rpm_command: np.ndarray) -> None:
+        """``state``'s arrays are (N, m, ...): m periods of every drone, into rows of (time, N, ...)."""
+        for key in ("position", "euler", "velocity", "body_velocity", "body_rates", "quaternion", "rotor_rpm"):
+            rec[key][rows] = np.swapaxes(getattr(state, key), 0, 1)
+        rec["rpm_command"][rows] = rpm_command[None]
+
+    record(slice(0, 1), read_state(core.sim.qpos[:, None], core.sim.qvel[:, None], core.sim.rotor_rpm[:, None]),
+           core.rpm_command)
     alive = np.ones(n, bool)
     length = np.full(n, steps + 1)
     reason = np.full(n, int(EndReason.TIME_LIMIT))
-    actions, fulls, rewards, terms = [], [], [], {}
-
-    def record():
-        s = core.state()
-        for key in keys:
-            value = getattr(s, key)
-            rec[key].append(value if not rec[key] else np.where(alive[:, None], value, rec[key][-1]))
-        cmd = core.rpm_command.copy()
-        rec["rpm_command"].append(cmd if not rec["rpm_command"] else
-                                  np.where(alive[:, None], cmd, rec["rpm_command"][-1]))
-
     obs = core.observe()
-    record()
-    for k in range(steps):
-        if k % repeat == 0:
-            action = check_action(policy(obs), task.action_dim, "policy output")
-            action = np.broadcast_to(action, (n, task.action_dim)) if action.ndim == 1 else action
-            if action.shape != (n, task.action_dim):
-                raise ValueError(f"policy returned shape {action.shape}, expected {(n, task.action_dim)}")
+    for t0 in range(0, steps, repeat):
+        m = min(repeat, steps - t0)
+        action = check_action(policy(obs), k_dim, "policy output")
+        action = np.broadcast_to(action, (n, k_dim)) if action.ndim == 1 else action
+        if action.shape != (n, k_dim):
+            raise ValueError(f"policy returned shape {action.shape}, expected {(n, k_dim)}")
         action = np.where(alive[:, None], action, 0.0)
-        obs, reward, terminated, _, info = core.step(action)
-        actions.append(action)
-        fulls.append(np.clip(expand_action(action, task.channels), -1.0, 1.0))
-        rewards.append(np.where(alive, reward, 0.0))
-        for key, value in info.items():
-            if key.startswith("reward/"):
-                terms.setdefault(key[7:], []).append(np.where(alive, value, 0.0))
-        ended = terminated & alive
+        obs, _, _, _, _ = core.step(action, periods=m)
+        periods, out = core.periods, core.outcomes
+        rows = slice(t0 + 1, t0 + 1 + m)
+        record(rows, read_state(periods.qpos, periods.qvel, periods.rotor_rpm), core.rpm_command)
+        actions[t0:t0 + m] = action
+        fulls[t0:t0 + m] = core.previous_action
+        rewards[t0:t0 + m] = np.where(alive[:, None], out.reward, 0.0).T
+        for name, value in out.terms.items():
+            terms.setdefault(name, np.zeros((steps, n)))[t0:t0 + m] = np.where(alive[:, None], value, 0.0).T
+        crashed = out.terminated & alive[:, None]
+        ended = crashed.any(1)
         if ended.any():
-            reason[ended] = info["end_reason"][ended]
-            length[ended] = k + 2      # samples 0..k+1 are valid: the crash state is recorded
-        record()
-        alive &= ~ended
+            first = crashed.argmax(1)
+            reason[ended] = out.reason[ended, first[ended]]
+            length[ended] = t0 + first[ended] + 2      # samples up to the crash state are valid
+            after = np.arange(m)[None, :] > first[:, None]
+            for array in (rewards, *terms.values()):
+                array[t0:t0 + m] = np.where(ended[None, :] & after.T, 0.0, array[t0:t0 + m])
+            alive &= ~ended
         if not alive.any():
             break
-    pad = steps + 1 - len(rec["position"])
-    out = {key: np.array(v + [v[-1]] * pad) for key, v in rec.items()}
-    zeros = lambda a: np.zeros_like(a[-1])
-    out["action"] = np.array(actions + [zeros(actions)] * pad)
-    out["full_action"] = np.array(fulls + [zeros(fulls)] * pad)
-    out["reward"] = np.array(rewards + [zeros(rewards)] * pad)
-    out["reward_terms"] = {k: np.array(v + [zeros(v)] * pad) for k, v in terms.items()}
-    out["time"] = np.arange(steps + 1) * CONTROL_PERIOD
-    out["goal"] = core.goal.copy()
-    out["length"] = length
-    out["crashed"] = reason != int(EndReason.TIME_LIMIT)
-    out["end_reason"] = reason
-    return out
+    for i in np.flatnonzero(length < steps + 1):       # after a crash: the crash state repeated
+        for array in rec.values():
+            array[length[i]:, i] = array[length[i] - 1, i]
+        for array in (actions, fulls):
+            array[length[i] - 1:, i] = 0.0
+    return {**rec, "action": actions, "full_action": fulls, "reward": rewards, "reward_terms": terms,
+            "time": np.arange(steps + 1) * CONTROL_PERIOD, "goal": core.goal.copy(), "length": length,
+            "crashed": reason != int(EndReason.TIME_LIMIT), "end_reason": reason}
 
 
 def fly(controller: Callable, task: str | Task, start, goal, seconds: float,
@@ -174,8 +173,6 @@ def sample_starts(task: str | Task, num: int, seed: int = 0) -> tuple[list[dict]
     Row k uses the generator the batched env gives row k for ``seed``
     (:func:`quad_mj.envs.core.row_generators`), so these are the env's first episodes.
     """
-    from quad_mj.envs.core import row_generators
-
     task = get_task(task)
     starts, goals = [], []
     for rng in row_generators(seed, range(num)):

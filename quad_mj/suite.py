@@ -5,15 +5,15 @@
 >>> timestep = env.reset()
 
 A third-party domain keeps its own registry (dm_control's ``suite._DOMAINS`` is private);
-:func:`load` mirrors ``dm_control.suite.load``. The physics steps through the same pipeline as
-every other front end (:func:`quad_mj.physics.substep_inputs`), and observation, reward and
-episode end are the task functions of :mod:`quad_mj.tasks`.
+:func:`load` mirrors ``dm_control.suite.load``. The physics is the same plugin model as every
+other front end's, one agent step is one decision of ``task.action_repeat`` control periods, and
+its observation, reward and episode end come from the batched env's own bookkeeping
+(:func:`quad_mj.envs.core.period_outcomes`, :func:`~quad_mj.envs.core.decision_outcome`).
 """
 
 from __future__ import annotations
 
 import collections
-import math
 import os
 
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
@@ -28,63 +28,64 @@ from dm_control.utils import containers
 from dm_env import specs
 
 from quad_mj.airframe import Airframe
-from quad_mj.mixer import check_action, expand_action
-from quad_mj.model import BODY_NAME, build_model
-from quad_mj.physics import (_BAD_STATE_WARNINGS, CONTROL_PERIOD, body_velocity, euler_zyx,
-                             initial_state_arrays, rotor_command, rpm_from_thrust,
-                             substep_inputs)
-from quad_mj.reward import position_distance
-from quad_mj.tasks import (OBSERVATION_LAYOUT, EndReason, Task, episode_end, get_task,
-                           observation, task_reward)
+from quad_mj.envs.core import decision_outcome, period_outcomes
+from quad_mj.mixer import CHANNEL_NAMES, check_action, expand_action
+from quad_mj.model import build_model
+from quad_mj.physics import (_BAD_STATE_WARNINGS, Periods, act_from_rpm, body_velocity, diverged_periods,
+                             euler_zyx, initial_state_arrays, rotor_rpm_from_act)
+from quad_mj.tasks import OBSERVATION_LAYOUT, EndReason, Task, get_task, observation
 
 SUITE = containers.TaggedTasks()
 
 
 class Physics(dm_mujoco.Physics):
-    """Named accessors for the quadcopter, and a ``step`` through the shared pipeline."""
+    """Named accessors for the quadcopter, and a ``step`` that records each control period.
+
+    The rotor model is MuJoCo's own (the ``quad_mj.rotor`` plugin in the model), so a step is
+    plain ``mj_step``; :meth:`step` keeps the state after each of its ``nstep`` periods for the
+    task's per-period bookkeeping (the same :func:`quad_mj.envs.core.period_outcomes` as the
+    batched env).
+    """
 
     airframe: Airframe
-    rpm_command: np.ndarray
     motor_model: str
 
     @classmethod
     def from_airframe(cls, airframe: Airframe | None = None, motor_model: str = "rpm") -> "Physics":
         airframe = airframe or Airframe()
-        physics = cls.from_model(dm_mujoco.wrapper.MjModel(
-            build_model(airframe, ctrl_limited=(motor_model == "thrust"))))
+        physics = cls.from_model(dm_mujoco.wrapper.MjModel(build_model(airframe, motor_model=motor_model)))
         physics.airframe = airframe
         physics.motor_model = motor_model
         physics.rpm_command = np.full((1, 4), airframe.hover_rpm)
-        physics.force_world = np.zeros((1, 3))
-        physics.torque_body = np.zeros((1, 3))
-        physics.decay = math.exp(-physics.model.opt.timestep / airframe.motor_time_constant)
-        physics.body_id = mujoco.mj_name2id(physics.model.ptr, mujoco.mjtObj.mjOBJ_BODY, BODY_NAME)
+        physics.periods = None
         return physics
 
     def step(self, nstep: int = 1) -> None:
-        d = self.data.ptr
-        for _ in range(nstep):
-            ctrl, wrench = substep_inputs(d.qpos[None], d.qvel[None], d.act[None], self.rpm_command,
-                                          self.airframe, self.decay, self.motor_model,
-                                          self.force_world, self.torque_body)
-            if ctrl is not None:
-                d.ctrl[:] = ctrl[0]
-            d.xfrc_applied[self.body_id] = wrench[0]
-            mujoco.mj_step(self.model.ptr, d)
+        m, d = self.model.ptr, self.data.ptr
+        qpos, qvel, act = np.empty((1, nstep, m.nq)), np.empty((1, nstep, m.nv)), np.empty((1, nstep, m.na))
+        time, time0, warnings0 = np.empty((1, nstep)), np.array([d.time]), self._warning_count()
+        for j in range(nstep):
+            mujoco.mj_step(m, d)
+            qpos[0, j], qvel[0, j], act[0, j], time[0, j] = d.qpos, d.qvel, d.act, d.time
+        bad = diverged_periods(time, time0, m.opt.timestep, qpos, qvel, act,
+                               np.array([self._warning_count() > warnings0]))
+        self.periods = Periods(qpos, qvel, rotor_rpm_from_act(act, self.airframe.ct, self.motor_model), act, bad)
+
+    def _warning_count(self) -> int:
+        return sum(self.data.warning[i].number for i in _BAD_STATE_WARNINGS)
 
     def set_rpm_command(self, rpm: np.ndarray) -> None:
-        self.rpm_command, ctrl = rotor_command(np.reshape(rpm, (1, 4)), self.airframe, self.motor_model)
-        if ctrl is not None:
-            self.data.ctrl[:] = ctrl[0]
+        self.rpm_command = np.clip(np.reshape(rpm, (1, 4)), self.airframe.rpm_min, self.airframe.rpm_max)
+        self.data.ctrl[:] = act_from_rpm(self.rpm_command[0], self.airframe.ct, self.motor_model)
 
     def set_state(self, position, euler, velocity, body_rates, rotor_rpm=None) -> None:
-        qpos, qvel, act = initial_state_arrays(self.airframe, 1, position, euler, velocity,
+        qpos, qvel, rpm = initial_state_arrays(self.airframe, 1, position, euler, velocity,
                                                body_rates, rotor_rpm)
         self.data.qpos[:] = qpos[0]
         self.data.qvel[:] = qvel[0]
-        self.data.act[:] = act[0]
-        self.data.ctrl[:] = act[0]
-        self.rpm_command = rpm_from_thrust(act, self.airframe.ct)
+        self.data.act[:] = act_from_rpm(rpm[0], self.airframe.ct, self.motor_model)
+        self.data.ctrl[:] = self.data.act
+        self.rpm_command = rpm
 
     def position(self) -> np.ndarray:
         return self.data.qpos[0:3].copy()
@@ -99,7 +100,7 @@ class Physics(dm_mujoco.Physics):
         return self.data.qvel[3:6].copy()
 
     def rotor_rpm(self) -> np.ndarray:
-        return rpm_from_thrust(self.data.act, self.airframe.ct)
+        return rotor_rpm_from_act(self.data.act, self.airframe.ct, self.motor_model)
 
     def diverged(self) -> bool:
         counts = sum(self.data.warning[i].number for i in _BAD_STATE_WARNINGS)
@@ -109,22 +110,25 @@ class Physics(dm_mujoco.Physics):
 class QuadTask(base.Task):
     """A :class:`quad_mj.tasks.Task` as a dm_control task.
 
-    ``get_termination`` returns 0.0 (terminal) out of bounds or diverged, 1.0 (episode over,
-    bootstrapping continues) on success; the time limit is the Environment's.
+    One agent step is one decision of ``task.action_repeat`` control periods (the Environment's
+    ``n_sub_steps``), booked with the batched env's own functions; ``get_termination`` returns
+    0.0 (terminal) out of bounds or diverged, 1.0 (episode over, bootstrapping continues) on
+    success; the time limit is the Environment's.
     """
 
     def __init__(self, task: Task, random=None):
         self.task = task
         self._end_reason = EndReason.RUNNING
         self.goal = np.zeros(3)
-        self.previous_action = np.zeros(4)
-        self.steps_in_goal = 0
-        self._err = None
+        self.previous_action = np.zeros((1, 4))
+        self.steps_in_goal = np.zeros(1, dtype=np.int64)
+        self._obs = None
+        self.reward_terms = {}
         super().__init__(random=random)
 
     def action_spec(self, physics):
         return specs.BoundedArray((self.task.action_dim,), np.float64, -1.0, 1.0,
-                                  name=",".join(("thrust", "tau_x", "tau_y", "tau_z")[c] for c in self.task.channels))
+                                  name=",".join(CHANNEL_NAMES[c] for c in self.task.channels))
 
     def initialize_episode(self, physics):
         start = self.task.initial_state.sample(self.random)
@@ -132,10 +136,12 @@ class QuadTask(base.Task):
         physics.set_state(**start)
         physics.forward()  # keep dm_control's derived quantities current
         self.mixer = self.task.mixer(physics.airframe)
-        self.previous_action = np.zeros(4)
-        self.steps_in_goal = 0
+        self.previous_action = np.zeros((1, 4))
+        self.steps_in_goal = np.zeros(1, dtype=np.int64)
         self._end_reason = EndReason.RUNNING
-        self._evaluate(physics)
+        self._reward = 0.0
+        physics.periods = None            # base.Task.initialize_episode calls after_step: no step yet
+        self._observe(physics)
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
@@ -144,40 +150,35 @@ class QuadTask(base.Task):
             raise ValueError(f"action must have shape ({self.task.action_dim},), got {action.shape}")
         full = np.clip(expand_action(action[None], self.task.channels), -1.0, 1.0)
         physics.set_rpm_command(self.mixer.rpm_from_full_action(full))
-        self.previous_action = full[0]
+        self.previous_action = full
 
     def after_step(self, physics):
-        self._evaluate(physics)
-        inside = self._distance <= self.task.goal_radius
-        self.steps_in_goal = self.steps_in_goal + 1 if inside else 0
-        finite = np.array([not physics.diverged()])
-        terminated, truncated, reason = episode_end(
-            self.task, np.array([self._distance]), self._euler[None], self._rates[None], finite,
-            np.array([self.steps_in_goal]), np.array([0]))
-        self._end_reason = EndReason(int(reason[0]))
-        total, self.reward_terms = task_reward(self.task, self._err, self._euler, self._vel, self._rates,
-                                               reason[0])
-        self._reward = float(total)
+        if physics.periods is None:
+            return
+        # the time limit is dm_control's: the task's own step count stays at 0
+        out = period_outcomes(self.task, physics.periods, self.goal[None], self.steps_in_goal, np.zeros(1, np.int64))
+        self.steps_in_goal = out.steps_in_goal[:, -1]
+        obs, reward, _, _, info = decision_outcome(self.task, out, physics.periods.rotor_rpm,
+                                                   self.previous_action, physics.airframe.hover_rpm)
+        self._obs, self._reward = obs[0], float(reward[0])
+        self._end_reason = EndReason(int(info["end_reason"][0]))
+        self.reward_terms = {k[len("reward/"):]: float(v[0]) for k, v in info.items() if k.startswith("reward/")}
 
-    def _evaluate(self, physics):
-        self._err = physics.position() - self.goal
-        self._euler = physics.euler()
-        self._vel = physics.body_velocity()
-        self._rates = physics.body_rates()
-        self._distance = float(position_distance(self._err))
+    def _observe(self, physics):
+        rotor = physics.rotor_rpm()[None] if self.task.rotor_speed_observation else None
+        self._obs = observation((physics.position() - self.goal)[None], physics.euler()[None],
+                                physics.body_velocity()[None], physics.body_rates()[None],
+                                self.previous_action, rotor, physics.airframe.hover_rpm,
+                                self.task.position_error_clip)[0]
 
     def get_observation(self, physics):
-        if self._err is None:  # dm_control asks for the spec before the first episode
-            self._evaluate(physics)
-        rotor = physics.rotor_rpm()[None] if self.task.rotor_speed_observation else None
-        flat = observation(self._err[None], self._euler[None], self._vel[None], self._rates[None],
-                           self.previous_action[None], rotor, physics.airframe.hover_rpm,
-                           self.task.position_error_clip)[0]
-        names = [n for n, _ in OBSERVATION_LAYOUT] + (["rotor_speed"] if rotor is not None else [])
-        sizes = [s for _, s in OBSERVATION_LAYOUT] + ([4] if rotor is not None else [])
+        if self._obs is None:  # dm_control asks for the spec before the first episode
+            self._observe(physics)
+        names = [n for n, _ in OBSERVATION_LAYOUT] + (["rotor_speed"] if self.task.rotor_speed_observation else [])
+        sizes = [s for _, s in OBSERVATION_LAYOUT] + ([4] if self.task.rotor_speed_observation else [])
         obs, start = collections.OrderedDict(), 0
         for name, size in zip(names, sizes):
-            obs[name] = flat[start:start + size]
+            obs[name] = self._obs[start:start + size]
             start += size
         return obs
 
@@ -198,14 +199,10 @@ class QuadTask(base.Task):
 
 def _make(task: Task, time_limit=None, random=None, environment_kwargs=None, airframe=None,
           motor_model="rpm"):
-    if task.action_repeat != 1:
-        raise ValueError(f"Task.action_repeat={task.action_repeat}: the dm_control front end "
-                         "steps one control period per action (dm_control's Environment does not "
-                         "sum rewards over sub-steps); use action_repeat=1 here, or the gymnasium "
-                         "or TorchRL env, which repeat actions in the shared core")
     physics = Physics.from_airframe(airframe, motor_model)
     environment_kwargs = dict(environment_kwargs or {})
-    environment_kwargs.setdefault("control_timestep", CONTROL_PERIOD)
+    if "control_timestep" not in environment_kwargs and "n_sub_steps" not in environment_kwargs:
+        environment_kwargs["n_sub_steps"] = task.action_repeat   # one agent step = one decision
     return control.Environment(physics, QuadTask(task, random=random),
                                time_limit=task.horizon if time_limit is None else time_limit,
                                **environment_kwargs)

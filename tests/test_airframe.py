@@ -145,9 +145,14 @@ def test_replace_builds_a_different_model():
     np.testing.assert_allclose(m.actuator_gear, [[0, 0, 1, 0, 0, -yaw], [0, 0, 1, 0, 0, yaw],
                                                  [0, 0, 1, 0, 0, -yaw], [0, 0, 1, 0, 0, yaw]],
                                rtol=1e-12)
-    np.testing.assert_allclose(m.actuator_ctrlrange, [[2.0e-7 * 1000.0**2, 2.0e-7 * 10000.0**2]] * 4,
+    np.testing.assert_allclose(m.actuator_ctrlrange, [[1000.0, 10000.0]] * 4, rtol=1e-12)
+    # the rotor plugin's parameters: gainprm = (ct, Jm, spin)
+    np.testing.assert_allclose(m.actuator_gainprm[:, :3], [[2.0e-7, af.rotor_inertia, s] for s in (1, -1, 1, -1)])
+    np.testing.assert_allclose(m.key_act[0], [math.sqrt(1.5 * 9.81 / (4 * 2.0e-7))] * 4, rtol=1e-12)
+    thrust = build_model(af, motor_model="thrust")        # the activation is the thrust instead
+    np.testing.assert_allclose(thrust.actuator_ctrlrange, [[2.0e-7 * 1000.0**2, 2.0e-7 * 10000.0**2]] * 4,
                                rtol=1e-12)
-    np.testing.assert_allclose(m.key_act[0], [1.5 * 9.81 / 4] * 4, rtol=1e-12)
+    np.testing.assert_allclose(thrust.key_act[0], [1.5 * 9.81 / 4] * 4, rtol=1e-12)
     np.testing.assert_allclose(m.opt.gravity, [0, 0, -9.81])
 
 
@@ -165,17 +170,20 @@ def test_default_gear_and_ctrlrange_by_hand():
     assert yaw == pytest.approx(0.0196771, rel=1e-5)
     np.testing.assert_allclose(m.actuator_gear[:, 5], [-yaw, yaw, -yaw, yaw], rtol=1e-12)
     np.testing.assert_allclose(m.actuator_gear[:, :5], [[0, 0, 1, 0, 0]] * 4)
-    np.testing.assert_allclose(m.actuator_ctrlrange, [[0.3344625, 12.04065]] * 4, rtol=1e-12)
+    np.testing.assert_allclose(m.actuator_ctrlrange, [[1500.0, 9000.0]] * 4, rtol=1e-12)
     np.testing.assert_allclose(m.actuator_dynprm[:, 0], 0.076)
     assert all(m.actuator_dyntype == mujoco.mjtDyn.mjDYN_FILTEREXACT)
+    np.testing.assert_allclose(m.actuator_gainprm[:, :3], [[1.4865e-7, 3.7882e-6, s] for s in (1, -1, 1, -1)])
+    assert all(m.actuator_plugin == 0) and m.nplugin == 1    # the quad_mj.rotor instance drives all four
+    np.testing.assert_allclose(m.key_act[0], math.sqrt(1.023 * 9.81 / (4 * 1.4865e-7)), rtol=1e-12)
 
 
 def test_template_as_is_equals_default_build():
     """The readable XML, compiled unpatched, is the model of the default Airframe()."""
     t = mujoco.MjModel.from_xml_path(str(asset_path()))
     m = build_model(Airframe())
-    for field in ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_gear",
-                  "actuator_dynprm", "actuator_ctrlrange", "key_qpos", "key_act", "key_ctrl"):
+    for field in ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_gear", "actuator_gainprm",
+                  "actuator_dynprm", "actuator_ctrlrange", "actuator_plugin", "key_qpos", "key_act", "key_ctrl"):
         a, b = getattr(t, field), getattr(m, field)
         assert a.shape == b.shape, field
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15, err_msg=field)

@@ -356,6 +356,26 @@ def test_action_repeat_rejects_bad_values(bad):
         get_task("pitch").with_options(action_repeat=bad)
 
 
-def test_dm_control_refuses_action_repeat_with_a_clear_error():
-    with pytest.raises(ValueError, match="action_repeat=4.*gymnasium or TorchRL"):
-        suite.load("quadcopter", get_task("pitch").with_options(action_repeat=4))
+@pytest.mark.parametrize("task", TASKS)
+def test_dm_control_with_action_repeat_equals_the_gym_env(task):
+    """dm_control steps one decision per agent step (n_sub_steps = action_repeat) through the
+    batched env's bookkeeping: the same observations, summed rewards and episode end as the
+    gymnasium env on the same start, to the bit."""
+    t = get_task(task).with_options(action_repeat=4)
+    denv = suite.load("quadcopter", t, task_kwargs={"random": 2})
+    genv = QuadEnv(t)
+    ts = denv.reset()
+    genv.reset(seed=0)
+    genv.core.sim.qpos[0], genv.core.sim.qvel[0] = denv.physics.data.qpos, denv.physics.data.qvel
+    genv.core.goal[0] = denv.task.goal
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        action = rng.uniform(-0.4, 0.4, t.action_dim)
+        ts = denv.step(action)
+        obs, reward, terminated, truncated, info = genv.step(action)
+        np.testing.assert_array_equal(np.concatenate(list(ts.observation.values())), obs)
+        assert ts.reward == reward
+        if terminated or truncated:
+            assert ts.last() and ts.discount == (0.0 if terminated else 1.0)
+            break
+    assert denv.physics.data.time == pytest.approx(genv.core.sim.time[0])

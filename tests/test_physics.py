@@ -13,14 +13,17 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import mujoco
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from quad_mj.airframe import Airframe
-from quad_mj.physics import (BatchSimulator, Simulator, body_velocity, euler_zyx, gyroscopic_torque,
-                             quat_from_euler_zyx, rotation_matrix)
+from quad_mj.model import build_spec
+from quad_mj.physics import (BatchSimulator, Simulator, body_velocity, euler_zyx, quat_from_euler_zyx,
+                             rotation_matrix)
 from quad_mj.validation import compare, large_sequence, small_sequence
+from rotor_oracle import NumpyRotorSimulator, gyroscopic_torque
 
 M, G = 1.023, 9.81
 JX, JY, JZ = 0.0095, 0.0095, 0.0186
@@ -402,3 +405,97 @@ def test_bad_construction_raises():
         Simulator(motor_model="thrust", integrator="Verlet")
     with pytest.raises(ValueError, match="num_drones"):
         BatchSimulator(num_drones=0)
+
+
+# ---- the C rotor plugin against the numpy rotor path (tests/rotor_oracle.py) -----------------------
+
+@pytest.mark.parametrize("motor_model", MOTOR_MODELS)
+@pytest.mark.parametrize("af", [Airframe(), Airframe(layout="+", rotor_inertia=3e-4, motor_time_constant=0.03)],
+                         ids=["table1", "plus_big_rotors"])
+@pytest.mark.parametrize("sequence", [small_sequence, large_sequence], ids=["small", "large"])
+def test_plugin_matches_numpy_rotor_oracle(motor_model, af, sequence):
+    """Lag (30), thrust (16), drag reaction and gyroscopic torque (18) inside mj_step give the
+    numpy path's trajectory (built-in thrust filters + ctrl recomputed per step + xfrc gyro)."""
+    plugin, oracle = Simulator(af, motor_model=motor_model), NumpyRotorSimulator(af, motor_model=motor_model)
+    start = dict(position=(0.1, -0.2, 1.0), euler=(0.1, -0.05, 0.3), body_rates=(0.5, -0.4, 0.2))
+    plugin.reset(**start)
+    oracle.reset(**start)
+    worst = np.zeros(3)
+    for u in sequence(af):
+        plugin.step_rpm(u)
+        oracle.step_rpm(u)
+        s = plugin.state()
+        worst = np.maximum(worst, [np.abs(np.concatenate([s.position, s.quaternion]) - oracle.data.qpos).max(),
+                                   np.abs(np.concatenate([s.velocity, s.body_rates]) - oracle.data.qvel).max(),
+                                   np.abs(s.rotor_rpm - oracle.rotor_rpm()).max() / af.rpm_max])
+    assert np.linalg.norm(s.position - start["position"]) > 10.0     # it flew somewhere
+    assert np.abs(s.body_rates).max() > 0.1                          # and turned (gyro active)
+    assert worst.max() < 1e-9, worst
+
+
+def test_oracle_gyro_matters():
+    """The comparison above can fail: without the gyroscopic term the trajectories part."""
+    af = Airframe(layout="+", rotor_inertia=3e-4)
+    plugin, oracle = Simulator(af), NumpyRotorSimulator(af)
+    oracle.af = dataclasses.replace(af, rotor_inertia=1e-12)       # the oracle's gyro switched off
+    for sim in (plugin, oracle):
+        sim.reset(body_rates=(0.5, -0.4, 0.2), rotor_rpm=[3000, 5000, 3000, 5000])
+    for _ in range(100):
+        plugin.step_rpm([3000, 5000, 3000, 5000])
+        oracle.step_rpm([3000, 5000, 3000, 5000])
+    assert np.abs(plugin.state().body_rates - oracle.data.qvel[3:6]).max() > 1e-3
+
+
+def test_rotor_parameters_are_model_fields():
+    """Tm, ct, Jm and spin sit in standard per-actuator fields, so mujoco.batch can give each
+    drone its own: doubling ct in one simulation doubles that drone's thrust only."""
+    sim = BatchSimulator(num_drones=2)
+    gain = sim.batch.expand("actuator_gainprm")
+    gain[1, :, 0] *= 2.0
+    sim.step_rpm([4108.0] * 4)
+    acc_z = (sim.qvel[:, 2]) / H
+    hover = math.sqrt(M * G / (4 * CT))
+    np.testing.assert_allclose(acc_z[0], 4 * CT * (hover + (4108.0 - hover) * (1 - math.exp(-H / 0.076))) ** 2 / M - G,
+                               rtol=1e-6)
+    assert acc_z[1] > G * 0.9                                       # twice the thrust: ~ +g up
+
+
+def test_plugin_abi_mismatch_is_refused(monkeypatch):
+    from quad_mj import rotor
+    monkeypatch.setattr(rotor, "_loaded", None)
+    monkeypatch.setattr(rotor.mujoco, "mj_version", lambda: 3012001)
+    with pytest.raises(rotor.PluginError, match=r"built against MuJoCo 4\.0\.1 headers, but MuJoCo 3\.12\.1"):
+        rotor.load()
+
+
+def test_plugin_missing_library_says_how_to_build(monkeypatch, tmp_path):
+    from quad_mj import rotor
+    monkeypatch.setattr(rotor, "_loaded", None)
+    monkeypatch.setenv(rotor.LIBRARY_ENV, str(tmp_path / "nope.so"))
+    with pytest.raises(rotor.PluginError, match="nope.so is not a file"):
+        rotor.load()
+    monkeypatch.delenv(rotor.LIBRARY_ENV)
+    monkeypatch.setattr(rotor.Path, "is_file", lambda self: False)
+    with pytest.raises(rotor.PluginError, match="pip install -e ."):
+        rotor.load()
+
+
+def _drop_keyframe(spec):
+    spec.delete(spec.key("hover"))       # its act size would no longer fit
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda spec: (setattr(spec.actuator("rotor1"), "dyntype", mujoco.mjtDyn.mjDYN_NONE), _drop_keyframe(spec)),
+     'actuator 0: needs dyntype="filterexact"'),
+    (lambda spec: spec.actuator("rotor2").gainprm.__setitem__(2, 0.5), "actuator 1: gainprm must be (ct > 0, Jm >= 0, spin"),
+    (lambda spec: setattr(spec.option, "disableflags", spec.option.disableflags
+                          | int(mujoco.mjtDisableBit.mjDSBL_SPRING) | int(mujoco.mjtDisableBit.mjDSBL_DAMPER)),
+     "gyroscopic torque (18)"),
+])
+def test_plugin_rejects_a_model_it_cannot_drive(edit, message):
+    from quad_mj import rotor
+    spec = build_spec()
+    edit(spec)
+    with pytest.raises(ValueError, match="quad_mj.rotor refused the model") as info:
+        rotor.compile_spec(spec)
+    assert message in str(info.value)

@@ -112,6 +112,81 @@ def test_recording_has_the_blueprint_and_the_3d_scene(recorded):
     assert len(colors) == len(recorded[0]["time"]) and len(colors[0]) == 4
 
 
+def blueprint_y_ranges(path) -> dict[str, tuple[float, float] | None]:
+    """View name -> the y range stored in the recording's blueprint (None where it has none)."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    (entry,) = reader.blueprints()
+    names, ranges = {}, {}
+    for chunk in reader.store(store=entry).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        path_ = chunk.entity_path
+        if "ViewBlueprint:display_name" in batch.schema.names:
+            names[path_] = batch.column("ViewBlueprint:display_name").to_pylist()[-1][0]
+        if "ScalarAxis:range" in batch.schema.names:
+            ranges[path_.rsplit("/", 1)[0]] = tuple(batch.column("ScalarAxis:range").to_pylist()[-1][0])
+    return {name: ranges.get(view) for view, name in names.items()}
+
+
+def test_panel_range_has_a_minimum_span_and_covers_wider_data():
+    noise = 1.4436909 + 1e-10 * np.sin(np.arange(200))
+    assert recording.panel_range(noise, 1.4436909, 0.05) == pytest.approx((1.3936909, 1.4936909))
+    assert recording.panel_range([np.nan, np.nan], 2.0, 0.5) == (1.5, 2.5)
+    lo, hi = recording.panel_range([0.0, 1.0, np.nan], 0.9, 0.05)     # overflows the window
+    assert lo == pytest.approx(-0.05) and hi == pytest.approx(1.05)     # data + 5 % of its span
+    lo, hi = recording.panel_range([3.0, 4.0], None, 0.01)             # no reference: the data
+    assert lo < 3.0 and hi > 4.0 and hi - lo == pytest.approx(1.1)
+    assert recording.panel_range([0.01, 0.02], 0.0, 0.1, floor=0.0) == (0.0, 0.1)
+    assert recording.panel_range([-1.0, 1.0], 0.0, 1.0) == (-1.0, 1.0)  # saturating actions
+    lo, hi = recording.panel_range([5.0, 5.0], None, 0.0)
+    assert lo < 5.0 < hi
+
+
+def test_a_hover_recording_opens_its_plots_on_sane_ranges(tmp_path):
+    flight = recording.collect_flight("hover", seed=0, seconds=2.0)
+    goal, p = flight["goal"], flight["position"]
+    assert np.ptp(p[:, 0]) < 1e-9 and np.ptp(p[:, 1]) < 1e-9   # X and Y held to numerical noise
+    path = recording.record_flight(tmp_path / "hover.rrd", flight, task_name="hover")
+    ranges = blueprint_y_ranges(path)
+    panels = [n for n in ranges if n not in ("3D flight", "flight")]
+    assert len(panels) == 14 and all(ranges[n] is not None for n in panels), ranges
+    for i, axis in enumerate("XYZ"):
+        lo, hi = ranges[f"{axis} (m)"]
+        assert lo <= goal[i] - 0.05 + 1e-12 and hi >= goal[i] + 0.05 - 1e-12, (axis, lo, hi)
+        assert lo <= p[:, i].min() and hi >= p[:, i].max(), axis
+    lo, hi = ranges["X (m)"]
+    assert hi - lo == pytest.approx(0.1)          # flat X: exactly the minimum window
+    lo, hi = ranges["Z (m)"]
+    assert lo < p[0, 2] < 0.8                     # the climb from 0.74 m is not cut off
+    lo, hi = ranges["Euler angles (rad)"]
+    assert lo <= -0.01 and hi >= 0.01 and hi - lo < 0.1
+    lo, hi = ranges["body rates (rad/s)"]
+    assert lo <= -0.05 and hi >= 0.05
+    airframe = recording.Airframe()
+    for i in range(4):
+        assert ranges[f"rotor {i + 1} (RPM)"] == (airframe.rpm_min, airframe.rpm_max)
+    assert ranges["actions"] == (-1.0, 1.0)
+    lo, hi = ranges["distance to goal (m)"]
+    assert lo == 0.0 and hi >= max(0.1, np.linalg.norm(p - goal, axis=1).max())
+    for name in ("reward terms", "reward and return"):
+        lo, hi = ranges[name]
+        assert hi - lo >= 0.1, name
+    assert ranges["3D flight"] is None
+
+
+def test_the_rotor_panels_follow_the_airframe_given_to_record_flight(tmp_path):
+    import dataclasses
+
+    airframe = dataclasses.replace(recording.Airframe(), rpm_min=1000.0, rpm_max=12000.0)
+    flight = synthetic_flight(0.5)
+    path = recording.record_flight(tmp_path / "af.rrd", flight, airframe=airframe)
+    ranges = blueprint_y_ranges(path)
+    assert ranges["rotor 1 (RPM)"] == (1000.0, 12000.0)
+    lo, hi = ranges["Euler angles (rad)"]            # the pitch wobble (0.08 rad) is covered
+    assert lo <= -0.01 and hi > flight["euler"].max() > 0.08
+
+
 def test_per_step_arrays_may_omit_t0_and_the_attitude_may_be_euler_only(tmp_path):
     f = synthetic_flight(1.0)
     short = {k: v for k, v in f.items() if k not in ("quaternion",)}

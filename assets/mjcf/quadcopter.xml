@@ -12,11 +12,15 @@
   Rotors ('x' layout) 1 front-left, 2 rear-left, 3 rear-right, 4 front-right; rotors 1 and 3
   spin counter-clockwise seen from above, 2 and 4 clockwise (the convention of eq. (18)).
 
-  Actuators: one per rotor, a site transmission along the rotor axis. The filter state (act)
-  is the rotor thrust in newtons and follows the command with the motor time constant Tm
-  (dyntype filterexact, dynprm = Tm); ctrl = ct w_cmd^2. gear = (0 0 1 0 0 -s_i cq/ct): thrust
-  along +z plus the rotor's drag reaction about z. The rotor gyroscopic torque (18) is applied
-  by quad_mj through xfrc_applied at every physics step.
+  Actuators: one per rotor, driven by the quad_mj.rotor engine plugin (quad_mj/rotor/rotor.c,
+  loaded by quad_mj before it compiles this file) along a site transmission on the rotor axis.
+  The activation (act) is the rotor speed in RPM and follows the commanded speed (ctrl, clamped
+  to [rpm_min, rpm_max] by ctrlrange) with the motor time constant Tm: dyntype filterexact,
+  dynprm = Tm, the exact solution of the lag (30). The plugin turns it into the thrust ct w^2
+  (16), gainprm = (ct, Jm, spin); gear = (0 0 1 0 0 -s_i cq/ct) carries the thrust along +z
+  and the rotor's drag reaction about z; and it adds the rotor gyroscopic torque (18) to the
+  free joint as a passive force. Spin s_i is +1 (counter-clockwise, class rotor_ccw) for
+  rotors 1 and 3, -1 (class rotor_cw) for rotors 2 and 4.
 
   No collisions: the paper's plant has no ground, and the geoms are visual only (group 2).
 -->
@@ -27,13 +31,24 @@
     <flag contact="disable"/>
   </option>
 
+  <extension>
+    <plugin plugin="quad_mj.rotor">
+      <instance name="rotors"/>
+    </plugin>
+  </extension>
+
   <default>
     <default class="quad">
       <geom contype="0" conaffinity="0" group="2" mass="0"/>
       <site group="3" size="0.01"/>
       <default class="rotor">
-        <general dyntype="filterexact" dynprm="0.076" gaintype="fixed" gainprm="1"
-                 biastype="none" ctrlrange="0.3344625 12.04065" actearly="true"/>
+        <general dyntype="filterexact" dynprm="0.076" ctrlrange="1500 9000" actearly="true"/>
+        <default class="rotor_ccw">
+          <general gainprm="1.4865e-07 3.7882e-06 1"/>
+        </default>
+        <default class="rotor_cw">
+          <general gainprm="1.4865e-07 3.7882e-06 -1"/>
+        </default>
       </default>
       <default class="arm">
         <geom type="capsule" size="0.012" rgba="0.25 0.25 0.28 1"/>
@@ -72,15 +87,15 @@
   </worldbody>
 
   <actuator>
-    <general name="rotor1" class="rotor" site="rotor1" gear="0 0 1 0 0 -0.019677093844601413"/>
-    <general name="rotor2" class="rotor" site="rotor2" gear="0 0 1 0 0 0.019677093844601413"/>
-    <general name="rotor3" class="rotor" site="rotor3" gear="0 0 1 0 0 -0.019677093844601413"/>
-    <general name="rotor4" class="rotor" site="rotor4" gear="0 0 1 0 0 0.019677093844601413"/>
+    <plugin name="rotor1" class="rotor_ccw" instance="rotors" site="rotor1" gear="0 0 1 0 0 -0.019677093844601413"/>
+    <plugin name="rotor2" class="rotor_cw" instance="rotors" site="rotor2" gear="0 0 1 0 0 0.019677093844601413"/>
+    <plugin name="rotor3" class="rotor_ccw" instance="rotors" site="rotor3" gear="0 0 1 0 0 -0.019677093844601413"/>
+    <plugin name="rotor4" class="rotor_cw" instance="rotors" site="rotor4" gear="0 0 1 0 0 0.019677093844601413"/>
   </actuator>
 
   <keyframe>
-    <!-- Level at 1 m, at rest, every rotor at hover thrust m g / 4 (act = ctrl = 2.5089075 N). -->
-    <key name="hover" qpos="0 0 1 1 0 0 0" act="2.5089075 2.5089075 2.5089075 2.5089075"
-         ctrl="2.5089075 2.5089075 2.5089075 2.5089075"/>
+    <!-- Level at 1 m, at rest, every rotor at the hover speed sqrt(m g / (4 ct)) = 4108.279 RPM. -->
+    <key name="hover" qpos="0 0 1 1 0 0 0" act="4108.27841852 4108.27841852 4108.27841852 4108.27841852"
+         ctrl="4108.27841852 4108.27841852 4108.27841852 4108.27841852"/>
   </keyframe>
 </mujoco>

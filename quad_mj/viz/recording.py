@@ -212,17 +212,129 @@ def rpm_colors(rpm: np.ndarray, rpm_min: float, rpm_max: float) -> np.ndarray:
 
 # ---- the blueprint ------------------------------------------------------------------------------
 
-def default_blueprint(flight: Mapping | None = None):
+POSITION_MIN_HALF_SPAN = 0.05
+"""Smallest half-height of an X/Y/Z panel around its reference [m]."""
+DISTANCE_MIN_SPAN = 0.1
+"""Smallest height of the distance-to-goal panel, from 0 [m]."""
+EULER_MIN_HALF_SPAN = 0.01
+"""Smallest half-height of the Euler-angle panel around 0 [rad]."""
+RATE_MIN_HALF_SPAN = 0.05
+"""Smallest half-height of the body-rate panel around 0 [rad/s]."""
+REWARD_MIN_HALF_SPAN = 0.05
+"""Smallest half-height of the reward panels (and the extra panel) around the data's middle."""
+RANGE_MARGIN = 0.05
+"""Padding added on each side, as a fraction of the data's span, when the data overflows the
+minimum window."""
+
+
+def panel_range(values, reference: float | None = None, min_half_span: float = 0.0, *,
+                floor: float | None = None, margin: float = RANGE_MARGIN) -> tuple[float, float]:
+    """The y range ``(lo, hi)`` of a plot of ``values``: at least ``reference +- min_half_span``.
+
+    Without this, a flat line (a hover holds X to 1e-12 m) auto-ranges to its numerical noise.
+    The minimum window is centred on ``reference`` (default: the middle of the finite data).
+    Data that fits in the window gets the window itself; data that overflows it gets the union
+    of the window and the data, padded by ``margin`` times the data's span on each side, so
+    nothing is cut off. ``floor``, if given, clips the lower end (a distance is >= 0). NaN and
+    infinite values are ignored; with no finite value the window alone is returned.
+    """
+    a = np.asarray(values, dtype=np.float64).reshape(-1)
+    a = a[np.isfinite(a)]
+    h = abs(float(min_half_span))
+    if a.size == 0:
+        centre = 0.0 if reference is None else float(reference)
+        lo, hi = centre - h, centre + h
+    else:
+        d_lo, d_hi = float(a.min()), float(a.max())
+        centre = 0.5 * (d_lo + d_hi) if reference is None else float(reference)
+        lo, hi = centre - h, centre + h
+        if d_lo < lo or d_hi > hi:
+            pad = margin * (d_hi - d_lo)
+            lo, hi = min(lo, d_lo - pad), max(hi, d_hi + pad)
+    if floor is not None:
+        lo = max(lo, float(floor))
+        hi = max(hi, lo)
+    if hi <= lo:  # min_half_span = 0 and flat data: any visible window will do
+        lo, hi = lo - 0.5, hi + 0.5
+    return lo, hi
+
+
+def panel_ranges(flight: Mapping | None, airframe: Airframe | None = None) -> dict[str, tuple[float, float]]:
+    """The y range of each time-series panel of :func:`default_blueprint`, keyed by entity origin.
+
+    ``flight`` is a normalized flight (:func:`normalize_flight`) or None; ``airframe`` (else
+    ``flight["airframe"]`` when that is an :class:`~quad_mj.airframe.Airframe`, else the Table I
+    airframe) gives the rotor-speed limits. Positions get at least +-5 cm around the goal, the
+    distance [0, 0.1 m], Euler angles +-0.01 rad, body rates +-0.05 rad/s, the rotors the
+    airframe's [rpm_min, rpm_max], the actions [-1, 1] and the rewards (and extras) +-0.05
+    around the middle of their data; each widens to cover data outside it. Panels that need
+    data (positions, rewards, extras) are missing when ``flight`` is None.
+    """
+    if airframe is None and flight is not None and isinstance(flight.get("airframe"), Airframe):
+        airframe = flight["airframe"]
+    airframe = airframe or Airframe()
+    rpm_mid = 0.5 * (airframe.rpm_min + airframe.rpm_max)
+    rpm_half = 0.5 * (airframe.rpm_max - airframe.rpm_min)
+
+    def data(key) -> np.ndarray | None:
+        value = None if flight is None else flight.get(key)
+        return None if value is None else np.asarray(value, dtype=np.float64)
+
+    def values(*arrays) -> np.ndarray:
+        """The arrays that are present, flattened into one (empty when none is)."""
+        present = [x.reshape(-1) for x in arrays if x is not None]
+        return np.concatenate(present) if present else np.empty(0)
+
+    out: dict[str, tuple[float, float]] = {}
+    p, g = data("position"), data("goal")
+    if p is not None and g is not None:
+        for i, a in enumerate(AXES):
+            out[f"/series/position/{a}"] = panel_range(p[:, i], g[i], POSITION_MIN_HALF_SPAN)
+        out["/series/distance"] = panel_range(np.linalg.norm(p - g, axis=1), 0.0,
+                                              DISTANCE_MIN_SPAN, floor=0.0)
+    else:
+        out["/series/distance"] = (0.0, DISTANCE_MIN_SPAN)
+    out["/series/euler"] = panel_range(values(data("euler")), 0.0, EULER_MIN_HALF_SPAN)
+    out["/series/body_rates"] = panel_range(values(data("body_rates")), 0.0, RATE_MIN_HALF_SPAN)
+    cmd, rotor = data("rpm_command"), data("rotor_rpm")
+    for i in range(4):
+        out[f"/series/rpm/rotor{i + 1}"] = panel_range(
+            values(*(x[:, i] for x in (cmd, rotor) if x is not None)), rpm_mid, rpm_half)
+    out["/series/action"] = panel_range(values(data("action")), 0.0, 1.0)
+    terms = (flight or {}).get("reward_terms") or {}
+    if terms:
+        out["/series/reward/terms"] = panel_range(values(*(np.asarray(v, dtype=np.float64)
+                                                           for v in terms.values())),
+                                                  None, REWARD_MIN_HALF_SPAN)
+    reward = data("reward")
+    if reward is not None:
+        out["/series/reward"] = panel_range(values(reward, np.nancumsum(reward)), None,
+                                            REWARD_MIN_HALF_SPAN)
+    extras = (flight or {}).get("extras") or {}
+    if extras:
+        out["/series/extra"] = panel_range(values(*(np.asarray(v, dtype=np.float64)
+                                                    for v in extras.values())),
+                                           None, REWARD_MIN_HALF_SPAN)
+    return out
+
+
+def default_blueprint(flight: Mapping | None = None, airframe: Airframe | None = None):
     """The layout of the paper's Figs. 4-5: the 3D flight beside the position time series.
 
     Left: the 3D view (trajectory, goal ball, posed drone) over a short text summary. Middle:
     X, Y, Z against their references and the distance to the goal (Fig. 4). Right: tabs with
     attitude and rates, the rotors (commanded vs realized RPM, one plot per rotor), the actions,
-    and the reward terms with the cumulative return.
+    and the reward terms with the cumulative return. Each plot opens on the y range of
+    :func:`panel_ranges` (zoom and pan stay free), so that a flat line is not blown up into
+    its numerical noise.
     """
     import rerun.blueprint as rrb
 
+    ranges = panel_ranges(flight, airframe)
+
     def ts(name, origin, **kw):
+        if origin in ranges:
+            kw["axis_y"] = rrb.ScalarAxis(range=ranges[origin], zoom_lock=False)
         return rrb.TimeSeriesView(name=name, origin=origin, **kw)
 
     position = rrb.Vertical(*[ts(f"{a.upper()} (m)", f"/series/position/{a}") for a in AXES],
@@ -338,7 +450,7 @@ def record_flight(path, flight: dict, *, task_name: str = "", title: str = "",
 
     rec = rr.RecordingStream(APPLICATION_ID, make_default=False, make_thread_default=False)
     try:
-        rec.save(str(path), default_blueprint=default_blueprint(f))
+        rec.save(str(path), default_blueprint=default_blueprint(f, airframe))
         rec.send_recording_name(title or task_name or path.stem)
         # Whole nanoseconds, rounded (Rerun would truncate t * 1e9): read back as ns / 1e9.
         sim_ns = np.round(t * 1e9).astype("timedelta64[ns]")
@@ -483,7 +595,7 @@ def collect_flight(task="pitch", policy: Callable | None = None, *, seed: int | 
     ``seed``.
     """
     from quad_mj.envs.core import QuadTaskCore
-    from quad_mj.physics import euler_zyx, rpm_from_thrust
+    from quad_mj.physics import euler_zyx
     from quad_mj.tasks import EndReason
 
     core = QuadTaskCore(task, 1, airframe=airframe, seed=seed, **core_kwargs)
@@ -498,7 +610,7 @@ def collect_flight(task="pitch", policy: Callable | None = None, *, seed: int | 
     def sample():
         qpos, qvel = core.sim.qpos[0], core.sim.qvel[0]
         return (qpos[0:3].copy(), qpos[3:7].copy(), qvel[0:3].copy(), qvel[3:6].copy(),
-                rpm_from_thrust(core.sim.act[0], core.airframe.ct))
+                core.sim.rotor_rpm[0])
 
     rows = [sample()]
     rpm_cmd, actions, rewards = [], [], []
@@ -540,4 +652,5 @@ def collect_flight(task="pitch", policy: Callable | None = None, *, seed: int | 
 
 
 __all__ = ["record_flight", "safe_record_flight", "collect_flight", "normalize_flight",
-           "default_blueprint", "rpm_colors", "TS", "APPLICATION_ID", "FORMAT_VERSION"]
+           "default_blueprint", "panel_range", "panel_ranges", "rpm_colors", "TS", "APPLICATION_ID",
+           "FORMAT_VERSION"]

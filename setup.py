@@ -1,0 +1,41 @@
+"""Builds the rotor plugin (quad_mj/rotor/rotor.c) against the pinned MuJoCo's headers.
+
+Everything else about the package is in pyproject.toml. The plugin is a plain shared library
+(loaded by quad_mj.rotor through ctypes, not imported as a Python module); it links against the
+libmujoco of the build environment's mujoco-core wheel and, at run time, binds to the libmujoco
+that ``import mujoco`` has already loaded (same soname).
+"""
+
+import importlib.util
+from pathlib import Path
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+
+def mujoco_dir() -> Path:
+    spec = importlib.util.find_spec("mujoco")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("building quad_mj needs the mujoco-core wheel in the build environment "
+                           "(pyproject.toml [build-system] requires it)")
+    return Path(list(spec.submodule_search_locations)[0])
+
+
+class BuildRotorPlugin(build_ext):
+    def build_extension(self, ext):
+        root = mujoco_dir()
+        libraries = sorted(root.glob("libmujoco.so*")) + sorted(root.glob("libmujoco*.dylib"))
+        if not (root / "include" / "mujoco" / "mujoco.h").is_file() or not libraries:
+            raise RuntimeError(f"no MuJoCo headers or library under {root}")
+        ext.include_dirs.append(str(root / "include"))
+        ext.extra_link_args.append(str(libraries[0]))
+        super().build_extension(ext)
+
+    def get_export_symbols(self, ext):
+        return ["quad_mj_rotor_abi", "quad_mj_rotor_register", "quad_mj_rotor_last_error"]   # a C library, no PyInit_
+
+
+setup(
+    ext_modules=[Extension("quad_mj.rotor._rotor", sources=["quad_mj/rotor/rotor.c"], extra_compile_args=["-O2"])],
+    cmdclass={"build_ext": BuildRotorPlugin},
+)
