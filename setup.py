@@ -1,4 +1,6 @@
-"""Builds the rotor plugin (quad_mj/rotor/rotor.c) against the pinned MuJoCo's headers.
+"""Builds quad_mj's two C libraries: the rotor plugin (quad_mj/rotor/rotor.c), against the pinned
+MuJoCo's headers, and the env kernels (quad_mj/kernels/: Action2RPM and the per-period
+bookkeeping), which need no MuJoCo.
 
 Everything else about the package is in pyproject.toml. The plugin is a plain shared library
 (loaded by quad_mj.rotor through ctypes, not imported as a Python module); it links against the
@@ -21,8 +23,10 @@ def mujoco_dir() -> Path:
     return Path(list(spec.submodule_search_locations)[0])
 
 
-class BuildRotorPlugin(build_ext):
+class BuildNative(build_ext):
     def build_extension(self, ext):
+        if ext.name != ROTOR:
+            return super().build_extension(ext)
         root = mujoco_dir()
         libraries = sorted(root.glob("libmujoco.so*")) + sorted(root.glob("libmujoco*.dylib"))
         if not (root / "include" / "mujoco" / "mujoco.h").is_file() or not libraries:
@@ -32,10 +36,16 @@ class BuildRotorPlugin(build_ext):
         super().build_extension(ext)
 
     def get_export_symbols(self, ext):
-        return ["quad_mj_rotor_abi", "quad_mj_rotor_register", "quad_mj_rotor_last_error"]   # a C library, no PyInit_
+        return EXPORTS[ext.name]   # plain C libraries, loaded with ctypes: no PyInit_
 
+
+ROTOR, KERNELS = "quad_mj.rotor._rotor", "quad_mj.kernels._kernels"
+EXPORTS = {ROTOR: ["quad_mj_rotor_abi", "quad_mj_rotor_register", "quad_mj_rotor_last_error"],
+           KERNELS: ["quad_mj_mix", "quad_mj_periods"]}
 
 setup(
-    ext_modules=[Extension("quad_mj.rotor._rotor", sources=["quad_mj/rotor/rotor.c"], extra_compile_args=["-O2"])],
-    cmdclass={"build_ext": BuildRotorPlugin},
+    ext_modules=[Extension(ROTOR, sources=["quad_mj/rotor/rotor.c"], extra_compile_args=["-O2"]),
+                 Extension(KERNELS, sources=["quad_mj/kernels/mixer.c", "quad_mj/kernels/periods.c"],
+                           extra_compile_args=["-O2"], libraries=["m"])],
+    cmdclass={"build_ext": BuildNative},
 )

@@ -1,10 +1,23 @@
-"""``quad-mj bench``: env steps/s of every front end, as ratios to MuJoCo's own stepping.
+"""``quad-mj bench``: how close each layer runs to its own baseline, measured in one run.
 
-All rows are measured in one process and one run, on the same compiled model. The baseline of
-a row with batch N is ``mujoco.rollout`` of N states on 2 threads, 1 step per call with the
-state carried (what an RL loop must do), measured in the same run. Usage::
+    quad-mj bench [sections=env,single,learner,training] [min_s=0.5] [repeats=5] [sizes=32,128,1024]
+                  [repeat=10] [threads=1,2] [training_s=30] [out=bench.md]
 
-    quad-mj bench [min_s=1.0] [repeats=3] [sizes=1,64,256,1024] [out=bench.md]
+Every number is a ratio to a baseline measured in the same process, round-robin with it (one
+timed block of each in turn, the median of ``repeats`` blocks), never an absolute time:
+
+* ``env``: the batched env (``QuadVectorEnv``, goal3d, ``action_repeat`` k, autoreset) in
+  decisions/s at N drones, against ``mujoco.rollout`` of the same model, N states and
+  ``nstep=k`` per call (state carried, a persistent pool of the same thread count).
+* ``single``: one drone, one control period per step: the gymnasium env (unwrapped and through
+  ``gym.make``) and dm_control, against raw ``mj_step`` and a bare gymnasium ``MujocoEnv`` on the
+  project's exported MJCF (``do_simulation``, observation = qpos and qvel, a one-line reward),
+  each wrapped like the row it is compared with.
+* ``learner``: gradient updates/s of each algorithm's update as the trainer runs it, against a
+  hand-written PyTorch update of the same networks and batch (:mod:`quad_mj.rl.reference`).
+* ``training``: whole training runs of the Stage 2 (TD3 ``fast_pitch``) and Stage 3 (PPO
+  ``fast3d``) recipes for ``training_s`` seconds each: decisions/s against ``mujoco.rollout``
+  (N = 128, nstep = 10, 2 threads) measured in the same run.
 """
 
 from __future__ import annotations
@@ -12,160 +25,264 @@ from __future__ import annotations
 import os
 import platform
 import statistics
+import tempfile
 import time
+from pathlib import Path
 from typing import Callable
 
+import gymnasium as gym
+import mujoco
 import numpy as np
+import torch
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+from mujoco import rollout
+
+from quad_mj import suite
+from quad_mj.cli import parse_overrides
+from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
+from quad_mj.model import build_model, to_xml
+
+SECTIONS = ("env", "single", "learner", "training")
 
 
-def measure(fn: Callable[[], None], steps_per_call: int, min_s: float, repeats: int) -> float:
-    """Median env steps/s over ``repeats`` runs of at least ``min_s`` each, after a warm-up."""
-    t_end = time.perf_counter() + min(0.3, min_s)
-    while time.perf_counter() < t_end:
-        fn()
-    rates = []
-    for _ in range(repeats):
-        calls, t0 = 0, time.perf_counter()
-        while True:
+def interleaved(fns: dict[str, Callable[[], None]], per_call: dict[str, int], min_s: float,
+                repeats: int) -> dict[str, float]:
+    """Median rate (units per second) of each function: ``repeats`` rounds, each timing every
+    function for at least ``min_s`` in turn, after a warm-up."""
+    for fn in fns.values():
+        t_end = time.perf_counter() + min(0.2, min_s)
+        while time.perf_counter() < t_end:
             fn()
-            calls += 1
-            dt = time.perf_counter() - t0
-            if dt >= min_s:
-                break
-        rates.append(calls * steps_per_call / dt)
-    return statistics.median(rates)
+    rates = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            calls, t0 = 0, time.perf_counter()
+            while True:
+                fn()
+                calls += 1
+                dt = time.perf_counter() - t0
+                if dt >= min_s:
+                    break
+            rates[name].append(calls * per_call[name] / dt)
+    return {name: statistics.median(r) for name, r in rates.items()}
 
 
-def _rollout_baseline(model, n: int, min_s: float, repeats: int) -> float:
-    import mujoco
-    from mujoco import rollout
+# ---- baselines ---------------------------------------------------------------------------------
 
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+def hover_state(model: mujoco.MjModel) -> np.ndarray:
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
-    nstate = mujoco.mj_stateSize(model, spec)
-    s0 = np.zeros(nstate)
-    mujoco.mj_getState(model, data, s0, spec)
-    state = np.tile(s0, (n, 1))
-    out = np.zeros((n, 1, nstate))
-    ctrl = np.full((n, 1, model.nu), model.key_ctrl[0, 0])
-    with rollout.Rollout(nthread=2) as pool:
-        models, datas = [model] * n, [mujoco.MjData(model) for _ in range(2)]
-
-        def call():
-            pool.rollout(models, datas, state, ctrl, nstep=1, state=out, skip_checks=True)
-            state[:] = out[:, 0, :]
-        return measure(call, n, min_s, repeats)
+    state = np.zeros(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    return state
 
 
-def run(min_s: float = 1.0, repeats: int = 3, sizes=(1, 64, 256, 1024)) -> list[dict]:
-    import gymnasium as gym
-    import mujoco
-    import torch
+class RolloutBaseline:
+    """``mujoco.rollout`` of N states for ``nstep`` steps per call, the state carried over."""
 
-    import quad_mj
-    from quad_mj import suite
-    from quad_mj.envs.gym_env import GYM_IDS, QuadVectorEnv
+    def __init__(self, model: mujoco.MjModel, n: int, nstep: int, nthread: int):
+        self.pool = rollout.Rollout(nthread=nthread)
+        self.models, self.datas = [model] * n, [mujoco.MjData(model) for _ in range(nthread)]
+        self.state = np.tile(hover_state(model), (n, 1))
+        self.out = np.zeros((n, nstep, self.state.shape[1]))
+        self.sensors = np.zeros((n, nstep, model.nsensordata))
+        self.ctrl = np.full((n, nstep, model.nu), model.key_ctrl[0, 0])
+        self.nstep = nstep
 
-    torch.set_num_threads(1)
-    rows: list[dict] = []
-    model = quad_mj.Simulator().model
-    baselines = {n: _rollout_baseline(model, n, min_s, repeats) for n in sorted(set(sizes) | {1})}
+    def __call__(self) -> None:
+        self.pool.rollout(self.models, self.datas, self.state, self.ctrl, nstep=self.nstep, state=self.out,
+                          sensordata=self.sensors, skip_checks=True)
+        self.state[:] = self.out[:, -1]
 
-    def add(name, n, rate, note=""):
-        rows.append({"what": name, "N": n, "steps_per_s": rate, "ratio": rate / baselines[n], "note": note})
-        print(f"  {name:<55} N={n:<5} {rate:>12,.0f} steps/s  x{rate / baselines[n]:.2f}", flush=True)
+    def close(self) -> None:
+        self.pool.close()
 
-    print("quad-mj bench (ratio = steps/s / mujoco.rollout at the same N, 2 threads, 1 step/call)")
-    for n in sorted(baselines):
-        add("mujoco.rollout, 2 threads, 1 step/call (baseline)", n, baselines[n])
 
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    add("raw mj_step, loop in C (nstep=100)", 1,
-        measure(lambda: mujoco.mj_step(model, data, 100), 100, min_s, repeats))
-    mujoco.mj_resetDataKeyframe(model, data, 0)
+class BareQuadMujocoEnv(MujocoEnv):
+    """A bare gymnasium MujocoEnv on the exported MJCF: the yardstick of a single-env step."""
 
-    def py_loop():
-        for _ in range(100):
-            mujoco.mj_step(model, data)
-    add("raw mj_step, Python loop", 1, measure(py_loop, 100, min_s, repeats))
+    metadata = {"render_modes": [], "render_fps": 200}
 
-    sim = quad_mj.Simulator()
-    rpm = np.full(4, sim.airframe.hover_rpm)
+    def __init__(self, xml_path: str):
+        obs_space = gym.spaces.Box(-np.inf, np.inf, (13,), np.float64)
+        super().__init__(xml_path, frame_skip=1, observation_space=obs_space)
+        self.action_space = gym.spaces.Box(1500.0, 9000.0, (4,), np.float64)
 
-    def sim_loop():
-        for _ in range(100):
-            sim.step_rpm(rpm)
-    add("Simulator.step_rpm (RPM lag + gyro, 1 drone)", 1, measure(sim_loop, 100, min_s, repeats))
+    def step(self, action):
+        self.do_simulation(action, self.frame_skip)
+        obs = np.concatenate([self.data.qpos, self.data.qvel])
+        return obs, -float(np.linalg.norm(self.data.qpos[0:3] - (0.0, 0.0, 1.0))), False, False, {}
 
-    env = suite.load("quadcopter", "goal3d", task_kwargs={"random": 0})
-    env.reset()
-    a = np.zeros(4)
+    def reset_model(self):
+        self.set_state(self.init_qpos, self.init_qvel)
+        return np.concatenate([self.data.qpos, self.data.qvel])
 
-    def dm_loop():
-        for _ in range(100):
-            if env.step(a).last():
-                env.reset()
-    add("dm_control env (goal3d)", 1, measure(dm_loop, 100, min_s, repeats))
 
-    genv = gym.make(GYM_IDS["goal3d"])
-    genv.reset(seed=0)
-    ga = np.zeros(4, dtype=np.float32)
+def gym_wrapped(env: gym.Env, max_steps: int = 2000) -> gym.Env:
+    """The wrappers ``gym.make`` puts around an env (time limit, order enforcing, checker)."""
+    return TimeLimit(OrderEnforcing(PassiveEnvChecker(env)), max_steps)
 
-    def gym_loop():
-        for _ in range(100):
-            _, _, term, trunc, _ = genv.step(ga)
-            if term or trunc:
-                genv.reset()
-    add("gymnasium env (goal3d, gym.make with wrappers)", 1, measure(gym_loop, 100, min_s, repeats))
 
+# ---- sections ----------------------------------------------------------------------------------
+
+def env_section(sizes, repeat: int, threads, min_s: float, repeats: int) -> list[dict]:
+    model = build_model()
+    rows = []
     for n in sizes:
-        venv = QuadVectorEnv("goal3d", n)
-        venv.reset(seed=0)
-        acts = np.random.default_rng(0).uniform(-0.1, 0.1, (n, 4))
-        add("batched env (QuadVectorEnv, goal3d, autoreset)", n,
-            measure(lambda: venv.step(acts), n, min_s, repeats))
-
-    for n in sizes[-1:]:
-        tenv = quad_mj.make_torchrl_env("goal3d", n, seed=0)
-        td = tenv.reset()
-        td["action"] = torch.zeros(n, 4)
-
-        def torch_loop():
-            nonlocal td
-            out, td = tenv.step_and_maybe_reset(td)
-            td["action"] = torch.zeros(n, 4)
-        add("TorchRL env (step_and_maybe_reset)", n, measure(torch_loop, n, min_s, repeats))
+        for nthread in threads:
+            base = RolloutBaseline(model, n, repeat, nthread)
+            venv = QuadVectorEnv("goal3d", n, action_repeat=repeat, nthread=nthread)
+            venv.reset(seed=0)
+            actions = np.random.default_rng(0).uniform(-0.1, 0.1, (n, 4))
+            r = interleaved({"base": base, "env": lambda: venv.step(actions)}, {"base": n, "env": n}, min_s, repeats)
+            base.close()
+            rows.append({"section": "env", "what": f"QuadVectorEnv goal3d, k={repeat}", "N": n, "threads": nthread,
+                         "rate": r["env"], "unit": "decisions/s", "baseline": f"mujoco.rollout nstep={repeat}",
+                         "baseline_rate": r["base"], "ratio": r["env"] / r["base"]})
+            _print(rows[-1])
     return rows
 
 
-def to_markdown(rows: list[dict]) -> str:
-    import mujoco
+def single_section(min_s: float, repeats: int) -> list[dict]:
+    model = build_model()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    with tempfile.TemporaryDirectory() as tmp:
+        xml = Path(tmp) / "quadcopter.xml"
+        xml.write_text(to_xml())
+        bare = BareQuadMujocoEnv(str(xml))
+        bare_wrapped = gym_wrapped(BareQuadMujocoEnv(str(xml)))
+    hover = np.full(4, model.key_ctrl[0, 0])
+    for e in (bare, bare_wrapped):
+        e.reset(seed=0)
+    quad = QuadEnv("goal3d")
+    quad.reset(seed=0)
+    made = gym.make(GYM_IDS["goal3d"])
+    made.reset(seed=0)
+    dm = suite.load("quadcopter", "goal3d", task_kwargs={"random": 0})
+    dm.reset()
+    a = np.zeros(4)
 
+    def loop(step, reset):
+        def run():
+            for _ in range(100):
+                out = step()
+                if reset is not None and (out[2] or out[3]):
+                    reset()
+        return run
+
+    def dm_loop():
+        for _ in range(100):
+            if dm.step(a).last():
+                dm.reset()
+
+    def raw():
+        for _ in range(100):
+            mujoco.mj_step(model, data)
+
+    fns = {"mj_step": raw, "bare": loop(lambda: bare.step(hover), None),
+           "bare_wrapped": loop(lambda: bare_wrapped.step(hover), lambda: bare_wrapped.reset()),
+           "quad": loop(lambda: quad.step(a), lambda: quad.reset()),
+           "made": loop(lambda: made.step(a), lambda: made.reset()), "dm": dm_loop}
+    r = interleaved(fns, dict.fromkeys(fns, 100), min_s, repeats)
+    rows = []
+    for name, what, base in (("bare", "bare gymnasium MujocoEnv (unwrapped)", "mj_step"),
+                             ("quad", "QuadEnv goal3d (unwrapped)", "bare"),
+                             ("made", "gym.make('quad_mj/Goal3D-v0')", "bare_wrapped"),
+                             ("dm", "dm_control goal3d", "bare"),
+                             ("quad", "QuadEnv goal3d (unwrapped)", "mj_step")):
+        base_name = {"mj_step": "raw mj_step (Python loop)", "bare": "bare MujocoEnv (unwrapped)",
+                     "bare_wrapped": "bare MujocoEnv (gym.make wrappers)"}[base]
+        rows.append({"section": "single", "what": what, "N": 1, "threads": 1, "rate": r[name], "unit": "steps/s",
+                     "baseline": base_name, "baseline_rate": r[base], "ratio": r[name] / r[base]})
+        _print(rows[-1])
+    return rows
+
+
+def learner_section(min_s: float, repeats: int) -> list[dict]:
+    from quad_mj.rl.reference import learner_rows
+    rows = []
+    for row in learner_rows(min_s, repeats):
+        rows.append({"section": "learner", **row})
+        _print(rows[-1])
+    return rows
+
+
+def training_section(seconds: float, min_s: float, repeats: int) -> list[dict]:
+    from quad_mj.rl.config import load_config
+    from quad_mj.rl.train import train
+
+    model = build_model()
+    rows = []
+    for algo, task, profile in (("td3", "pitch", "fast_pitch"), ("ppo", "goal3d", "fast3d")):
+        with tempfile.TemporaryDirectory() as tmp:
+            cfg = load_config([f"algo={algo}", f"task={task}", f"profile={profile}", "seed=0", f"out={tmp}/run",
+                               f"train.max_minutes={seconds / 60}", "train.progress=false", "eval.record=false",
+                               "train.stop_on_success=false", "logger.tensorboard=false", "train.quiet=true"])
+            summary = train(cfg)
+        base = RolloutBaseline(model, 128, 10, 2)
+        base_rate = interleaved({"base": base}, {"base": 128}, min_s, repeats)["base"]
+        base.close()
+        rate = summary["env_steps"] / max(summary["wall_time"], 1e-9)
+        rows.append({"section": "training", "what": f"{algo} {task} profile={profile}", "N": cfg.env.num_envs,
+                     "threads": torch.get_num_threads(), "rate": rate, "unit": "decisions/s",
+                     "baseline": "mujoco.rollout N=128 nstep=10, 2 threads", "baseline_rate": base_rate,
+                     "ratio": rate / base_rate, "note": f"{summary['env_steps']:,} decisions, "
+                                                        f"{summary['updates']:,} updates in {summary['wall_time']:.0f} s"})
+        _print(rows[-1])
+    return rows
+
+
+# ---- report ------------------------------------------------------------------------------------
+
+def _print(row: dict) -> None:
+    print(f"  [{row['section']}] {row['what']:<48} N={row['N']:<5} thr={row['threads']} "
+          f"{row['rate']:>12,.0f} {row['unit']:<12} x{row['ratio']:.2f} of {row['baseline']}", flush=True)
+
+
+def to_markdown(rows: list[dict]) -> str:
     head = [f"- date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {platform.machine()}; "
-            f"{os.cpu_count()} CPU cores; Python {platform.python_version()}; mujoco {mujoco.__version__}",
-            "- ratio: steps/s divided by `mujoco.rollout` (2 threads, 1 step per call, state carried) "
-            "at the same N, same model, same run", "",
-            "| what | N | env steps/s | ratio |", "|---|---:|---:|---:|"]
-    body = [f"| {r['what']} | {r['N']} | {r['steps_per_s']:,.0f} | {r['ratio']:.2f} |" for r in rows]
-    return "\n".join(head + body) + "\n"
+            f"{os.cpu_count()} CPU cores; Python {platform.python_version()}; mujoco {mujoco.__version__}; "
+            f"torch {torch.__version__}",
+            "- ratio: the row's rate over its baseline's, measured round-robin in the same run", "",
+            "| section | what | N | threads | rate | baseline | ratio |", "|---|---|---:|---:|---:|---|---:|"]
+    body = [f"| {r['section']} | {r['what']} | {r['N']} | {r['threads']} | {r['rate']:,.0f} {r['unit']} | "
+            f"{r['baseline']} ({r['baseline_rate']:,.0f}) | {r['ratio']:.2f} |" for r in rows]
+    notes = [f"- {r['what']}: {r['note']}" for r in rows if r.get("note")]
+    return "\n".join(head + body + ([""] + notes if notes else [])) + "\n"
+
+
+OPTIONS = ("sections", "min_s", "repeats", "sizes", "repeat", "threads", "training_s", "out")
 
 
 def main(args: list[str]) -> int:
-    from quad_mj.cli import parse_overrides
-
-    pairs, _ = parse_overrides(args)
-    unknown = set(pairs) - {"min_s", "repeats", "sizes", "out"}
+    pairs, rest = parse_overrides(args)
+    unknown = sorted(set(pairs) - set(OPTIONS)) + rest
     if unknown:
-        raise ValueError(f"unknown bench option(s) {sorted(unknown)}; use min_s=, repeats=, sizes=, out=")
-    sizes = tuple(int(s) for s in pairs.get("sizes", "1,64,256,1024").split(","))
-    rows = run(float(pairs.get("min_s", 1.0)), int(pairs.get("repeats", 3)), sizes)
+        raise ValueError(f"unknown bench option(s) {unknown}; known: {', '.join(OPTIONS)}")
+    sections = pairs.get("sections", ",".join(SECTIONS)).split(",")
+    bad = [s for s in sections if s not in SECTIONS]
+    if bad:
+        raise ValueError(f"unknown bench section(s) {bad}; known: {', '.join(SECTIONS)}")
+    min_s, repeats = float(pairs.get("min_s", 0.5)), int(pairs.get("repeats", 5))
+    torch.set_num_threads(1)
+    rows: list[dict] = []
+    print("quad-mj bench (ratios to baselines measured round-robin in this run)")
+    if "env" in sections:
+        rows += env_section([int(s) for s in pairs.get("sizes", "32,128,1024").split(",")],
+                            int(pairs.get("repeat", 10)), [int(t) for t in pairs.get("threads", "1,2").split(",")],
+                            min_s, repeats)
+    if "single" in sections:
+        rows += single_section(min_s, repeats)
+    if "learner" in sections:
+        rows += learner_section(min_s, repeats)
+    if "training" in sections:
+        rows += training_section(float(pairs.get("training_s", 30)), min_s, repeats)
     table = to_markdown(rows)
     print()
     print(table)
     if "out" in pairs:
-        with open(pairs["out"], "w") as f:
-            f.write(table)
+        Path(pairs["out"]).write_text(table)
         print(f"wrote {pairs['out']}")
     return 0

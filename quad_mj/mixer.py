@@ -1,6 +1,8 @@
 """Action2RPM, eqs. (25)-(29): normalized action -> body wrench -> rotor speeds.
 
-All functions are pure numpy and batched over any leading axes; none loops over drones.
+The mixer is one C function (``quad_mj/kernels/mixer.c``, through :class:`Mixer`), batched over
+any leading axes: expand and clip the action, (25)-(26), (28)-(29). The tests hold it to a
+hand-written allocation matrix and an exact solve.
 
 Action layout. The full action is ``a = (a_T, a_tau_x, a_tau_y, a_tau_z)``. A task unlocks some
 of these channels (Stage 1: thrust only, ``channels=(0,)``); the agent's action holds just the
@@ -13,12 +15,14 @@ head may overshoot its bounds, and the paper's action space is the box). NaN or 
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 from typing import Sequence
 
 import numpy as np
 
 from quad_mj.airframe import Airframe
+from quad_mj.kernels import LIB, pointer
 
 CHANNEL_NAMES = ("thrust", "tau_x", "tau_y", "tau_z")
 
@@ -44,28 +48,19 @@ def expand_action(action: np.ndarray, channels: Sequence[int]) -> np.ndarray:
     return full
 
 
-def action_to_wrench(full_action: np.ndarray, hover_thrust: float, alpha_thrust: float,
-                     tau_scale: np.ndarray) -> np.ndarray:
-    """Eqs. (25)-(26): (T, tau_x, tau_y, tau_z) from a full action clipped to [-1, 1].
+class _MixArgs(ctypes.Structure):
+    """``QuadMixer`` of mixer.c, field for field."""
 
-    T = T_hover (1 + alpha_T a_1), tau = diag(tau_scale) (a_2, a_3, a_4).
-    """
-    a = np.clip(full_action, -1.0, 1.0)
-    wrench = np.empty_like(a)
-    wrench[..., 0] = hover_thrust * (1.0 + alpha_thrust * a[..., 0])
-    wrench[..., 1:] = a[..., 1:] * tau_scale
-    return wrench
+    _fields_ = [("n", ctypes.c_int64), ("num_channels", ctypes.c_int64), ("channels", ctypes.c_int64 * 4),
+                ("hover_thrust", ctypes.c_double), ("alpha_thrust", ctypes.c_double),
+                ("tau_scale", ctypes.c_double * 3), ("pinv", ctypes.c_double * 16),
+                ("rpm_min", ctypes.c_double), ("rpm_max", ctypes.c_double),
+                ("action", ctypes.c_void_p), ("full_action", ctypes.c_void_p), ("rpm", ctypes.c_void_p)]
 
 
-def wrench_to_rpm(wrench: np.ndarray, allocation_pinv: np.ndarray, rpm_min: float,
-                  rpm_max: float) -> np.ndarray:
-    """Eqs. (28)-(29): w^2 = M^+ u, w = sqrt(max(w^2, 0)) clamped to [rpm_min, rpm_max]."""
-    # Written out rather than ``wrench @ allocation_pinv.T``: a BLAS product may round
-    # differently with the batch size, and one drone must match a row of a batch to the bit.
-    p = allocation_pinv
-    w_squared = (wrench[..., 0:1] * p[:, 0] + wrench[..., 1:2] * p[:, 1]
-                 + wrench[..., 2:3] * p[:, 2] + wrench[..., 3:4] * p[:, 3])
-    return np.clip(np.sqrt(np.maximum(w_squared, 0.0)), rpm_min, rpm_max)
+_mix = LIB.quad_mj_mix
+_mix.argtypes = [ctypes.POINTER(_MixArgs)]
+_mix.restype = ctypes.c_int64
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,24 +88,53 @@ class Mixer:
         object.__setattr__(self, "tau_scale", tau)
         if not (np.isfinite(self.alpha_thrust) and 0 <= self.alpha_thrust <= 1):
             raise ValueError(f"Mixer.alpha_thrust must be in [0, 1], got {self.alpha_thrust!r}")
-        object.__setattr__(self, "_pinv", self.airframe.allocation_pinv)
-        object.__setattr__(self, "_tau", np.array(tau))
+        object.__setattr__(self, "_args", self._kernel_args(channels))
+        object.__setattr__(self, "_full_args", self._kernel_args((0, 1, 2, 3)))
+
+    def _kernel_args(self, channels: tuple[int, ...]) -> _MixArgs:
+        af = self.airframe
+        return _MixArgs(num_channels=len(channels),
+                        channels=(ctypes.c_int64 * 4)(*channels, *[0] * (4 - len(channels))),
+                        hover_thrust=af.hover_thrust, alpha_thrust=self.alpha_thrust,
+                        tau_scale=(ctypes.c_double * 3)(*self.tau_scale),
+                        pinv=(ctypes.c_double * 16)(*np.ascontiguousarray(af.allocation_pinv).ravel()),
+                        rpm_min=af.rpm_min, rpm_max=af.rpm_max)
+
+    def __reduce__(self):   # the kernel arguments are rebuilt, not pickled
+        return (Mixer, (self.airframe, self.channels, self.alpha_thrust, self.tau_scale))
 
     @property
     def num_channels(self) -> int:
         return len(self.channels)
 
-    def full_action(self, action) -> np.ndarray:
-        """Validated (..., k) action -> (..., 4) full action, unclipped."""
-        return expand_action(check_action(action, self.num_channels), self.channels)
-
-    def wrench(self, full_action: np.ndarray) -> np.ndarray:
-        return action_to_wrench(full_action, self.airframe.hover_thrust, self.alpha_thrust, self._tau)
+    def command(self, action, full_action: np.ndarray | None = None, rpm: np.ndarray | None = None,
+                name: str = "action", _args: _MixArgs | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(..., k) action of the unlocked channels -> (full action clipped to [-1, 1], rotor
+        speeds [RPM]), each (..., 4); written into ``full_action`` and ``rpm`` when given (C
+        contiguous float64). A NaN or inf raises ValueError naming its index; nothing is written.
+        One mixer must not be called from two threads at once."""
+        a = self._args if _args is None else _args
+        k = int(a.num_channels)
+        action = np.asarray(action, dtype=np.float64)
+        if action.ndim == 0 or action.shape[-1] != k:
+            raise ValueError(f"{name} must have {k} entries in its last axis (one per "
+                             f"unlocked channel), got shape {action.shape}")
+        action = np.ascontiguousarray(action)
+        shape = action.shape[:-1] + (4,)
+        full_action = np.empty(shape) if full_action is None else full_action
+        rpm = np.empty(shape) if rpm is None else rpm
+        a.n, a.action, a.full_action, a.rpm = action.size // k, pointer(action), pointer(full_action), pointer(rpm)
+        bad = _mix(ctypes.byref(a))
+        if bad >= 0:
+            index = np.unravel_index(int(bad), action.shape)
+            raise ValueError(f"{name} contains NaN or inf at index {tuple(int(i) for i in index)}; "
+                             "check the policy output (the plant was not stepped)")
+        return full_action, rpm
 
     def rpm_from_full_action(self, full_action: np.ndarray) -> np.ndarray:
-        return wrench_to_rpm(self.wrench(full_action), self._pinv, self.airframe.rpm_min,
-                             self.airframe.rpm_max)
+        """(..., 4) full action -> (..., 4) commanded rotor speeds [RPM], (25)-(29)."""
+        return self.command(full_action, _args=self._full_args)[1]
 
     def __call__(self, action) -> np.ndarray:
         """(..., k) action of the unlocked channels -> (..., 4) commanded rotor speeds [RPM]."""
-        return self.rpm_from_full_action(self.full_action(action))
+        return self.command(action)[1]

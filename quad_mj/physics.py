@@ -171,34 +171,64 @@ def initial_state_arrays(airframe: Airframe, n: int, position=None, euler=None, 
 
 # ---- the batched simulator ---------------------------------------------------------------------
 
-def diverged_periods(time: np.ndarray, time0: np.ndarray, period: float, qpos: np.ndarray,
-                     qvel: np.ndarray, act: np.ndarray, warned: np.ndarray) -> np.ndarray:
-    """(N, k) bool: from the first period whose state is not finite, or at which MuJoCo found a
-    bad state (it then resets the data, so the recorded time stops following t0 + (j + 1) h),
-    on. ``warned`` (N,): MuJoCo's bad-state warnings rose during the call (flags the last
-    period when nothing else shows it)."""
-    expected = time0[:, None] + np.arange(1, time.shape[1] + 1) * period
-    bad = (np.abs(time - expected) > 0.5 * period) | ~(
-        np.isfinite(qpos).all(-1) & np.isfinite(qvel).all(-1) & np.isfinite(act).all(-1))
-    if warned.any():
-        bad[warned & ~bad.any(1), -1] = True
-    return np.logical_or.accumulate(bad, axis=1)
-
-
 @dataclasses.dataclass(frozen=True)
 class Periods:
     """The states after each of the k control periods of one :meth:`BatchSimulator.advance`.
 
     Arrays are (N, k, ...); they are the simulator's own buffers, overwritten by the next call
-    (copy what you keep). ``diverged[n, j]``: drone n's state is not valid from period j on
-    (NaN/inf, or MuJoCo found a bad state, reset that drone and stopped stepping it).
+    (copy what you keep). A drone whose state went bad (NaN/inf, or a state MuJoCo found bad:
+    it then resets that drone, so its ``time`` stops following ``start_time + (j + 1) period``)
+    is diverged from that period on; the periods kernel checks both.
     """
 
     qpos: np.ndarray          # (N, k, 7)
     qvel: np.ndarray          # (N, k, 6)
     rotor_rpm: np.ndarray     # (N, k, 4) realized rotor speeds [RPM]
     act: np.ndarray           # (N, k, 4) the actuators' activations (= rotor_rpm for 'rpm')
-    diverged: np.ndarray      # (N, k) bool
+    time: np.ndarray          # (N, k) simulation time after each period [s]
+    start_time: np.ndarray    # (N,) before the first
+    period: float = 0.005     # the control period [s]
+
+
+class SingleBatch:
+    """The part of ``mujoco.batch.Batch``'s interface the simulator uses, for one simulation on
+    a plain MjData: ``mj_step`` in a loop costs a third of a one-simulation batch call, which
+    matters when one drone is stepped one period at a time (the single gymnasium and dm_control
+    envs). Same steps, same bits."""
+
+    def __init__(self, model: mujoco.MjModel):
+        self.model = model
+        self.data = mujoco.MjData(model)
+
+    def bind(self, name: str) -> np.ndarray:
+        """A live (1, ...) view of an MjData array field."""
+        value = getattr(self.data, name)
+        if not isinstance(value, np.ndarray):
+            raise ValueError(f"SingleBatch binds array fields only, not {name!r}")
+        return value.reshape((1,) + value.shape)
+
+    @property
+    def time(self) -> np.ndarray:
+        return np.array([self.data.time])
+
+    @property
+    def warning(self) -> np.ndarray:
+        return np.array([[[w.number, w.lastinfo] for w in self.data.warning]])
+
+    def reset(self, ids=None, stage=mujoco.mjtStage.mjSTAGE_NONE) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+
+    def rollout(self, nstep: int, record, out: dict) -> dict:
+        m, d = self.model, self.data
+        qpos, qvel, act = out["qpos"][0], out["qvel"][0], out["act"][0]
+        time = out[mujoco.mjtState.mjSTATE_TIME][0, :, 0]
+        for j in range(nstep):
+            mujoco.mj_step(m, d)
+            qpos[j], qvel[j], act[j], time[j] = d.qpos, d.qvel, d.act, d.time
+        return out
+
+    def get_data(self, sim: int) -> mujoco.MjData:
+        return self.data
 
 
 class BatchSimulator:
@@ -230,26 +260,27 @@ class BatchSimulator:
                                  motor_model=motor_model)
         if nthread is None:
             nthread = 1 if self.num_drones < 256 else 0
-        self.batch = mj_batch.Batch(self.model, self.num_drones, nthread=nthread)
+        self.batch = (SingleBatch(self.model) if self.num_drones == 1
+                      else mj_batch.Batch(self.model, self.num_drones, nthread=nthread))
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
         self._act = self.batch.bind("act")
         self._ctrl = self.batch.bind("ctrl")
-        self._time = self.batch.bind("time")
+        self._time = None if self.num_drones == 1 else self.batch.bind("time")
         self._xfrc = self.batch.bind("xfrc_applied")
         self._body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, BODY_NAME)
         self._records: dict[int, dict] = {}
         self._rpm_command = np.full((self.num_drones, 4), self.airframe.hover_rpm)
         self.force_world = np.zeros((self.num_drones, 3))
-        """Disturbance force F_dist of (17), inertial frame [N]; held until changed."""
+        """Disturbance force F_dist of (17), inertial frame [N] (set with :meth:`set_disturbance`)."""
         self.torque_body = np.zeros((self.num_drones, 3))
-        """Disturbance torque of (19), body frame [N m]; held until changed (in the world frame
-        over one :meth:`advance`: it is rotated at the attitude the call starts from)."""
+        """Disturbance torque of (19), body frame [N m] (set with :meth:`set_disturbance`)."""
+        self._disturbed = False
         self.reset()
 
     @property
     def time(self) -> np.ndarray:
-        return self._time.reshape(self.num_drones).copy()
+        return self.batch.time if self._time is None else self._time.reshape(self.num_drones).copy()
 
     def reset(self, ids: Sequence[int] | np.ndarray | None = None, *, position=None, euler=None,
               velocity=None, body_rates=None, rotor_rpm=None) -> None:
@@ -265,13 +296,31 @@ class BatchSimulator:
         self._act[idx] = act_from_rpm(rpm, self.airframe.ct, self.motor_model)
         self._ctrl[idx] = self._act[idx]
         self._rpm_command[idx] = rpm
-        self.force_world[idx] = 0.0
-        self.torque_body[idx] = 0.0
+        if self._disturbed:
+            self.set_disturbance(0.0, 0.0, idx)
+
+    def set_disturbance(self, force_world=0.0, torque_body=0.0, ids=None) -> None:
+        """Hold an external force (17), inertial frame [N], and torque of (19), body frame [N m],
+        on drones ``ids`` (all by default), until changed; a reset clears them. Over one
+        :meth:`advance` the torque is held in the world frame, rotated at the attitude the call
+        starts from (exact for one period per call)."""
+        idx = slice(None) if ids is None else np.asarray(ids, dtype=np.int64).reshape(-1)
+        self.force_world[idx] = check_action(np.broadcast_to(force_world, (3,)) if np.ndim(force_world) == 0
+                                             else force_world, 3, "force_world")
+        self.torque_body[idx] = check_action(np.broadcast_to(torque_body, (3,)) if np.ndim(torque_body) == 0
+                                             else torque_body, 3, "torque_body")
+        self._disturbed = bool(self.force_world.any() or self.torque_body.any())
+        if not self._disturbed:
+            self._xfrc[:, self._body] = 0.0
 
     def apply_rotor_command(self, rpm_command: np.ndarray) -> None:
         """Command the (N, 4) rotor speeds, clamped to [rpm_min, rpm_max], held until changed."""
-        self._rpm_command[:] = np.clip(rpm_command, self.airframe.rpm_min, self.airframe.rpm_max)
-        self._ctrl[:] = act_from_rpm(self._rpm_command, self.airframe.ct, self.motor_model)
+        self.command_clamped(np.clip(rpm_command, self.airframe.rpm_min, self.airframe.rpm_max))
+
+    def command_clamped(self, rpm_command: np.ndarray) -> None:
+        """:meth:`apply_rotor_command` of speeds already within [rpm_min, rpm_max] (the mixer's)."""
+        self._rpm_command[:] = rpm_command
+        self._ctrl[:] = rpm_command if self.motor_model == "rpm" else thrust_from_rpm(rpm_command, self.airframe.ct)
 
     @property
     def rpm_command(self) -> np.ndarray:
@@ -288,34 +337,41 @@ class BatchSimulator:
         self.apply_rotor_command(np.broadcast_to(rpm, (self.num_drones, 4)))
         self.advance()
 
-    def _buffers(self, nstep: int) -> dict:
-        out = self._records.get(nstep)
-        if out is None:
-            n = self.num_drones
-            out = self._records[nstep] = {
-                "qpos": np.empty((n, nstep, self.model.nq)), "qvel": np.empty((n, nstep, self.model.nv)),
-                "act": np.empty((n, nstep, self.model.na)),
-                mujoco.mjtState.mjSTATE_TIME: np.empty((n, nstep, 1))}
-        return out
+    def _buffers(self, periods: int) -> tuple[dict, Periods]:
+        """The rollout's record arrays for ``periods`` periods, and the :class:`Periods` views of
+        them that :meth:`advance` returns (the same objects every call of that length)."""
+        cached = self._records.get(periods)
+        if cached is None:
+            n, nstep = self.num_drones, periods * self.n_substeps
+            rec = {"qpos": np.empty((n, nstep, self.model.nq)), "qvel": np.empty((n, nstep, self.model.nv)),
+                   "act": np.empty((n, nstep, self.model.na)), mujoco.mjtState.mjSTATE_TIME: np.empty((n, nstep, 1))}
+            sub = slice(self.n_substeps - 1, None, self.n_substeps)   # the state at each period's end
+            qpos, qvel, act = (np.ascontiguousarray(rec[key][:, sub]) if self.n_substeps > 1 else rec[key]
+                               for key in ("qpos", "qvel", "act"))
+            rotor = act if self.motor_model == "rpm" else np.empty_like(act)
+            time = rec[mujoco.mjtState.mjSTATE_TIME][:, :, 0]
+            time = np.ascontiguousarray(time[:, sub]) if self.n_substeps > 1 else time
+            cached = self._records[periods] = (rec, Periods(qpos, qvel, rotor, act, time, np.zeros(n),
+                                                            self.n_substeps * self.model.opt.timestep))
+        return cached
 
     def advance(self, periods: int = 1) -> Periods:
-        """Fly ``periods`` control periods with the current commands, in one call into MuJoCo."""
-        if self.force_world.any() or self.torque_body.any():
+        """Fly ``periods`` control periods with the current commands, in one call into MuJoCo;
+        returns the state after each (buffers reused by the next call of the same length)."""
+        if self._disturbed:
             self._xfrc[:, self._body] = world_wrench(self._qpos[:, 3:7], self.force_world, self.torque_body)
-        else:
-            self._xfrc[:, self._body] = 0.0
-        nstep = int(periods) * self.n_substeps
-        time0 = self._time.reshape(-1).copy()
-        warnings0 = self._warning_count()
-        rec = self.batch.rollout(nstep, record=("qpos", "qvel", "act", mujoco.mjtState.mjSTATE_TIME),
-                                 out=self._buffers(nstep))
-        sub = slice(self.n_substeps - 1, None, self.n_substeps)   # the state at each period's end
-        qpos, qvel, act = rec["qpos"][:, sub], rec["qvel"][:, sub], rec["act"][:, sub]
-        diverged = diverged_periods(rec[mujoco.mjtState.mjSTATE_TIME][:, sub, 0], time0,
-                                    self.model.opt.timestep * self.n_substeps, qpos, qvel, act,
-                                    self._warning_count() > warnings0)
-        return Periods(qpos, qvel, rotor_rpm_from_act(act, self.airframe.ct, self.motor_model), act,
-                       diverged)
+        periods = int(periods)
+        rec, out = self._buffers(periods)
+        out.start_time[:] = self.time
+        self.batch.rollout(periods * self.n_substeps, record=tuple(rec), out=rec)
+        if self.n_substeps > 1:
+            sub = slice(self.n_substeps - 1, None, self.n_substeps)
+            for key, view in (("qpos", out.qpos), ("qvel", out.qvel), ("act", out.act)):
+                view[:] = rec[key][:, sub]
+            out.time[:] = rec[mujoco.mjtState.mjSTATE_TIME][:, sub, 0]
+        if self.motor_model != "rpm":
+            out.rotor_rpm[:] = rotor_rpm_from_act(out.act, self.airframe.ct, self.motor_model)
+        return out
 
     def _warning_count(self) -> np.ndarray:
         return self.batch.warning[:, _BAD_STATE_WARNINGS, 0].sum(axis=1)
@@ -399,8 +455,7 @@ class Simulator:
 
     def set_disturbance(self, force_world=(0.0, 0.0, 0.0), torque_body=(0.0, 0.0, 0.0)) -> None:
         """External force (17) in the inertial frame [N] and torque of (19) in the body frame."""
-        self._core.force_world[0] = check_action(force_world, 3, "force_world")
-        self._core.torque_body[0] = check_action(torque_body, 3, "torque_body")
+        self._core.set_disturbance(force_world, torque_body, [0])
 
     def state(self) -> QuadState:
         s = self._core.state()

@@ -1,4 +1,15 @@
-"""The paper's shaped reward (31)-(32) as a pure, batched function that returns its terms."""
+"""The weights of the paper's shaped reward (31)-(32).
+
+The reward itself is computed with the rest of a decision's per-period bookkeeping in C, in
+``shaped_reward`` of ``quad_mj/envs/periods.c`` (:class:`quad_mj.envs.periods.PeriodKernel`):
+
+    r = r_d(d) - sum_k kappa_k |eta_k| - lambda_v |v_b|^2 - lambda_w (P^2 + Q^2 + rho^2 R^2) + b_live,
+    r_d(d) = w_d e^(-beta d) for d <= d_th, -2 d beyond                                  (31), (32)
+
+with d the distance to the goal, eta the Z-Y-X Euler angles, v_b the body velocity and (P, Q, R)
+the body rates. Every term is reported separately (``info["reward/<term>"]``), in the order of
+:data:`TERM_NAMES`. Its numpy reference, which the tests hold it to, is ``tests/task_oracle.py``.
+"""
 
 from __future__ import annotations
 
@@ -47,43 +58,3 @@ class RewardWeights:
 
 
 PAPER_WEIGHTS = RewardWeights()
-
-
-def position_distance(position_error: np.ndarray) -> np.ndarray:
-    """d_t = ||p_t - p*||_2, term by term."""
-    e = position_error
-    return np.sqrt(e[..., 0] * e[..., 0] + e[..., 1] * e[..., 1] + e[..., 2] * e[..., 2])
-
-
-def distance_term(distance: np.ndarray, weights: RewardWeights = PAPER_WEIGHTS) -> np.ndarray:
-    """r_d of (31): w_d e^(-beta d) for d <= d_th, -2 d beyond."""
-    return np.where(distance <= weights.d_th, weights.w_d * np.exp(-weights.beta * distance),
-                    -weights.far_slope * distance)
-
-
-def shaped_reward(position_error: np.ndarray, euler: np.ndarray, body_velocity: np.ndarray,
-                  body_rates: np.ndarray, weights: RewardWeights = PAPER_WEIGHTS
-                  ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Reward (32) and its terms, batched over leading axes.
-
-    r = r_d(d) - sum_k kappa_k |eta_k| - lambda_v |v_b|^2 - lambda_w (P^2 + Q^2 + rho^2 R^2) + b_live
-
-    Returns ``(total, terms)``, with ``terms`` = distance, attitude, velocity, rate, living (each
-    with its sign, so that they add up to the total).
-    """
-    # Written out term by term (no BLAS reductions), so that one drone and a row of a batch
-    # give the same bits.
-    distance = position_distance(position_error)
-    p, q, r = body_rates[..., 0], body_rates[..., 1], body_rates[..., 2]
-    k = weights.kappa
-    u, v, w = body_velocity[..., 0], body_velocity[..., 1], body_velocity[..., 2]
-    terms = {
-        "distance": distance_term(distance, weights),
-        "attitude": -(k[0] * np.abs(euler[..., 0]) + k[1] * np.abs(euler[..., 1])
-                      + k[2] * np.abs(euler[..., 2])),
-        "velocity": -weights.lambda_v * (u * u + v * v + w * w),
-        "rate": -weights.lambda_w * (p * p + q * q + weights.rho**2 * r * r),
-        "living": np.full(distance.shape, weights.b_live),
-    }
-    total = terms["distance"] + terms["attitude"] + terms["velocity"] + terms["rate"] + terms["living"]
-    return total, terms

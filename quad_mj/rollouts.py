@@ -21,6 +21,7 @@ import numpy as np
 
 from quad_mj.airframe import Airframe
 from quad_mj.envs.core import QuadTaskCore, row_generators
+from quad_mj.envs.periods import PERIOD_TERMS
 from quad_mj.mixer import check_action
 from quad_mj.physics import CONTROL_PERIOD, QuadState, read_state
 from quad_mj.tasks import EndReason, Task, get_task
@@ -73,6 +74,7 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
     for i, s in enumerate(starts):
         core.sim.reset([i], **s)
     core.goal[:] = np.broadcast_to(np.asarray(goals, dtype=float), (n, 3))
+    core.record_periods = True
 
     k_dim = task.action_dim
     rec = {key: np.empty((steps + 1, n, w)) for key, w in
@@ -102,19 +104,20 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
             raise ValueError(f"policy returned shape {action.shape}, expected {(n, k_dim)}")
         action = np.where(alive[:, None], action, 0.0)
         obs, _, _, _, _ = core.step(action, periods=m)
-        periods, out = core.periods, core.outcomes
+        periods, book = core.periods, core.book
         rows = slice(t0 + 1, t0 + 1 + m)
         record(rows, read_state(periods.qpos, periods.qvel, periods.rotor_rpm), core.rpm_command)
         actions[t0:t0 + m] = action
         fulls[t0:t0 + m] = core.previous_action
-        rewards[t0:t0 + m] = np.where(alive[:, None], out.reward, 0.0).T
-        for name, value in out.terms.items():
-            terms.setdefault(name, np.zeros((steps, n)))[t0:t0 + m] = np.where(alive[:, None], value, 0.0).T
-        crashed = out.terminated & alive[:, None]
+        rewards[t0:t0 + m] = np.where(alive[:, None], book.period_reward, 0.0).T
+        for t, name in enumerate(PERIOD_TERMS):
+            terms.setdefault(name, np.zeros((steps, n)))[t0:t0 + m] = \
+                np.where(alive[:, None], book.period_terms[..., t], 0.0).T
+        crashed = book.period_terminated & alive[:, None]
         ended = crashed.any(1)
         if ended.any():
             first = crashed.argmax(1)
-            reason[ended] = out.reason[ended, first[ended]]
+            reason[ended] = book.period_reason[ended, first[ended]]
             length[ended] = t0 + first[ended] + 2      # samples up to the crash state are valid
             after = np.arange(m)[None, :] > first[:, None]
             for array in (rewards, *terms.values()):

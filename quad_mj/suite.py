@@ -7,8 +7,8 @@
 A third-party domain keeps its own registry (dm_control's ``suite._DOMAINS`` is private);
 :func:`load` mirrors ``dm_control.suite.load``. The physics is the same plugin model as every
 other front end's, one agent step is one decision of ``task.action_repeat`` control periods, and
-its observation, reward and episode end come from the batched env's own bookkeeping
-(:func:`quad_mj.envs.core.period_outcomes`, :func:`~quad_mj.envs.core.decision_outcome`).
+its observation, reward and episode end come from the batched env's own bookkeeping (the periods
+kernel, :mod:`quad_mj.envs.periods`).
 """
 
 from __future__ import annotations
@@ -28,12 +28,13 @@ from dm_control.utils import containers
 from dm_env import specs
 
 from quad_mj.airframe import Airframe
-from quad_mj.envs.core import decision_outcome, period_outcomes
-from quad_mj.mixer import CHANNEL_NAMES, check_action, expand_action
+from quad_mj.envs.core import booked_observation
+from quad_mj.envs.periods import PERIOD_TERMS, PeriodKernel
+from quad_mj.mixer import CHANNEL_NAMES
 from quad_mj.model import build_model
-from quad_mj.physics import (_BAD_STATE_WARNINGS, Periods, act_from_rpm, body_velocity, diverged_periods,
-                             euler_zyx, initial_state_arrays, rotor_rpm_from_act)
-from quad_mj.tasks import OBSERVATION_LAYOUT, EndReason, Task, get_task, observation
+from quad_mj.physics import (_BAD_STATE_WARNINGS, Periods, act_from_rpm, body_velocity, euler_zyx,
+                             initial_state_arrays, rotor_rpm_from_act, thrust_from_rpm)
+from quad_mj.tasks import OBSERVATION_LAYOUT, ROTOR_OBSERVATION, EndReason, Task, get_task, observation
 
 SUITE = containers.TaggedTasks()
 
@@ -43,8 +44,7 @@ class Physics(dm_mujoco.Physics):
 
     The rotor model is MuJoCo's own (the ``quad_mj.rotor`` plugin in the model), so a step is
     plain ``mj_step``; :meth:`step` keeps the state after each of its ``nstep`` periods for the
-    task's per-period bookkeeping (the same :func:`quad_mj.envs.core.period_outcomes` as the
-    batched env).
+    task's per-period bookkeeping (the same periods kernel as the batched env).
     """
 
     airframe: Airframe
@@ -62,20 +62,31 @@ class Physics(dm_mujoco.Physics):
 
     def step(self, nstep: int = 1) -> None:
         m, d = self.model.ptr, self.data.ptr
-        qpos, qvel, act = np.empty((1, nstep, m.nq)), np.empty((1, nstep, m.nv)), np.empty((1, nstep, m.na))
-        time, time0, warnings0 = np.empty((1, nstep)), np.array([d.time]), self._warning_count()
+        periods = self._records(nstep)
+        periods.start_time[0] = d.time
         for j in range(nstep):
             mujoco.mj_step(m, d)
-            qpos[0, j], qvel[0, j], act[0, j], time[0, j] = d.qpos, d.qvel, d.act, d.time
-        bad = diverged_periods(time, time0, m.opt.timestep, qpos, qvel, act,
-                               np.array([self._warning_count() > warnings0]))
-        self.periods = Periods(qpos, qvel, rotor_rpm_from_act(act, self.airframe.ct, self.motor_model), act, bad)
+            periods.qpos[0, j], periods.qvel[0, j], periods.act[0, j] = d.qpos, d.qvel, d.act
+            periods.time[0, j] = d.time
+        if self.motor_model != "rpm":
+            periods.rotor_rpm[:] = rotor_rpm_from_act(periods.act, self.airframe.ct, self.motor_model)
+        self.periods = periods
 
-    def _warning_count(self) -> int:
-        return sum(self.data.warning[i].number for i in _BAD_STATE_WARNINGS)
+    def _records(self, nstep: int) -> Periods:
+        """The buffers a step of ``nstep`` periods records into (the same ones every such step)."""
+        cache = self.__dict__.setdefault("_period_records", {})
+        if nstep not in cache:
+            m = self.model.ptr
+            act = np.empty((1, nstep, m.na))
+            cache[nstep] = Periods(np.empty((1, nstep, m.nq)), np.empty((1, nstep, m.nv)),
+                                   act if self.motor_model == "rpm" else np.empty_like(act), act,
+                                   np.empty((1, nstep)), np.zeros(1), m.opt.timestep)
+        return cache[nstep]
+
+
 
     def set_rpm_command(self, rpm: np.ndarray) -> None:
-        self.rpm_command = np.clip(np.reshape(rpm, (1, 4)), self.airframe.rpm_min, self.airframe.rpm_max)
+        self.rpm_command[:] = np.clip(np.reshape(rpm, (1, 4)), self.airframe.rpm_min, self.airframe.rpm_max)
         self.data.ctrl[:] = act_from_rpm(self.rpm_command[0], self.airframe.ct, self.motor_model)
 
     def set_state(self, position, euler, velocity, body_rates, rotor_rpm=None) -> None:
@@ -85,7 +96,7 @@ class Physics(dm_mujoco.Physics):
         self.data.qvel[:] = qvel[0]
         self.data.act[:] = act_from_rpm(rpm[0], self.airframe.ct, self.motor_model)
         self.data.ctrl[:] = self.data.act
-        self.rpm_command = rpm
+        self.rpm_command[:] = rpm
 
     def position(self) -> np.ndarray:
         return self.data.qpos[0:3].copy()
@@ -119,12 +130,26 @@ class QuadTask(base.Task):
     def __init__(self, task: Task, random=None):
         self.task = task
         self._end_reason = EndReason.RUNNING
-        self.goal = np.zeros(3)
+        self._goal = np.zeros((1, 3))
         self.previous_action = np.zeros((1, 4))
         self.steps_in_goal = np.zeros(1, dtype=np.int64)
         self._obs = None
-        self.reward_terms = {}
+        self._terms = [0.0] * len(PERIOD_TERMS)
+        self.kernel = PeriodKernel(task, 1)
+        layout = list(OBSERVATION_LAYOUT) + ([ROTOR_OBSERVATION] if task.rotor_speed_observation else [])
+        ends = np.cumsum([size for _, size in layout])
+        self._parts = [(name, slice(end - size, end)) for (name, size), end in zip(layout, ends)]
+        self._no_time_limit = np.zeros(1, np.int64)   # the time limit is dm_control's
         super().__init__(random=random)
+
+    @property
+    def goal(self) -> np.ndarray:
+        """This episode's goal position [m]."""
+        return self._goal[0]
+
+    @goal.setter
+    def goal(self, value) -> None:
+        self._goal[0] = value
 
     def action_spec(self, physics):
         return specs.BoundedArray((self.task.action_dim,), np.float64, -1.0, 1.0,
@@ -136,8 +161,8 @@ class QuadTask(base.Task):
         physics.set_state(**start)
         physics.forward()  # keep dm_control's derived quantities current
         self.mixer = self.task.mixer(physics.airframe)
-        self.previous_action = np.zeros((1, 4))
-        self.steps_in_goal = np.zeros(1, dtype=np.int64)
+        self.previous_action[:] = 0.0
+        self.steps_in_goal[:] = 0
         self._end_reason = EndReason.RUNNING
         self._reward = 0.0
         physics.periods = None            # base.Task.initialize_episode calls after_step: no step yet
@@ -145,24 +170,26 @@ class QuadTask(base.Task):
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
-        action = check_action(action, self.task.action_dim)
+        action = np.asarray(action, dtype=np.float64)
         if action.shape != (self.task.action_dim,):
             raise ValueError(f"action must have shape ({self.task.action_dim},), got {action.shape}")
-        full = np.clip(expand_action(action[None], self.task.channels), -1.0, 1.0)
-        physics.set_rpm_command(self.mixer.rpm_from_full_action(full))
-        self.previous_action = full
+        _, rpm = self.mixer.command(action[None], self.previous_action, physics.rpm_command)
+        physics.data.ctrl[:] = rpm[0] if physics.motor_model == "rpm" else thrust_from_rpm(rpm[0], physics.airframe.ct)
 
     def after_step(self, physics):
         if physics.periods is None:
             return
-        # the time limit is dm_control's: the task's own step count stays at 0
-        out = period_outcomes(self.task, physics.periods, self.goal[None], self.steps_in_goal, np.zeros(1, np.int64))
-        self.steps_in_goal = out.steps_in_goal[:, -1]
-        obs, reward, _, _, info = decision_outcome(self.task, out, physics.periods.rotor_rpm,
-                                                   self.previous_action, physics.airframe.hover_rpm)
-        self._obs, self._reward = obs[0], float(reward[0])
-        self._end_reason = EndReason(int(info["end_reason"][0]))
-        self.reward_terms = {k[len("reward/"):]: float(v[0]) for k, v in info.items() if k.startswith("reward/")}
+        book = self.kernel(physics.periods, self._goal, self.steps_in_goal, self._no_time_limit)
+        self.steps_in_goal[:] = book.steps_in_goal
+        self._obs = booked_observation(self.task, book, physics.periods.rotor_rpm, self.previous_action,
+                                       physics.airframe.hover_rpm)[0]
+        self._reward, self._end_reason = float(book.reward[0]), int(book.reason[0])
+        self._terms = book.terms[0].tolist()
+
+    @property
+    def reward_terms(self) -> dict[str, float]:
+        """The last step's reward terms (summed over its periods), by name."""
+        return dict(zip(PERIOD_TERMS, self._terms))
 
     def _observe(self, physics):
         rotor = physics.rotor_rpm()[None] if self.task.rotor_speed_observation else None
@@ -174,13 +201,7 @@ class QuadTask(base.Task):
     def get_observation(self, physics):
         if self._obs is None:  # dm_control asks for the spec before the first episode
             self._observe(physics)
-        names = [n for n, _ in OBSERVATION_LAYOUT] + (["rotor_speed"] if self.task.rotor_speed_observation else [])
-        sizes = [s for _, s in OBSERVATION_LAYOUT] + ([4] if self.task.rotor_speed_observation else [])
-        obs, start = collections.OrderedDict(), 0
-        for name, size in zip(names, sizes):
-            obs[name] = self._obs[start:start + size]
-            start += size
-        return obs
+        return collections.OrderedDict((name, self._obs[part]) for name, part in self._parts)
 
     def get_reward(self, physics):
         return self._reward
@@ -194,7 +215,7 @@ class QuadTask(base.Task):
 
     @property
     def end_reason(self) -> EndReason:
-        return self._end_reason
+        return EndReason(self._end_reason)
 
 
 def _make(task: Task, time_limit=None, random=None, environment_kwargs=None, airframe=None,

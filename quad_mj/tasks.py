@@ -2,8 +2,9 @@
 
 A :class:`Task` bundles everything a front end needs: unlocked action channels and their
 scales (the mixer), the initial-state and goal samplers, the bounds, the reward weights, the
-goal ball and dwell time, the horizon and control period. The observation, reward and
-episode-end functions here are the only ones; the dm_control task, the gymnasium envs and the
+goal ball and dwell time, the horizon and control period. The observation function here is the
+only one, and the reward and episode end of a task are computed once, by the periods kernel
+(:mod:`quad_mj.envs.periods`) from these numbers; the dm_control task, the gymnasium envs and the
 batched TorchRL env all call them.
 
 Define a new task without editing the package::
@@ -24,7 +25,7 @@ import numpy as np
 
 from quad_mj.airframe import Airframe
 from quad_mj.mixer import Mixer
-from quad_mj.reward import PAPER_WEIGHTS, RewardWeights, position_distance, shaped_reward
+from quad_mj.reward import PAPER_WEIGHTS, RewardWeights
 
 OBSERVATION_LAYOUT = (
     ("position_error", 3), ("euler", 3), ("body_velocity", 3), ("body_rates", 3),
@@ -264,12 +265,13 @@ def get_task(task: str | Task) -> Task:
 # ---- observation, reward, episode end (batched; the only implementations) ----------------------
 
 def clip_norm(vectors: np.ndarray, max_norm: float) -> np.ndarray:
-    """``vectors`` (..., 3) scaled down to at most ``max_norm``, directions kept. The norm is the
-    reward's :func:`~quad_mj.reward.position_distance`, so one drone and a row of a batch clip
-    to the same bits."""
+    """``vectors`` (..., 3) scaled down to at most ``max_norm``, directions kept. The norm is
+    written out term by term (no BLAS reduction), so one drone and a row of a batch clip to the
+    same bits."""
     if not math.isfinite(max_norm):
         return vectors
-    norm = position_distance(vectors)[..., None]
+    v = vectors
+    norm = np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2])[..., None]
     return vectors * np.minimum(1.0, max_norm / np.maximum(norm, 1e-300))
 
 
@@ -279,48 +281,13 @@ def observation(position_error: np.ndarray, euler: np.ndarray, body_velocity: np
                 position_error_clip: float = math.inf) -> np.ndarray:
     """The observation of Sec. V-A / VI-C, float32, (N, 16) or (N, 20) with rotor speeds; the
     position error clipped to ``position_error_clip`` in norm (the variant of that name)."""
-    parts = [clip_norm(position_error, position_error_clip), euler, body_velocity, body_rates,
-             previous_action]
+    n = previous_action.shape[:-1]
+    out = np.empty(n + (16 if rotor_speed is None else 20,), np.float32)
+    out[..., 0:3] = clip_norm(position_error, position_error_clip)
+    out[..., 3:6] = euler
+    out[..., 6:9] = body_velocity
+    out[..., 9:12] = body_rates
+    out[..., 12:16] = previous_action
     if rotor_speed is not None:
-        parts.append(rotor_speed / hover_rpm - 1.0)
-    return np.concatenate(parts, axis=-1).astype(np.float32)
-
-
-def episode_end(task: Task, distance: np.ndarray, euler: np.ndarray, body_rates: np.ndarray,
-                finite: np.ndarray, steps_in_goal: np.ndarray, step_count: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(terminated, truncated, reason) for each drone after a step; see :class:`EndReason`.
-
-    Precedence: non-finite > out of bounds > success > time limit.
-    """
-    b = task.bounds
-    with np.errstate(invalid="ignore"):
-        out = ((distance > b.max_position_error)
-               | (np.abs(euler[..., 0]) > b.max_tilt) | (np.abs(euler[..., 1]) > b.max_tilt)
-               | np.any(np.abs(body_rates) > b.max_rate, axis=-1))
-    non_finite = ~finite
-    out &= finite
-    success = (steps_in_goal >= task.dwell_steps) & (task.dwell_steps >= 0) & finite & ~out
-    timeout = (step_count >= task.max_steps) & finite & ~out & ~success
-    reason = np.zeros(distance.shape, dtype=np.int64)
-    reason[timeout] = EndReason.TIME_LIMIT
-    reason[success] = EndReason.SUCCESS
-    reason[out] = EndReason.OUT_OF_BOUNDS
-    reason[non_finite] = EndReason.NON_FINITE
-    return non_finite | out, success | timeout, reason
-
-
-def task_reward(task: Task, position_error, euler, body_velocity, body_rates, reason):
-    """The task's reward for one step: (32) with the task's weights, plus ``crash_penalty`` on
-    the step that ends out of bounds or diverged (0 by default: the paper's reward).
-
-    A diverged drone's shaped terms are 0 (its state is meaningless). Returns (total, terms);
-    the terms are those of :func:`quad_mj.reward.shaped_reward` and ``crash``.
-    """
-    total, terms = shaped_reward(position_error, euler, body_velocity, body_rates, task.reward_weights)
-    ended_badly = (reason == EndReason.OUT_OF_BOUNDS) | (reason == EndReason.NON_FINITE)
-    finite = reason != EndReason.NON_FINITE
-    terms = {k: np.where(finite, v, 0.0) for k, v in terms.items()}
-    terms["crash"] = np.where(ended_badly, task.crash_penalty, 0.0)
-    total = np.where(finite, total, 0.0) + terms["crash"]
-    return total, terms
+        out[..., 16:20] = rotor_speed / hover_rpm - 1.0
+    return out

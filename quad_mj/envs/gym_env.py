@@ -24,7 +24,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from quad_mj.envs.core import QuadTaskCore
-from quad_mj.tasks import Task, get_task
+from quad_mj.envs.periods import PERIOD_TERMS
+from quad_mj.tasks import EndReason, Task, get_task
 
 GYM_IDS = {"hover": "quad_mj/Hover-v0", "pitch": "quad_mj/Pitch-v0", "goal3d": "quad_mj/Goal3D-v0"}
 
@@ -55,6 +56,7 @@ class QuadEnv(gym.Env):
                              "MUJOCO_GL=egl or MUJOCO_GL=osmesa set before quad_mj is imported")
         self.render_mode = render_mode
         self._renderer = None
+        self._info_keys = ("end_reason", "distance", "success", *(f"reward/{t}" for t in PERIOD_TERMS))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -68,9 +70,12 @@ class QuadEnv(gym.Env):
         if action.shape != (self.task.action_dim,):
             raise ValueError(f"action must have shape ({self.task.action_dim},) for task "
                              f"{self.task.name!r}, got {action.shape}")
-        obs, reward, terminated, truncated, info = self.core.step(action[None])
-        return (obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]),
-                {k: v[0].item() for k, v in info.items()})
+        book = self.core.decide(action.reshape(1, -1))
+        reason = int(book.reason[0])
+        info = dict(zip(self._info_keys, [reason, float(book.distance[0]), reason == EndReason.SUCCESS,
+                                          *book.terms[0].tolist()]))
+        return (self.core.booked_observation()[0], float(book.reward[0]), bool(book.terminated[0]),
+                bool(book.truncated[0]), info)
 
     def render(self):
         if self.render_mode != "rgb_array":
