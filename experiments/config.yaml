@@ -31,6 +31,8 @@ train:
   curriculum: null     # e.g. {goal_scale_from: 0.25, episodes: 3000}: goals start at 1/4 of
                        # their distance from the start, growing to the task's over 3000 episodes
   progress: true       # tqdm progress bar
+  quiet: false         # true (or quad-mj train --quiet): no progress bar, no evaluation lines, the summary only
+  checkpoint_minutes: 2    # also write RUN_DIR/checkpoint.pt on this wall-clock cadence (null: at evaluations only)
 
 collector:
   frames_per_batch: 8  # env steps (summed over drones) between update phases

@@ -39,7 +39,7 @@ from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from mujoco import rollout
 
 from quad_mj import suite
-from quad_mj.cli import parse_overrides
+from quad_mj.overrides import parse_overrides
 from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
 from quad_mj.model import build_model, to_xml
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 import importlib
 import sys
 
+from quad_mj.overrides import parse_overrides  # noqa: F401  (re-exported for scripts)
+
 COMMANDS = {
     "demo": ("quad_mj.demo", "main", "a short demo flight of the baseline controller"),
     "bench": ("quad_mj.bench", "main", "env steps/s of every front end against raw MuJoCo"),
@@ -19,20 +21,6 @@ COMMANDS = {
     "plot": ("quad_mj.viz.plots", "main", "training curves of one or more runs as PNG"),
     "export-mjcf": ("quad_mj.model", "export_main", "write the MJCF of an airframe to a file"),
 }
-
-
-def parse_overrides(args: list[str]) -> tuple[dict[str, str], list[str]]:
-    """Split ``key=value`` pairs from other arguments; a malformed pair raises ValueError."""
-    pairs, rest = {}, []
-    for arg in args:
-        if "=" in arg and not arg.startswith("-"):
-            key, value = arg.split("=", 1)
-            if not key:
-                raise ValueError(f"argument {arg!r}: expected key=value")
-            pairs[key] = value
-        else:
-            rest.append(arg)
-    return pairs, rest
 
 
 def usage() -> str:

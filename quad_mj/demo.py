@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from quad_mj.cli import parse_overrides
+from quad_mj.overrides import parse_overrides
 from quad_mj.rl.config import load_config
 from quad_mj.rl.evaluate import main as eval_main
 from quad_mj.rl.train import train

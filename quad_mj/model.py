@@ -17,7 +17,7 @@ import numpy as np
 
 from quad_mj import rotor
 from quad_mj.airframe import Airframe
-from quad_mj.cli import parse_overrides
+from quad_mj.overrides import parse_overrides
 
 ROTOR_NAMES = ("rotor1", "rotor2", "rotor3", "rotor4")
 BODY_NAME = "quad"
@@ -29,6 +29,21 @@ INTEGRATORS = {
 }
 DEFAULT_TIMESTEP = 0.005
 DEFAULT_INTEGRATOR = "Euler"
+
+# The visual scene (:func:`add_scene`): names and defaults.
+GOAL_BODY = "goal"
+"""Mocap body of the goal marker (move it with ``data.mocap_pos[model.body_mocapid[id]]``)."""
+GOAL_GEOM = "goal_marker"
+GOAL_RADIUS = 0.10
+"""The goal marker's radius [m]: the default task goal ball's (``Task.goal_radius``)."""
+GOAL_RGBA = (0.15, 0.75, 0.30, 0.35)
+"""Translucent green."""
+FLOOR_GEOM = "scene_floor"
+SCENE_FLOOR_HEIGHT = -3.0
+"""Where :func:`add_scene` puts the floor by default [m]: below every start (z >= -2.5 m) and
+goal (z >= -1 m) of the built-in tasks, so nothing starts under it; the paper's plant has no
+ground, so the floor is only a visual reference (no contacts) and the drone may fall through."""
+OVERVIEW_CAMERA = "overview"
 
 
 def asset_path() -> Path:
@@ -52,12 +67,17 @@ def load_template(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
 
 def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TIMESTEP,
                integrator: str = DEFAULT_INTEGRATOR, floor: bool = False, motor_model: str = "rpm",
-               template: str | os.PathLike | None = None) -> mujoco.MjSpec:
+               template: str | os.PathLike | None = None, scene: bool = False) -> mujoco.MjSpec:
     """The template with every airframe-derived number rewritten from ``airframe``.
 
     ``motor_model='rpm'`` (the paper): the rotor activations are speeds [RPM] and ctrl is the
     commanded speed; ``'thrust'``: the activations are thrusts [N] and lag instead, ctrl is a
     thrust command (the rotor plugin's ``lag`` attribute).
+
+    ``floor=True`` adds a *physical* floor at z = 0 (contacts on). ``scene=True`` adds the visual
+    scene of :func:`add_scene` (skybox, visual-only floor, goal marker, ``overview`` camera) with
+    its defaults; it leaves the dynamics unchanged but costs about 4 % per ``mj_step`` (its mocap
+    body), so only the rendering and dm_control models use it.
     """
     airframe = airframe or Airframe()
     if motor_model not in ("rpm", "thrust"):
@@ -107,6 +127,58 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
                                 rgba=[0.8, 0.8, 0.8, 1])
         spec.geom("hub").contype = 1
         spec.geom("hub").conaffinity = 1
+    if scene:
+        add_scene(spec)
+    return spec
+
+
+def add_scene(spec: mujoco.MjSpec, *, goal=(0.0, 0.0, 1.0), goal_radius: float = GOAL_RADIUS,
+              floor_height: float = SCENE_FLOOR_HEIGHT, floor_center=(0.0, 0.0),
+              shadows: bool = False) -> mujoco.MjSpec:
+    """Add the visual scene to ``spec`` (in place; returns it): what a rendered frame shows.
+
+    In the style of dm_control's domains (``suite/common/skybox.xml``, ``visual.xml``,
+    ``materials.xml``): a gradient skybox, a chequered grid floor (a 60 m x 60 m plane at
+    ``floor_height``), the headlight, the goal marker (mocap body :data:`GOAL_BODY` at ``goal``
+    holding a translucent ball of ``goal_radius``; move it through ``data.mocap_pos``) and a fixed
+    :data:`OVERVIEW_CAMERA` looking along +Y at the built-in tasks' goal region (x, y in +-2 m,
+    z in -1..3 m), where the free camera looks too. Every geom added is visual only
+    (``contype = conaffinity = 0``) and the contact flag is left as it is, so the dynamics are
+    unchanged bit for bit (a test checks it).
+    ``shadows=False`` turns the lights' shadows off: they triple the cost of a software-GL frame.
+    Used by the dm_control domain (:mod:`quad_mj.suite`) and the flight videos
+    (:mod:`quad_mj.viz.video`); the training and batched models are built without it.
+    """
+    if not goal_radius > 0:
+        raise ValueError(f"goal_radius must be > 0 [m], got {goal_radius!r}")
+    spec.add_texture(name="scene_skybox", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.70, 0.90],
+                     rgb2=[0.95, 0.97, 1.0], width=128, height=128)
+    spec.add_texture(name="scene_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, mark=mujoco.mjtMark.mjMARK_EDGE,
+                     rgb1=[0.32, 0.36, 0.40], rgb2=[0.22, 0.25, 0.28], markrgb=[0.45, 0.50, 0.55],
+                     width=256, height=256)
+    grid = spec.add_material(name="scene_grid", texrepeat=[1, 1], texuniform=True)
+    grid.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "scene_grid"
+    visual_only = dict(contype=0, conaffinity=0, group=0)
+    world = spec.worldbody
+    world.add_geom(name=FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[30.0, 30.0, 1.0],
+                   pos=[float(floor_center[0]), float(floor_center[1]), float(floor_height)],
+                   material="scene_grid", **visual_only)
+    marker = world.add_body(name=GOAL_BODY, pos=[float(v) for v in goal], mocap=True)
+    marker.add_geom(name=GOAL_GEOM, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[float(goal_radius), 0, 0],
+                    rgba=list(GOAL_RGBA), **visual_only)
+    world.add_camera(name=OVERVIEW_CAMERA, pos=[0.0, -8.0, 3.0], xyaxes=[1, 0, 0, 0, 2, 8])
+    for light in spec.lights:
+        light.castshadow = bool(shadows)
+    headlight = spec.visual.headlight
+    headlight.ambient = [0.35, 0.35, 0.35]
+    headlight.diffuse = [0.7, 0.7, 0.7]
+    headlight.specular = [0.1, 0.1, 0.1]
+    spec.stat.center = [0.0, 0.0, 1.0]    # the free camera (dm_control's camera_id=-1) looks at
+    spec.stat.extent = 3.0                 # the built-in tasks' region (extent: also znear, zfar)
+    spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, 1920)
+    spec.visual.global_.offheight = max(spec.visual.global_.offheight, 1080)
     return spec
 
 

@@ -31,7 +31,7 @@ from quad_mj.airframe import Airframe
 from quad_mj.envs.core import booked_observation
 from quad_mj.envs.periods import PERIOD_TERMS, PeriodKernel
 from quad_mj.mixer import CHANNEL_NAMES
-from quad_mj.model import build_model
+from quad_mj.model import GOAL_BODY, GOAL_GEOM, build_model
 from quad_mj.physics import (_BAD_STATE_WARNINGS, Periods, act_from_rpm, body_velocity, euler_zyx,
                              initial_state_arrays, rotor_rpm_from_act, thrust_from_rpm)
 from quad_mj.tasks import OBSERVATION_LAYOUT, ROTOR_OBSERVATION, EndReason, Task, get_task, observation
@@ -52,8 +52,12 @@ class Physics(dm_mujoco.Physics):
 
     @classmethod
     def from_airframe(cls, airframe: Airframe | None = None, motor_model: str = "rpm") -> "Physics":
+        """The airframe's model with the visual scene (:func:`quad_mj.model.add_scene`: skybox,
+        visual-only floor, the goal marker that :class:`QuadTask` moves to each episode's goal,
+        the ``overview`` camera); its dynamics are the batched env's bit for bit."""
         airframe = airframe or Airframe()
-        physics = cls.from_model(dm_mujoco.wrapper.MjModel(build_model(airframe, motor_model=motor_model)))
+        physics = cls.from_model(dm_mujoco.wrapper.MjModel(build_model(airframe, motor_model=motor_model,
+                                                                        scene=True)))
         physics.airframe = airframe
         physics.motor_model = motor_model
         physics.rpm_command = np.full((1, 4), airframe.hover_rpm)
@@ -159,6 +163,7 @@ class QuadTask(base.Task):
         start = self.task.initial_state.sample(self.random)
         self.goal = self.task.goal.sample(self.random, start["position"])
         physics.set_state(**start)
+        _show_goal(physics, self.goal, self.task.goal_radius)
         physics.forward()  # keep dm_control's derived quantities current
         self.mixer = self.task.mixer(physics.airframe)
         self.previous_action[:] = 0.0
@@ -216,6 +221,17 @@ class QuadTask(base.Task):
     @property
     def end_reason(self) -> EndReason:
         return EndReason(self._end_reason)
+
+
+def _show_goal(physics, goal: np.ndarray, radius: float) -> None:
+    """Move the scene's goal marker (a mocap body) to ``goal``, sized as the task's goal ball."""
+    model = physics.model.ptr
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, GOAL_BODY)
+    if body < 0 or model.body_mocapid[body] < 0:
+        return                                  # a Physics built without the scene
+    physics.data.mocap_pos[model.body_mocapid[body]] = goal
+    geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, GOAL_GEOM)
+    model.geom_size[geom, 0] = model.geom_rbound[geom] = radius
 
 
 def _make(task: Task, time_limit=None, random=None, environment_kwargs=None, airframe=None,

@@ -13,7 +13,8 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer
 from quad_mj.rl.agents import make_agent
 from quad_mj.rl.collectors import make_collector
 from quad_mj.rl.config import load_config, train_task
-from quad_mj.rl.train import off_policy_update, train
+from quad_mj.rl.train import train
+from quad_mj.rl.updates import OffPolicyLearner
 from quad_mj.rl.train_env import TrainEnvFactory
 
 TINY = ["env.num_envs=4", "env.horizon=0.25", "collector.frames_per_batch=64",
@@ -48,8 +49,9 @@ def test_distributed_collection_on_localhost_with_two_workers():
             batches.append(data)
             buffer.extend(data.reshape(-1))
             if i == 1:                                    # random phase over: learn, then sync
-                for k in range(4):
-                    losses = off_policy_update(agent, buffer.sample(), cfg, k)
+                learner = OffPolicyLearner(agent, cfg)
+                learner.sample_and_update(buffer, 4)
+                losses = learner.stats()
                 _set_constant_action(agent.actor, 0.9)
             if i == 3:
                 break

@@ -16,8 +16,9 @@ from quad_mj.rl import checkpoint as ckpt
 from quad_mj.rl.agents import make_agent
 from quad_mj.rl.checkpoint import restore, save_checkpoint, warm_start
 from quad_mj.rl.config import load_config
-from quad_mj.rl.curriculum import GoalCurriculum
-from quad_mj.rl.train import off_policy_update, train
+from quad_mj.envs.core import GoalCurriculum, QuadTaskCore
+from quad_mj.rl.train import train
+from quad_mj.rl.updates import OffPolicyLearner
 from quad_mj.rl.train_env import make_train_env
 from quad_mj.tasks import get_task
 
@@ -58,8 +59,7 @@ def test_checkpoint_round_trip_is_exact(tmp_path):
     env = make_train_env(cfg, task)
     buffer = ReplayBuffer(storage=LazyTensorStorage(5000), batch_size=32)
     buffer.extend(env.rollout(40, break_when_any_done=False).reshape(-1))
-    for i in range(5):
-        off_policy_update(agent, buffer.sample(), cfg, i)
+    OffPolicyLearner(agent, cfg).sample_and_update(buffer, 5)
     counters = {"env_steps": 160, "episodes": 3, "updates": 5, "wall_time": 1.0, "next_eval": 8,
                 "best_eval": -1.0, "solved_at": None}
     save_checkpoint(tmp_path, agent, buffer, counters, cfg, task)
@@ -156,8 +156,66 @@ def test_sigterm_stops_cleanly_with_a_final_checkpoint(tmp_path):
     assert ckpt.safe_torch_load(run / "checkpoint.pt")["counters"]["episodes"] == summary["episodes"]
 
 
+def test_a_run_killed_between_evaluations_resumes_from_the_clock_checkpoint(tmp_path):
+    """SIGKILL (no chance to save) after several checkpoint cadences and no evaluation: the run
+    resumes from its last clock checkpoint, having lost at most one cadence (plus the batch in
+    flight) of progress."""
+    run, cadence_s = tmp_path / "run", 1.5
+    argv = [sys.executable, "-m", "quad_mj.cli", "train", "algo=td3", "task=hover", f"out={run}", *TINY,
+            "train.episodes=1000000", "eval.every_episodes=1000000", f"train.checkpoint_minutes={cadence_s / 60}"]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if (run / "checkpoint.pt").exists() and (run / "train.csv").exists() \
+                and len((run / "train.csv").read_text().splitlines()) > 40:
+            break
+        time.sleep(0.2)
+    time.sleep(2.2 * cadence_s)
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert not (run / "eval.csv").read_text().strip().splitlines()[1:]      # no evaluation happened
+    rows = (run / "train.csv").read_text().strip().splitlines()[1:]
+    last_logged = float(rows[-1].split(",")[2])                              # wall_time of the last batch
+    saved = ckpt.safe_torch_load(run / "checkpoint.pt")["counters"]
+    assert saved["env_steps"] > 0
+    assert saved["wall_time"] >= last_logged - cadence_s - 1.0, (saved["wall_time"], last_logged)
+    resumed = train(load_config(TINY + [f"out={run}", "algo=td3", "task=hover", "resume=true",
+                                        f"train.episodes={saved['episodes'] + 8}", "eval.every_episodes=1000000"]))
+    assert resumed["env_steps"] > saved["env_steps"] and resumed["episodes"] >= saved["episodes"] + 8
+
+
+def test_resume_without_a_checkpoint_says_so_and_starts_fresh(tmp_path, capsys):
+    summary = train(tiny(tmp_path / "run", "algo=td3", "task=hover", "resume=true", "train.episodes=8"))
+    assert "holds no checkpoint" in capsys.readouterr().out
+    assert summary["episodes"] >= 8
+
+
+def test_quiet_run_prints_the_summary_only(tmp_path, capfd):
+    proc = subprocess.run([sys.executable, "-m", "quad_mj.cli", "train", "--quiet", "algo=ppo", "task=hover",
+                           f"out={tmp_path / 'run'}", *[a for a in TINY if not a.startswith("train.progress")],
+                           "train.progress=true", "train.episodes=16", "logger.tensorboard=true",
+                           "algo.steps_per_env=50", "algo.epochs=1", "algo.minibatch_size=64"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = proc.stdout.strip().splitlines()
+    assert len(out) == 1 and out[0].startswith("quad-mj train: budget;"), proc.stdout
+    assert "tensorboard" not in proc.stdout + proc.stderr and "it/s" not in proc.stderr and "ep/s" not in proc.stderr
+
+
+def test_default_run_shows_progress_evaluations_and_summary_only(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "quad_mj.cli", "train", "algo=ppo", "task=hover",
+                           f"out={tmp_path / 'run'}", *[a for a in TINY if not a.startswith("train.progress")],
+                           "train.episodes=16", "logger.tensorboard=true",
+                           "algo.steps_per_env=50", "algo.epochs=1", "algo.minibatch_size=64"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = [line for line in (proc.stdout + proc.stderr.replace("\r", "\n")).splitlines() if line.strip()]
+    unexpected = [line for line in lines if not (line.startswith(("eval @", "quad-mj train: budget;", "ppo/hover")))]
+    assert not unexpected, unexpected
+    assert any(line.startswith("eval @") for line in lines) and any(line.startswith("ppo/hover") for line in lines)
+
+
 def test_goal_curriculum_pulls_goals_towards_starts():
-    from quad_mj.envs.core import QuadTaskCore
     full, near = QuadTaskCore("goal3d", 6, seed=4), QuadTaskCore("goal3d", 6, seed=4)
     near.goal_scale = 0.25
     full.reset(), near.reset()
@@ -171,12 +229,9 @@ def test_goal_curriculum_ramps_with_episodes_and_evaluates_on_the_task(tmp_path)
                "train.curriculum={goal_scale_from:0.2,episodes:40}")
     summary = train(cfg)
     assert summary["episodes"] >= 16
-    curriculum = GoalCurriculum(None, 0.2, 40)
+    curriculum = GoalCurriculum(0.2, 40, "episodes")
     assert curriculum.scale(0) == pytest.approx(0.2) and curriculum.scale(20) == pytest.approx(0.6)
     assert curriculum.scale(40) == 1.0 and curriculum.scale(400) == 1.0
-    with pytest.raises(ValueError, match="train.curriculum needs collector.backend=inprocess"):
-        train(tiny(tmp_path / "b", "algo=ddpg", "task=goal3d", "collector.backend=multisync",
-                   "train.curriculum={goal_scale_from:0.2,episodes:40}"))
     with pytest.raises(ValueError, match="goal_scale_from in"):
         train(tiny(tmp_path / "c", "algo=ddpg", "task=goal3d", "train.curriculum={goal_scale_from:2}"))
     with pytest.raises(ValueError, match="exactly one of episodes"):
@@ -184,21 +239,31 @@ def test_goal_curriculum_ramps_with_episodes_and_evaluates_on_the_task(tmp_path)
                    "train.curriculum={goal_scale_from:0.2,episodes:40,env_steps:100}"))
 
 
-def test_goal_curriculum_in_env_steps_follows_the_decision_count(tmp_path):
+def test_goal_curriculum_runs_in_the_env_on_its_own_clock():
+    """The env ramps the goal scale from its own decision (or episode) count at each reset,
+    times its share of a split batch, from a resumed run's offset: no trainer message needed."""
+    core = QuadTaskCore("goal3d", 4, seed=0)
+    core.curriculum = GoalCurriculum(0.1, 1000, "env_steps", share=2, offset=100)
+    core.reset()
+    assert core.goal_scale == pytest.approx(0.1 + 0.9 * 100 / 1000)
+    for _ in range(50):                                  # 200 decisions of this env = 400 of the batch
+        core.step(np.zeros((4, 4)))
+    core.reset([0])
+    assert core.goal_scale == pytest.approx(0.1 + 0.9 * 500 / 1000)
+    assert core.episodes == 1
+    by_episodes = QuadTaskCore("goal3d", 4, seed=0)
+    by_episodes.curriculum = GoalCurriculum(0.2, 10, "episodes")
+    by_episodes.reset()
+    for _ in range(3):
+        by_episodes.reset([0, 1])
+    assert by_episodes.episodes == 6 and by_episodes.goal_scale == pytest.approx(0.2 + 0.8 * 6 / 10)
+    with pytest.raises(ValueError, match="unit in"):
+        GoalCurriculum(0.1, 1000, "seconds")
 
-    class Core:
-        goal_scale = 1.0
 
-    core = Core()
-    curriculum = GoalCurriculum(core, 0.1, 1000, "env_steps")
-    curriculum.update({"episodes": 10**6, "env_steps": 500})  # many short episodes change nothing
-    assert core.goal_scale == pytest.approx(0.55)
-    curriculum.update({"episodes": 0, "env_steps": 5000})
-    assert core.goal_scale == 1.0
-    with pytest.raises(ValueError, match="unit must be one of"):
-        GoalCurriculum(core, 0.1, 1000, "seconds")
-    cfg = tiny(tmp_path, "algo=ddpg", "task=goal3d", "train.episodes=8",
-               "train.curriculum={goal_scale_from:0.2,env_steps:100000}")
+def test_goal_curriculum_trains_with_worker_processes(tmp_path):
+    cfg = tiny(tmp_path, "algo=ddpg", "task=goal3d", "train.episodes=8", "collector.backend=multisync",
+               "collector.workers=2", "train.curriculum={goal_scale_from:0.2,env_steps:100000}")
     summary = train(cfg)
     assert summary["episodes"] >= 8
 

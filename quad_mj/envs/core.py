@@ -15,12 +15,43 @@ single env built with ``row_offset=k`` see the same episodes for the same seed a
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from quad_mj.airframe import Airframe
 from quad_mj.envs.periods import PERIOD_TERMS, DecisionBook, PeriodKernel
 from quad_mj.physics import BatchSimulator, Periods, body_velocity, euler_zyx
 from quad_mj.tasks import EndReason, Task, get_task, observation
+
+
+@dataclasses.dataclass(frozen=True)
+class GoalCurriculum:
+    """Curriculum on goal distance: new goals are pulled towards their starts,
+    ``goal = start + s (goal - start)``, with ``s`` ramped linearly from ``scale_from`` to 1 over
+    ``length`` episodes or env steps (decisions summed over drones: ``unit``).
+
+    The env applies it itself at each reset, from its own count of env steps or episodes (times
+    ``share``, the number of envs that split the training batch, plus ``offset``, the progress
+    of a resumed run), so it needs no message from the trainer and works with every collector
+    backend. Evaluations use the task's own goals."""
+
+    scale_from: float
+    length: int
+    unit: str = "env_steps"
+    share: int = 1
+    offset: int = 0
+
+    UNITS = ("episodes", "env_steps")
+
+    def __post_init__(self) -> None:
+        if self.unit not in self.UNITS or not (0 <= self.scale_from <= 1) or self.length < 1 or self.share < 1:
+            raise ValueError(f"GoalCurriculum needs unit in {self.UNITS}, scale_from in [0, 1], length >= 1 and "
+                             f"share >= 1; got {self}")
+
+    def scale(self, progress: int) -> float:
+        """``s`` after ``progress`` episodes or env steps (the curriculum's unit)."""
+        return min(1.0, self.scale_from + (1.0 - self.scale_from) * progress / self.length)
 
 
 def row_generators(seed: int | None, rows: range) -> list[np.random.Generator]:
@@ -85,8 +116,14 @@ class QuadTaskCore:
         self.book: DecisionBook | None = None
         self.record_periods = False
         self.goal_scale = 1.0
-        """Curriculum on goal distance: new goals are ``start + goal_scale (goal - start)``
-        (1 = the task's own goals; the trainer's ``train.curriculum`` ramps it)."""
+        """New goals are ``start + goal_scale (goal - start)`` (1 = the task's own goals);
+        :attr:`curriculum` sets it at every reset when given."""
+        self.curriculum: GoalCurriculum | None = None
+        self.env_steps = 0
+        """Decisions flown, summed over drones (the curriculum's clock)."""
+        self.episodes = 0
+        """Episodes ended and reset (the resets of rows after the first)."""
+        self._started = np.zeros(n, bool)
         self.seed(seed)
 
     @property
@@ -115,6 +152,12 @@ class QuadTaskCore:
             ids = np.asarray(ids)
             idx = np.flatnonzero(ids) if ids.dtype == bool else ids.astype(np.int64).reshape(-1)
         if idx.size:
+            self.episodes += int(self._started[idx].sum())
+            self._started[idx] = True
+            if self.curriculum is not None:
+                c = self.curriculum
+                self.goal_scale = c.scale(c.offset + c.share * (self.episodes if c.unit == "episodes"
+                                                                else self.env_steps))
             samples = [self.task.initial_state.sample(self._rngs[i]) for i in idx]
             starts = {k: np.stack([s[k] for s in samples]) for k in samples[0]}
             goals = np.stack([self.task.goal.sample(self._rngs[i], starts["position"][j])
@@ -157,6 +200,7 @@ class QuadTaskCore:
         self.periods = self.sim.advance(k)
         self.book = self.kernel(self.periods, self.goal, self.steps_in_goal, self.step_count, self.record_periods)
         self.step_count += k
+        self.env_steps += self.num_envs
         self.steps_in_goal[:] = self.book.steps_in_goal
         return self.book
 

@@ -19,11 +19,13 @@ from __future__ import annotations
 import os
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from quad_mj.envs.core import QuadTaskCore
+from quad_mj.model import GOAL_BODY, build_model
 from quad_mj.envs.periods import PERIOD_TERMS
 from quad_mj.tasks import EndReason, Task, get_task
 
@@ -78,14 +80,19 @@ class QuadEnv(gym.Env):
                 bool(book.truncated[0]), info)
 
     def render(self):
+        """A 480 x 640 frame from the chase camera, in the shared scene (sky, floor, goal marker):
+        the drone's state copied into a model built with :func:`quad_mj.model.add_scene`."""
         if self.render_mode != "rgb_array":
             return None
-        import mujoco
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.core.sim.model, 480, 640)
-        data = self.core.sim.batch.get_data(0)
-        mujoco.mj_forward(self.core.sim.model, data)
-        self._renderer.update_scene(data, camera="chase")
+            self._scene_model = build_model(self.core.airframe, scene=True, motor_model=self.core.sim.motor_model)
+            self._scene_data = mujoco.MjData(self._scene_model)
+            self._renderer = mujoco.Renderer(self._scene_model, 480, 640)
+        m, d, sim = self._scene_model, self._scene_data, self.core.sim
+        d.qpos[:], d.qvel[:], d.act[:] = sim.qpos[0], sim.qvel[0], sim.act[0]
+        d.mocap_pos[m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, GOAL_BODY)]] = self.core.goal[0]
+        mujoco.mj_forward(m, d)
+        self._renderer.update_scene(d, camera="chase")
         return self._renderer.render()
 
     def close(self):

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from quad_mj.cli import parse_overrides
+from quad_mj.overrides import parse_overrides
 from quad_mj.evaluation import evaluate, fly, make_policy, parse_start, record_flights
 from quad_mj.metrics import format_table
 from quad_mj.rl.agents import Agent, numpy_policy

@@ -31,12 +31,11 @@ class RunLog:
             self.files[name] = (f, writer)
         self.tb = None
         if cfg.logger.tensorboard:
-            try:
+            try:   # optional: pip install -e ".[tensorboard]" (docs/training.md); silent without it
                 from torch.utils.tensorboard import SummaryWriter
                 self.tb = SummaryWriter(str(run_dir / "tb"))
             except ImportError:
-                print("quad-mj train: tensorboard is not installed; TensorBoard logging is off "
-                      "(pip install tensorboard)")
+                pass
 
     @staticmethod
     def _kept_rows(path: Path, fields, resume_steps):

@@ -15,6 +15,7 @@ Evaluation follows the paper: every ``eval.every_episodes`` training episodes,
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import signal
@@ -25,87 +26,20 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
+from torchrl._utils import logger as torchrl_logger
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from tqdm import tqdm
 
-from quad_mj.rl.agents import Agent, make_agent
+from quad_mj.rl.agents import make_agent
 from quad_mj.rl.checkpoint import (BEST_POLICY, CHECKPOINT, restore, save_best_policy, save_checkpoint,
                                    warm_start)
 from quad_mj.rl.collectors import make_collector
 from quad_mj.rl.config import episode_budget, load_config, run_dir_of, train_task
-from quad_mj.rl.curriculum import GoalCurriculum
+from quad_mj.rl.curriculum import curriculum_of
 from quad_mj.rl.evaluate import evaluate_agent
 from quad_mj.rl.runlog import RunLog
 from quad_mj.rl.train_env import TrainEnvFactory
-
-
-# ---- updates ---------------------------------------------------------------------------------
-
-def _step(optimizer, loss, params, max_grad_norm):
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    if max_grad_norm:
-        torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
-    optimizer.step()
-
-
-def off_policy_update(agent: Agent, batch, cfg: DictConfig, update_index: int) -> dict:
-    """One gradient update of DDPG, TD3 or SAC on a replay batch; returns the losses."""
-    losses = agent.loss(batch)
-    opt, clip = agent.optimizers, cfg.optim.max_grad_norm
-    critic_key = "loss_value" if agent.algo == "ddpg" else "loss_qvalue"
-    if agent.algo == "sac":
-        total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
-        for o in opt.values():
-            o.zero_grad(set_to_none=True)
-        total.backward()
-        if clip:
-            for o in opt.values():
-                torch.nn.utils.clip_grad_norm_([p for g in o.param_groups for p in g["params"]], clip)
-        for o in opt.values():
-            o.step()
-        agent.target_updater.step()
-    else:
-        update_actor = agent.algo == "ddpg" or update_index % cfg.algo.policy_delay == 0
-        l2 = cfg.optim.get("actor_preactivation_l2", 0.0)
-        if update_actor and l2:
-            # keeps the tanh of a deterministic actor out of saturation, where its gradient
-            # vanishes and the policy can no longer move (docs/training.md)
-            param = agent.actor(batch.select("observation").clone())["param"]
-            losses["loss_actor"] = losses["loss_actor"] + l2 * param.pow(2).mean()
-        critic_params = [p for g in opt["critic"].param_groups for p in g["params"]]
-        actor_params = [p for g in opt["actor"].param_groups for p in g["params"]]
-        opt["critic"].zero_grad(set_to_none=True)
-        opt["actor"].zero_grad(set_to_none=True)
-        if update_actor:
-            (losses[critic_key] + losses["loss_actor"]).backward()
-        else:
-            losses[critic_key].backward()
-        if clip:
-            torch.nn.utils.clip_grad_norm_(critic_params, clip)
-            torch.nn.utils.clip_grad_norm_(actor_params, clip)
-        opt["critic"].step()
-        if update_actor:
-            opt["actor"].step()
-            agent.target_updater.step()
-    return {k: float(v.detach().mean()) for k, v in losses.items() if k.startswith("loss")}
-
-
-def ppo_update(agent: Agent, data, cfg: DictConfig) -> dict:
-    with torch.no_grad():
-        data = agent.advantage(data)
-    flat = data.reshape(-1)
-    n, mb = flat.shape[0], cfg.algo.minibatch_size
-    stats = {}
-    for _ in range(cfg.algo.epochs):
-        for idx in torch.randperm(n).split(mb):
-            losses = agent.loss(flat[idx])
-            total = losses["loss_objective"] + losses["loss_critic"]
-            if "loss_entropy" in losses.keys():
-                total = total + losses["loss_entropy"]
-            _step(agent.optimizers["all"], total, agent.loss.parameters(), cfg.optim.max_grad_norm)
-            stats = {k: float(v.detach().mean()) for k, v in losses.items() if k.startswith("loss")}
-    return stats
+from quad_mj.rl.updates import OffPolicyLearner, PPOLearner
 
 
 # ---- the loop --------------------------------------------------------------------------------
@@ -128,15 +62,70 @@ class _TerminateFlag:
             self._old = None
 
 
+def set_threads(cfg: DictConfig) -> int:
+    """Torch's intra-op threads: ``train.threads``, or (null) one per core this process may use
+    that the collector's worker processes leave free (the env has a core of its own when the
+    collection runs in a worker). ``QUAD_MJ_TORCH_THREADS`` overrides both."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    threads = cfg.train.get("threads")
+    if os.environ.get("QUAD_MJ_TORCH_THREADS"):
+        threads = int(os.environ["QUAD_MJ_TORCH_THREADS"])
+    elif threads is None:
+        backend = str(cfg.collector.get("backend", "inprocess"))
+        workers = 0 if backend == "inprocess" else (1 if backend == "async" else int(cfg.collector.get("workers", 2)))
+        threads = max(1, cores - workers) if workers else 1
+    threads = int(threads)
+    if threads < 1:
+        raise ValueError(f"config: train.threads must be >= 1 (or null: from the machine's cores), got {threads}")
+    torch.set_num_threads(threads)
+    return threads
+
+
+def updates_due(cfg: DictConfig, n_frames: int, fractional: float) -> tuple[int, float]:
+    """Off-policy gradient updates owed after ``n_frames`` new frames at ``optim.utd_ratio``."""
+    fractional += cfg.optim.utd_ratio * n_frames
+    return int(fractional), fractional - int(fractional)
+
+
+def evaluate_and_keep_best(agent, task, cfg, run_dir: Path, counters: dict, log: RunLog) -> dict:
+    """The periodic evaluation: log it, keep the best policy (by mean return, or the first that
+    meets the stage criterion) and advance ``next_eval``."""
+    result = evaluate_agent(agent, task, cfg, run_dir, counters["episodes"])
+    row = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
+           "wall_time": round(counters["wall_time"], 3), **result}
+    log.write("eval", row, counters["env_steps"])
+    first_solve = result["solved"] and counters["solved_at"] is None
+    if result["eval_return_mean"] > counters["best_eval"] or first_solve:
+        counters["best_eval"] = max(result["eval_return_mean"], counters["best_eval"])
+        if first_solve:
+            counters["solved_at"] = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
+                                     "wall_time": round(counters["wall_time"], 1)}
+        save_best_policy(run_dir, agent, cfg, task, row, counters)
+    counters["next_eval"] += int(cfg.eval.every_episodes)
+    return result
+
+
+def eval_line(counters: dict, result: dict) -> str:
+    return (f"eval @ {counters['episodes']} ep, {counters['env_steps']} steps: return "
+            f"{result['eval_return_mean']:.1f}, final error {result['eval_final_error_mean']:.3f} m "
+            f"(max {result['eval_final_error_max']:.3f}), crash {result['eval_crash_rate']:.0%}"
+            + (" -- SOLVED" if result["solved"] else ""))
+
+
 def train(cfg: DictConfig) -> dict:
     """Train one agent; returns a summary (also written to RUN_DIR/summary.json)."""
-    torch.set_num_threads(max(1, int(os.environ.get("QUAD_MJ_TORCH_THREADS", 1))))
+    set_threads(cfg)
+    quiet = bool(cfg.train.get("quiet", False))
+    say = (lambda *a, **k: None) if quiet else print
+    torchrl_logger.setLevel(logging.WARNING)   # a default run shows progress, evaluations, summary
     run_dir = run_dir_of(cfg)
     task = train_task(cfg)
     budget = episode_budget(cfg)
     resume = bool(cfg.resume) and (run_dir / CHECKPOINT).is_file()
     if cfg.resume and not resume:
-        print(f"quad-mj train: resume=true but {run_dir} has no checkpoint; starting fresh")
+        print(f"quad-mj train: resume=true, but {run_dir} holds no checkpoint (the run stopped before its "
+              f"first one, written every train.checkpoint_minutes and at each evaluation); starting a fresh run "
+              "there")
     if not resume and (run_dir / CHECKPOINT).is_file():
         raise ValueError(f"{run_dir} already holds a run; pass resume=true to continue it, or another out=")
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -149,42 +138,43 @@ def train(cfg: DictConfig) -> dict:
     off_policy = agent.algo != "ppo"
     buffer = ReplayBuffer(storage=LazyTensorStorage(int(cfg.replay.size)),
                           batch_size=int(cfg.optim.batch_size)) if off_policy else None
-
     counters = {"env_steps": 0, "episodes": 0, "updates": 0, "wall_time": 0.0,
                 "next_eval": int(cfg.eval.every_episodes), "best_eval": -math.inf, "solved_at": None}
     if resume:
         counters.update(restore(run_dir, agent, buffer, cfg))
-        print(f"quad-mj train: resumed {run_dir} at {counters['episodes']} episodes, "
-              f"{counters['env_steps']} env steps")
+        say(f"quad-mj train: resumed {run_dir} at {counters['episodes']} episodes, "
+            f"{counters['env_steps']} env steps")
     elif cfg.init_from:
         copied = warm_start(agent, cfg.init_from, task, cfg)
-        print(f"quad-mj train: warm start from {cfg.init_from} ({len(copied)} tensors)")
+        say(f"quad-mj train: warm start from {cfg.init_from} ({len(copied)} tensors)")
+    learner = OffPolicyLearner(agent, cfg, start_update=counters["updates"]) if off_policy else PPOLearner(agent, cfg)
     log = RunLog(run_dir, cfg, counters["env_steps"] if resume else None)
 
-    env = TrainEnvFactory(cfg, task)
-    frames_per_batch = (cfg.algo.steps_per_env * cfg.env.num_envs if not off_policy
-                        else int(cfg.collector.frames_per_batch))
+    curriculum_of(cfg)                  # a bad train.curriculum fails here, before any worker starts
+    env = TrainEnvFactory(cfg, task, progress=counters)
+    frames_per_batch = cfg.algo.steps_per_env * cfg.env.num_envs if not off_policy else int(cfg.collector.frames_per_batch)
     init_random = max(0, int(cfg.collector.init_random_frames) - (len(buffer) if buffer is not None else 0)) \
         if off_policy and not cfg.init_from else 0
-    GoalCurriculum.check(cfg)
+    learn_from = max(cfg.optim.batch_size, cfg.collector.init_random_frames if not resume else 0)
     collector = make_collector(cfg, env, agent.collector_policy, frames_per_batch, init_random)
-    curriculum = GoalCurriculum.from_config(cfg, collector)
 
     progress = None
-    if cfg.train.progress:
+    if cfg.train.progress and not quiet:
         progress = tqdm(total=budget, initial=counters["episodes"], unit="ep",
                         desc=f"{cfg.algo.name}/{task.name}", dynamic_ncols=True, mininterval=1.0)
-    last_train, last_eval, fractional, stats = float("nan"), float("nan"), 0.0, {}
+    report = progress.write if progress is not None else say
+    last_train, last_eval, fractional, next_loss_log = float("nan"), float("nan"), 0.0, 1
     start, wall0, steps0 = time.time(), counters["wall_time"], counters["env_steps"]
     max_seconds = None if cfg.train.max_minutes is None else 60.0 * float(cfg.train.max_minutes)
+    checkpoint_every = 60.0 * float(cfg.train.get("checkpoint_minutes") or math.inf)
+    last_checkpoint = time.time()
     stop_reason = "budget"
     terminate = _TerminateFlag()
     try:
         for data in collector:
             n_frames = data.numel()
             counters["env_steps"] += n_frames
-            done = data["next", "done"].squeeze(-1)
-            finished = data["next", "episode_reward"][done].flatten()
+            finished = data["next", "episode_reward"][data["next", "done"].squeeze(-1)].flatten()
             if finished.numel():
                 counters["episodes"] += int(finished.numel())
                 last_train = float(finished.mean())
@@ -194,64 +184,49 @@ def train(cfg: DictConfig) -> dict:
                 if progress is not None:
                     progress.update(int(finished.numel()))
 
-            if curriculum is not None:
-                curriculum.update(counters)
             data["next", "reward"] = data["next", "reward"] * cfg.optim.reward_scale
             if off_policy:
                 buffer.extend(data.reshape(-1))
-                if len(buffer) >= max(cfg.optim.batch_size, cfg.collector.init_random_frames if not resume else 0):
-                    fractional += cfg.optim.utd_ratio * n_frames
-                    n_updates, fractional = int(fractional), fractional - int(fractional)
-                    for _ in range(n_updates):
-                        stats = off_policy_update(agent, buffer.sample(), cfg, counters["updates"])
-                        counters["updates"] += 1
+                if len(buffer) >= learn_from:
+                    n_updates, fractional = updates_due(cfg, n_frames, fractional)
+                    learner.sample_and_update(buffer, n_updates)
+                    counters["updates"] = learner.num_updates
                 if agent.exploration is not None and hasattr(agent.exploration, "step"):
                     agent.exploration.step(n_frames)
             else:
-                stats = ppo_update(agent, data, cfg)
+                learner.update(data)
                 counters["updates"] += 1
             elapsed = time.time() - start
             counters["wall_time"] = wall0 + elapsed
-
             if progress is not None:
                 rate = (counters["env_steps"] - steps0) / max(elapsed, 1e-9)
                 progress.set_postfix_str(f"{rate:,.0f} steps/s | train {last_train:,.1f} | eval {last_eval:,.1f}",
                                          refresh=False)
-            if stats and counters["updates"] % 100 == 0:
-                for k, v in stats.items():
+            if counters["updates"] >= next_loss_log:                   # losses every 100 updates
+                for k, v in learner.stats().items():
                     log.scalar(f"loss/{k}", v, counters["env_steps"])
+                next_loss_log = counters["updates"] + 100
 
             while counters["episodes"] >= counters["next_eval"]:
-                result = evaluate_agent(agent, task, cfg, run_dir, counters["episodes"])
+                result = evaluate_and_keep_best(agent, task, cfg, run_dir, counters, log)
                 last_eval = result["eval_return_mean"]
-                row = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
-                       "wall_time": round(counters["wall_time"], 3), **result}
-                log.write("eval", row, counters["env_steps"])
-                if result["eval_return_mean"] > counters["best_eval"] or (result["solved"] and counters["solved_at"] is None):
-                    counters["best_eval"] = max(result["eval_return_mean"], counters["best_eval"])
-                    save_best_policy(run_dir, agent, cfg, task, row, counters)
-                if result["solved"] and counters["solved_at"] is None:
-                    counters["solved_at"] = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
-                                             "wall_time": round(counters["wall_time"], 1)}
-                    save_best_policy(run_dir, agent, cfg, task, row, counters)
-                counters["next_eval"] += int(cfg.eval.every_episodes)
                 save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
-                if progress is not None:
-                    progress.write(f"eval @ {counters['episodes']} ep, {counters['env_steps']} steps: return "
-                                   f"{result['eval_return_mean']:.1f}, final error {result['eval_final_error_mean']:.3f} m "
-                                   f"(max {result['eval_final_error_max']:.3f}), crash {result['eval_crash_rate']:.0%}"
-                                   + (" -- SOLVED" if result["solved"] else ""))
+                last_checkpoint = time.time()
+                report(eval_line(counters, result))
+            if time.time() - last_checkpoint >= checkpoint_every:     # on the clock, between evaluations
+                save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
+                last_checkpoint = time.time()
             if cfg.train.stop_on_success and counters["solved_at"] is not None:
                 stop_reason = "solved"
-                break
-            if counters["episodes"] >= budget:
-                break
-            if terminate.raised:
+            elif counters["episodes"] >= budget:
+                stop_reason = "budget"
+            elif terminate.raised:
                 stop_reason = "terminated"
-                break
-            if max_seconds is not None and counters["wall_time"] >= max_seconds:
+            elif max_seconds is not None and counters["wall_time"] >= max_seconds:
                 stop_reason = "max_minutes"
-                break
+            else:
+                continue
+            break
     except KeyboardInterrupt:
         stop_reason = "interrupted"
     finally:
@@ -264,8 +239,8 @@ def train(cfg: DictConfig) -> dict:
         save_best_policy(run_dir, agent, cfg, task, result, counters)
     save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
     log.close()
-    summary = {"run_dir": str(run_dir), "stop_reason": stop_reason, "last_losses": stats, **{k: counters[k] for k in
-               ("env_steps", "episodes", "updates", "wall_time", "best_eval", "solved_at")}}
+    summary = {"run_dir": str(run_dir), "stop_reason": stop_reason, "last_losses": learner.stats(),
+               **{k: counters[k] for k in ("env_steps", "episodes", "updates", "wall_time", "best_eval", "solved_at")}}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"quad-mj train: {stop_reason}; {counters['episodes']} episodes, {counters['env_steps']} env steps, "
           f"{counters['wall_time']:.0f} s; solved at {counters['solved_at']}; run in {run_dir}")
@@ -273,9 +248,14 @@ def train(cfg: DictConfig) -> dict:
 
 
 def main(args: list[str]) -> int:
+    """``quad-mj train [--quiet] key=value ...`` (``--quiet``: ``train.quiet=true``)."""
     overrides = [a for a in args if "=" in a and not a.startswith("-")]
-    rest = [a for a in args if a not in overrides]
-    if rest:
-        raise ValueError(f"unexpected argument(s) {rest}; use key=value overrides (e.g. algo=sac task=pitch)")
+    flags = [a for a in args if a not in overrides]
+    unknown = [f for f in flags if f not in ("--quiet", "-q")]
+    if unknown:
+        raise ValueError(f"unexpected argument(s) {unknown}; use key=value overrides (e.g. algo=sac task=pitch) "
+                         "or --quiet")
+    if flags:
+        overrides.append("train.quiet=true")
     train(load_config(overrides))
     return 0

@@ -9,23 +9,26 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 
+from quad_mj.envs.core import GoalCurriculum
 from quad_mj.envs.torchrl_env import QuadTorchEnv
-from quad_mj.tasks import Task
+from quad_mj.rl.curriculum import curriculum_of
 
 
 def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offset: int = 0,
-                   nthread: int | None = None):
+                   nthread: int | None = None, curriculum: GoalCurriculum | None = None):
     """The batched training env: ``num_envs`` drones (default ``env.num_envs``) of ``task``.
 
     ``row_offset`` numbers the drones from there, so that a worker holding drones k..k+n-1 of
     a split batch sees the same episodes as those rows of the whole batch (same seed).
     ``nthread``: MuJoCo batch threads (default: 1 below 256 drones, else one per CPU).
+    ``curriculum``: the goal-distance curriculum the env applies at its resets.
     """
     env = QuadTorchEnv(task, cfg.env.num_envs if num_envs is None else int(num_envs), seed=cfg.seed,
                        motor_model=cfg.env.motor_model, nthread=nthread)
     if row_offset:
         env.core.row_offset = int(row_offset)
         env.core.seed(cfg.seed)
+    env.core.curriculum = curriculum
     return TransformedEnv(env, Compose(InitTracker(), RewardSum()))
 
 
@@ -38,11 +41,12 @@ class TrainEnvFactory:
     """
 
     def __init__(self, cfg: DictConfig, task, num_envs: int | None = None, row_offset: int = 0,
-                 worker: int = 0):
+                 worker: int = 0, progress: dict | None = None):
         self.cfg = OmegaConf.to_container(cfg, resolve=True)
         self.task, self.worker = task, int(worker)
         self.num_envs = int(cfg.env.num_envs if num_envs is None else num_envs)
         self.row_offset = int(row_offset)
+        self.progress = dict(progress or {})
         self.parent_pid = os.getpid()
 
     def split(self, workers: int) -> list["TrainEnvFactory"]:
@@ -52,7 +56,8 @@ class TrainEnvFactory:
                              f"collector.workers ({workers})")
         n = self.num_envs // workers
         cfg = OmegaConf.create(self.cfg)
-        return [TrainEnvFactory(cfg, self.task, n, self.row_offset + i * n, worker=i) for i in range(workers)]
+        return [TrainEnvFactory(cfg, self.task, n, self.row_offset + i * n, worker=i, progress=self.progress)
+                for i in range(workers)]
 
     def __call__(self):
         cfg = OmegaConf.create(self.cfg)
@@ -63,4 +68,6 @@ class TrainEnvFactory:
             torch.manual_seed(seed)
             np.random.seed(seed)
             nthread = 1
-        return make_train_env(cfg, self.task, self.num_envs, self.row_offset, nthread)
+        share = int(cfg.env.num_envs) // self.num_envs       # envs that split the training batch
+        return make_train_env(cfg, self.task, self.num_envs, self.row_offset, nthread,
+                              curriculum_of(cfg, share, self.progress))

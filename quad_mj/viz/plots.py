@@ -299,7 +299,7 @@ USAGE = ("usage: quad-mj plot RUN_DIR... [out=FILE.png] [labels=a,b] [smooth=N] 
 
 
 def main(args: list[str]) -> int:
-    from quad_mj.cli import parse_overrides
+    from quad_mj.overrides import parse_overrides
 
     pairs, rest = parse_overrides(list(args))
     if any(a in ("-h", "--help") for a in rest):

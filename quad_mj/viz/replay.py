@@ -423,7 +423,7 @@ USAGE = "usage: quad-mj replay FILE.rrd [--report DIR]"
 
 def main(args: list[str]) -> int:
     """``quad-mj replay FILE.rrd [--report DIR]`` (also ``report=DIR``)."""
-    from quad_mj.cli import parse_overrides
+    from quad_mj.overrides import parse_overrides
 
     pairs, rest = parse_overrides(list(args))
     report_dir = pairs.pop("report", None)

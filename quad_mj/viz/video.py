@@ -8,8 +8,9 @@ found working: the one in ``MUJOCO_GL`` if set, else ``egl`` then ``osmesa`` (he
 backend :func:`render_video` and :func:`render_frames` return None and say why.
 
 The scene is the flight's airframe model (:func:`quad_mj.model.build_spec`) posed from each
-sample's position and quaternion, plus visual-only extras: a chequered floor below the lowest
-point of the flight, the goal's 0.10 m ball and the flown path. Cameras: ``chase`` (in the
+sample's position and quaternion, with the visual scene the dm_control domain uses too
+(:func:`quad_mj.model.add_scene`: skybox, a chequered floor, here below the lowest point of the
+flight, and the goal's 0.10 m ball), plus the flown path. Cameras: ``chase`` (in the
 model, follows the drone) and ``side`` (fixed, looking along +Y at the middle of the flight,
 the view of the paper's XZ plots).
 
@@ -106,29 +107,23 @@ def mp4_writer_available() -> bool:
 
 def build_scene(airframe: Airframe, position: np.ndarray, goal: np.ndarray, *, goal_radius: float = 0.10,
                 path_points: int = 60):
-    """The airframe's model with a floor, the goal ball, the path and a ``side`` camera."""
+    """The airframe's model with the shared visual scene, the flown path and a ``side`` camera.
+
+    The scene (skybox, visual-only chequered floor, the goal's translucent ball, lights) is
+    :func:`quad_mj.model.add_scene`'s, the dm_control domain's too; here its floor sits below the
+    lowest point of the flight and its goal marker at the flight's goal.
+    """
     import mujoco
 
-    from quad_mj.model import build_spec
+    from quad_mj.model import add_scene, build_spec
 
     spec = build_spec(airframe)
     lo = min(0.0, float(position[:, 2].min()) - 0.3)
     centre = (position.max(0) + position.min(0)) / 2
     span = float(np.ptp(np.vstack([position, goal[None]]), axis=0).max())
-    spec.add_texture(name="quad_mj_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.32, 0.36, 0.40],
-                     rgb2=[0.22, 0.25, 0.28], width=256, height=256)
-    spec.add_texture(name="quad_mj_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.70, 0.90],
-                     rgb2=[0.95, 0.97, 1.0], width=256, height=256)
-    mat = spec.add_material(name="quad_mj_grid", texrepeat=[1, 1], texuniform=True)
-    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "quad_mj_grid"
+    add_scene(spec, goal=goal, goal_radius=goal_radius, floor_height=lo, floor_center=centre[:2])
     world = spec.worldbody
     visual = dict(contype=0, conaffinity=0, group=2)
-    world.add_geom(name="quad_mj_floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[20, 20, 0.1],
-                   pos=[centre[0], centre[1], lo], material="quad_mj_grid", **visual)
-    world.add_geom(name="quad_mj_goal", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[goal_radius, 0, 0],
-                   pos=list(map(float, goal)), rgba=[0.15, 0.75, 0.3, 0.35], **visual)
     pts = position[np.linspace(0, len(position) - 1, min(path_points, len(position))).round().astype(int)]
     for i, (a, b) in enumerate(zip(pts[:-1], pts[1:])):
         if np.linalg.norm(b - a) < 1e-6:
@@ -138,11 +133,6 @@ def build_scene(airframe: Airframe, position: np.ndarray, goal: np.ndarray, *, g
     distance = max(2.0, 1.25 * span + 0.6)  # fits the flight in the 45 deg field of view
     world.add_camera(name="side", pos=[float(centre[0]), float(centre[1]) - distance, float(centre[2]) + 0.3],
                      xyaxes=[1, 0, 0, 0, 0.1, 1])
-    for light in spec.lights:  # shadows (and reflections) triple the cost of a software-GL frame
-        light.castshadow = False
-    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
-    spec.visual.global_.offwidth = 1920
-    spec.visual.global_.offheight = 1080
     return spec.compile()
 
 

@@ -1,0 +1,686 @@
+"""Fast learners: the gradient updates of ``quad-mj train`` without per-update overhead.
+
+:class:`OffPolicyLearner` (DDPG, TD3, SAC) and :class:`PPOLearner` do what
+``train.off_policy_update`` / ``train.ppo_update`` do, on the same parameters (those of the
+agent's TorchRL loss module, ``agent.loss``), with the same optimizers
+(``agent.optimizers``) and target networks, so checkpoints (``agent.loss.state_dict()``,
+``agent.optimizers[k].state_dict()``) keep saving and loading as before. What changes is how
+an update is driven (``benchmarks/bench_updates.py`` measures each piece):
+
+* **Replay**: ``sample_and_update(buffer, n)`` draws the indices of all ``n`` batches at once
+  and gathers only the six entries a loss reads, straight from the buffer's contiguous
+  storage, instead of ``n`` calls of ``buffer.sample()`` that each gather every entry the
+  collector wrote (about 20). The buffer does not change between the ``n`` updates, so the
+  batches are drawn from the same distribution (uniform, with replacement).
+* **Losses** (``optim.learner``): ``native`` evaluates each TorchRL objective's loss as plain
+  tensor code on the loss module's own parameter tensors: the same functions (TD(0) targets on
+  ``terminated``, TD3's clipped target noise, twin critics summed, SAC's entropy terms and alpha
+  loss, PPO's clipped surrogate on standardised advantages), the same random draws in the same
+  order, twin critics vectorised (one batched matmul per layer, like TorchRL's vmap), TorchRL's
+  ``NormalParamExtractor`` module and ``TanhNormal`` transform objects. ``torchrl`` calls the
+  loss module itself (``agent.loss(batch)``) and keeps the other speed-ups. ``auto``
+  (default): native where the loss module is one it covers (all four of
+  :func:`quad_mj.rl.agents.make_agent`), else TorchRL's, with a warning. Why native: on this
+  CPU, TorchRL's loss forward alone (TensorDict dispatch, functional parameter swaps, vmap)
+  costs more than a whole hand-written update, so eager TorchRL objectives stay under 0.7x of
+  it even with every other speed-up here; ``torch.compile`` takes that overhead away (TorchRL's
+  objectives then reach 0.5x to 1.3x of the hand-written update), after 10 s to 50 s of
+  compiling. The native losses run at 1.3x to 1.7x with no warm-up
+  (``benchmarks/bench_updates.py``).
+* **Optimizers**: the agent's Adam optimizers are switched to PyTorch's fused CPU kernel
+  (``fused=True``: the same algorithm in one kernel per step, equal to float rounding;
+  ``optim.fused_adam``).
+* **Targets**: Polyak averaging as one ``torch._foreach_lerp_`` over the tensors TorchRL's
+  ``SoftUpdate`` would update, with its weight ``1 - eps``.
+* **TD3**: on critic-only steps the actor loss is not computed (today it is computed and
+  dropped); the actor pre-activation L2 term reuses the actor forward of the actor loss.
+* **PPO**: the tensors the loss reads (observation, action, old log-probability, advantage,
+  value target, and the stored actions' tanh pre-images and log-Jacobians, which do not depend
+  on the parameters) are taken out of the batch once per iteration and shuffled once per epoch
+  (one gather each); minibatches are views of them, not re-wrapped TensorDicts.
+* ``optim.compile`` (default off: best for runs of minutes or less): ``torch.compile`` of the
+  loss computation, ``dynamic=False`` (a new batch size compiles again). ``true`` is Inductor;
+  a string names a mode (``"max-autotune-no-cudagraphs"``) or a backend (``"eager"``: Dynamo
+  only, ``"aot_eager"``, ``"inductor"``). On CPU it pays for PPO (about 1.3x per iteration
+  after 7 s of compiling, cold); for DDPG, TD3 and SAC it changes little (0.9x to 1.2x), after
+  10 s to 20 s.
+
+Build a learner after the agent's state is final (``restore``/``warm_start``): it turns the
+optimizers to fused mode then (a later ``load_state_dict`` of an optimizer only turns it back
+to the slower kernel, with the same results).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+__all__ = ["OffPolicyLearner", "PPOLearner", "UnsupportedLoss", "learner_options"]
+
+_FUNCTIONAL_ACTIVATIONS = {nn.ReLU: torch.relu, nn.Tanh: torch.tanh, nn.ELU: F.elu, nn.SiLU: F.silu}
+OFF_POLICY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"),
+                   ("next", "terminated"), ("next", "done"))
+"""What the off-policy losses read of a replay batch (the native losses do not read ``done``:
+TorchRL's TD(0) targets bootstrap on ``terminated``)."""
+
+
+class UnsupportedLoss(NotImplementedError):
+    """The loss module holds something the native path does not reimplement."""
+
+
+# ---- options ---------------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class LearnerOptions:
+    """How a learner runs (``optim.learner``, ``optim.compile``, ``optim.fused_adam``).
+
+    ``learner``: ``"native"`` | ``"torchrl"`` | ``"auto"`` (native where supported).
+    ``compile``: False | True | an Inductor mode | a backend name.
+    ``fused_adam``: use the fused Adam kernel (same algorithm).
+    ``foreach_targets``: one foreach lerp for the target networks (else TorchRL's SoftUpdate).
+    ``batched_sampling``: ``sample_and_update`` gathers all batches at once from the storage
+    (else one ``buffer.sample()`` per update, as today).
+    """
+
+    learner: str = "auto"
+    compile: bool | str = False
+    fused_adam: bool = True
+    foreach_targets: bool = True
+    batched_sampling: bool = True
+
+
+def learner_options(cfg, **overrides) -> LearnerOptions:
+    o = cfg.optim
+    opts = LearnerOptions(learner=str(o.get("learner", "auto")), compile=o.get("compile", False),
+                          fused_adam=bool(o.get("fused_adam", True)))
+    opts = dataclasses.replace(opts, **overrides)
+    if opts.learner not in ("native", "torchrl", "auto"):
+        raise ValueError(f"config: optim.learner must be native, torchrl or auto, got {opts.learner!r}")
+    return opts
+
+
+def _fallback_warning(err: Exception) -> None:
+    import warnings
+    warnings.warn(f"quad_mj.rl.updates: the native loss does not cover this loss module ({err}); "
+                  "updates call the TorchRL loss module (optim.learner=torchrl)", stacklevel=3)
+
+
+def _own_code(fn: Callable) -> Callable:
+    """``fn`` (a bound method) with a code object of its own. Dynamo keeps one cache (and one
+    recompile limit, 8) per code object: without this, every learner in a process would share
+    the compiled graphs and guards of ``_native_losses``, and a few learners would exhaust the
+    limit and silently run eagerly."""
+    import types
+    func = fn.__func__
+    code = func.__code__.replace(co_name=f"{func.__name__}_{id(fn.__self__):x}")
+    own = types.FunctionType(code, func.__globals__, code.co_name, func.__defaults__, func.__closure__)
+    own.__kwdefaults__ = func.__kwdefaults__
+    return types.MethodType(own, fn.__self__)
+
+
+def _compiled(fn: Callable, spec) -> Callable:
+    """``fn`` under ``torch.compile`` as ``optim.compile`` says (False: ``fn`` itself)."""
+    if spec is None or spec is False or (isinstance(spec, str) and spec.lower() in ("false", "none", "off", "")):
+        return fn
+    fn = _own_code(fn)
+    if spec is True or (isinstance(spec, str) and spec.lower() in ("true", "on", "default")):
+        return torch.compile(fn, dynamic=False)
+    spec = str(spec)
+    if spec in ("eager", "aot_eager", "inductor"):
+        return torch.compile(fn, backend=spec, dynamic=False)
+    return torch.compile(fn, mode=spec, dynamic=False)
+
+
+def _use_fused_adam(optimizers) -> None:
+    for opt in optimizers:
+        if not isinstance(opt, torch.optim.Adam):
+            continue
+        if not all(p.device.type == "cpu" or p.is_cuda for g in opt.param_groups for p in g["params"]):
+            continue
+        opt.defaults["fused"], opt.defaults["foreach"] = True, None
+        for group in opt.param_groups:
+            group["fused"], group["foreach"] = True, None
+
+
+def _params_of(optimizer) -> list[Tensor]:
+    return [p for g in optimizer.param_groups for p in g["params"]]
+
+
+class _TargetLerp:
+    """``SoftUpdate.step()`` as one ``torch._foreach_lerp_`` over the same tensors."""
+
+    def __init__(self, updater):
+        sources, targets = updater._sources, updater._targets
+        self.src, self.dst = [], []
+        for key in sources.keys(True, True):
+            k = (key,) if isinstance(key, str) else key
+            self.src.append(sources.get(k).data)
+            self.dst.append(targets.get(("target_" + k[0], *k[1:])).data)
+        self.weight = 1.0 - updater.eps
+
+    def step(self) -> None:
+        torch._foreach_lerp_(self.dst, self.src, self.weight)
+
+
+# ---- the networks of a loss module, as tensors ------------------------------------------------
+
+class _MLP:
+    """An MLP of a TorchRL module as its (weight, bias) tensors, the very tensors of the loss
+    module's ``*_params`` (so the optimizers' in-place steps are seen). ``stacked``: the
+    parameters carry a leading ensemble dimension (twin critics); ``forward`` then evaluates
+    all members at once with batched matmuls."""
+
+    def __init__(self, module: nn.Module, params, detach: bool = False):
+        from torchrl.modules import MLP
+        found = [(name, m) for name, m in module.named_modules() if isinstance(m, MLP)]
+        if len(found) != 1:
+            raise UnsupportedLoss(f"expected one torchrl MLP in {type(module).__name__}, found {len(found)}")
+        prefix, mlp = found[0]
+        flat = params.flatten_keys(".")
+        children = list(mlp.children())
+        self.layers, self.act = [], None
+        for i, child in enumerate(children):
+            if isinstance(child, nn.Linear):
+                w = flat.get(f"{prefix}.{i}.weight" if prefix else f"{i}.weight")
+                b = flat.get(f"{prefix}.{i}.bias" if prefix else f"{i}.bias")
+                if b is None:
+                    raise UnsupportedLoss("MLP layers without bias")
+                self.layers.append((w.detach() if detach else w, b.detach() if detach else b))
+            elif type(child) in _FUNCTIONAL_ACTIVATIONS and (self.act is None or self.act is _FUNCTIONAL_ACTIVATIONS[type(child)]):
+                if i == len(children) - 1:
+                    raise UnsupportedLoss("MLP with an activation after its last layer")
+                self.act = _FUNCTIONAL_ACTIVATIONS[type(child)]
+            else:
+                raise UnsupportedLoss(f"MLP layer {type(child).__name__}")
+        if not self.layers or not isinstance(children[-1], nn.Linear):
+            raise UnsupportedLoss("MLP must end with a Linear layer")
+        self.act = self.act or (lambda x: x)
+        self.stacked = self.layers[0][0].dim() == 3
+
+    def member(self, i: int, detach: bool = False) -> "_MLP":
+        """Ensemble member ``i`` of a stacked MLP (views of the same storage)."""
+        out = object.__new__(_MLP)
+        out.layers = [((w[i].detach() if detach else w[i]), (b[i].detach() if detach else b[i])) for w, b in self.layers]
+        out.act, out.stacked = self.act, False
+        return out
+
+    def __call__(self, x: Tensor) -> Tensor:
+        last = len(self.layers) - 1
+        if self.stacked:            # x: [B, in] (shared by all members) or [K, B, in]
+            k = self.layers[0][0].shape[0]
+            if x.dim() == 2:
+                x = x.expand(k, *x.shape)
+            for i, (w, b) in enumerate(self.layers):
+                x = torch.baddbmm(b.unsqueeze(-2), x, w.transpose(-1, -2))
+                if i < last:
+                    x = self.act(x)
+            return x
+        for i, (w, b) in enumerate(self.layers):
+            x = F.linear(x, w, b)
+            if i < last:
+                x = self.act(x)
+        return x
+
+
+def _tanh_bounds(actor: nn.Module, params):
+    """(low, high, clamp) of the TanhModule of a deterministic actor, from the loss's params."""
+    from torchrl.modules import TanhModule
+    found = [(name, m) for name, m in actor.named_modules() if isinstance(m, TanhModule)]
+    if len(found) != 1 or len(found[0][1].out_keys) != 1:
+        raise UnsupportedLoss("deterministic actor without exactly one TanhModule")
+    name, mod = found[0]
+    key = mod.out_keys[0] if isinstance(mod.out_keys[0], str) else "_".join(mod.out_keys[0])
+    flat = params.flatten_keys(".")
+    low, high = flat.get(f"{name}.{key}_low"), flat.get(f"{name}.{key}_high")
+    if low is None or high is None:
+        low, high = getattr(mod, f"{key}_low"), getattr(mod, f"{key}_high")
+    return low.detach(), high.detach(), bool(mod.clamp)
+
+
+class _DeterministicActor:
+    """MLP -> TanhModule, as TorchRL's ``TanhModule.forward`` maps it."""
+
+    def __init__(self, actor: nn.Module, params, detach: bool = False):
+        self.mlp = _MLP(actor, params, detach)
+        self.low, self.high, self.clamp = _tanh_bounds(actor, params)
+
+    def __call__(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        param = self.mlp(obs)
+        feature = param.tanh()
+        if self.clamp:
+            eps = torch.finfo(feature.dtype).resolution
+            feature = feature.clamp(-1 + eps, 1 - eps)
+        return param, self.low + (self.high - self.low) * (feature + 1) / 2
+
+
+class _StochasticActor:
+    """MLP -> NormalParamExtractor -> the actor's distribution (TorchRL's TanhNormal).
+
+    For TorchRL's ``TanhNormal`` (``tanh_loc=False``, one event dimension), sampling and
+    scoring run its own steps (``rsample_and_log_prob``, ``TransformedDistribution.log_prob``)
+    on its own transform objects, built once, without a distribution object per call; any
+    other distribution is built and used as TorchRL does."""
+
+    def __init__(self, actor: nn.Module, params):
+        from tensordict.nn import NormalParamExtractor
+        self.mlp = _MLP(actor, params)
+        extractors = [m for m in actor.modules() if isinstance(m, NormalParamExtractor)]
+        dists = [m for m in actor.modules() if hasattr(m, "distribution_class")]
+        if len(extractors) != 1 or len(dists) != 1:
+            raise UnsupportedLoss("stochastic actor must be MLP -> NormalParamExtractor -> distribution")
+        self.extract = extractors[0]
+        if list(dists[0].in_keys) != ["loc", "scale"]:
+            raise UnsupportedLoss(f"distribution inputs {dists[0].in_keys}")
+        self.dist_class = dists[0].distribution_class
+        self.dist_kwargs = dict(dists[0].distribution_kwargs)
+        self.transform = self._tanh_normal_transform()
+
+    def _tanh_normal_transform(self):
+        from torchrl.modules.distributions import TanhNormal
+        if self.dist_class is not TanhNormal or set(self.dist_kwargs) - {"low", "high"}:
+            return None
+        low = torch.as_tensor(self.dist_kwargs.get("low", -1.0))
+        d = TanhNormal(torch.zeros(low.shape or (1,)), torch.ones(low.shape or (1,)), **self.dist_kwargs)
+        if d.tanh_loc or d._event_dims != 1 or len(d.transforms) != 1 or len(d.event_shape) != 1 \
+                or getattr(d.transforms[0], "_cache_size", 0):
+            return None
+        return d.transforms[0]
+
+    def params(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        return self.extract(self.mlp(obs))
+
+    def dist(self, obs: Tensor):
+        loc, scale = self.params(obs)
+        return self.dist_class(loc=loc, scale=scale, **self.dist_kwargs)
+
+    @staticmethod
+    def _normal_log_prob(value, loc, scale):      # torch.distributions.Normal.log_prob
+        var = scale ** 2
+        return -((value - loc) ** 2) / (2 * var) - scale.log() - math.log(math.sqrt(2 * math.pi))
+
+    def rsample_and_log_prob(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        """A reparameterised action and its log-probability (SAC: ``compute_rsample_log_prob``)."""
+        if self.transform is None:
+            from torchrl.objectives.sac import compute_rsample_log_prob
+            return compute_rsample_log_prob(self.dist(obs))
+        from torch.distributions.utils import _standard_normal
+        loc, scale = self.params(obs)
+        eps = _standard_normal(loc.shape, dtype=loc.dtype, device=loc.device)     # Normal.rsample
+        preimage = loc + eps * scale
+        sample = self.transform(preimage)
+        log_prob = self._normal_log_prob(preimage, loc, scale).sum(-1) \
+            - self.transform.log_abs_det_jacobian(preimage, sample).sum(-1)
+        return sample, log_prob
+
+    def score_parts(self, action: Tensor):
+        """What ``dist.log_prob(action)`` computes before it reads the distribution's
+        parameters: the pre-image of ``action`` and minus its log-Jacobian (``None`` when the
+        distribution is not TorchRL's TanhNormal)."""
+        if self.transform is None:
+            return None
+        t = self.transform
+        x = t.inv(action)
+        return x, 0.0 - t.log_abs_det_jacobian(x, action).sum(-1)
+
+    def log_prob(self, obs: Tensor, preimage: Tensor, neg_log_jacobian: Tensor) -> Tensor:
+        loc, scale = self.params(obs)
+        return neg_log_jacobian + self._normal_log_prob(preimage, loc, scale).sum(-1)
+
+
+def _td0(reward: Tensor, terminated: Tensor, next_value: Tensor, gamma: Tensor) -> Tensor:
+    """``torchrl.objectives.value.functional.td0_return_estimate``, term for term."""
+    return reward + gamma * (~terminated).int() * next_value
+
+
+def _no_masks(loss, td) -> None:
+    keys = loss._loss_mask_keys() if hasattr(loss, "_loss_mask_keys") else ()
+    for key in keys:
+        if td.get(key, None) is not None:
+            raise UnsupportedLoss(f"the batch holds a loss mask {key!r}")
+
+
+# ---- off-policy -------------------------------------------------------------------------------
+
+class OffPolicyLearner:
+    """DDPG, TD3 and SAC gradient updates on an agent from :func:`quad_mj.rl.agents.make_agent`.
+
+    ``update(batch)`` is one update on a replay batch (a TensorDict with ``observation``,
+    ``action``, ``("next", "observation" | "reward" | "terminated")``), the same as
+    ``train.off_policy_update(agent, batch, cfg, self.num_updates)``.
+    ``sample_and_update(buffer, n)`` does ``n`` of them on batches of ``optim.batch_size``
+    sampled from ``buffer``. ``stats()`` gives the losses of the last update as floats (computed
+    when called). ``num_updates`` counts updates (TD3's policy delay follows it); start it at
+    the trainer's counter (``start_update``).
+    """
+
+    def __init__(self, agent, cfg, *, start_update: int = 0, **options):
+        if agent.algo not in ("ddpg", "td3", "sac"):
+            raise ValueError(f"OffPolicyLearner is for ddpg, td3 and sac, not {agent.algo!r}")
+        self.agent, self.algo, self.loss_module = agent, agent.algo, agent.loss
+        self.opts = learner_options(cfg, **options)
+        self.batch_size = int(cfg.optim.batch_size)
+        self.max_grad_norm = cfg.optim.max_grad_norm
+        self.policy_delay = int(cfg.algo.get("policy_delay", 1)) if self.algo == "td3" else 1
+        self.l2 = float(cfg.optim.get("actor_preactivation_l2", 0.0) or 0.0) if self.algo != "sac" else 0.0
+        self.num_updates = int(start_update)
+        self._last: dict[str, Tensor] = {}
+
+        opt = agent.optimizers
+        self._optimizers = list(opt.values())
+        self._param_lists = {k: [p for p in _params_of(o) if p.requires_grad] for k, o in opt.items()}
+        if self.opts.fused_adam:
+            _use_fused_adam(self._optimizers)
+        self._target = _TargetLerp(agent.target_updater) if self.opts.foreach_targets else agent.target_updater
+
+        self.native = False
+        if self.opts.learner in ("native", "auto"):
+            try:
+                self._build_native()
+                self.native = True
+            except UnsupportedLoss as err:
+                if self.opts.learner == "native":
+                    raise
+                _fallback_warning(err)
+        self._losses = _compiled(self._native_losses if self.native else self._torchrl_losses, self.opts.compile)
+
+    # -- native losses --
+    def _build_native(self) -> None:
+        L = self.loss_module
+        if getattr(L, "_value_estimator", None) is None or type(L.value_estimator).__name__ != "TD0Estimator":
+            raise UnsupportedLoss("value estimator other than TD(0)")
+        if L.value_estimator.average_rewards or L.loss_function != "l2" or L.reduction != "mean":
+            raise UnsupportedLoss("reward averaging, a loss other than l2 or a reduction other than mean")
+        self.gamma = L.value_estimator.gamma
+        if self.algo == "sac":
+            if L._version != 2 or L.num_qvalue_nets != 2 or L.skip_done_states or L.delay_actor \
+                    or L.min_log_alpha is not None or L.max_log_alpha is not None:
+                raise UnsupportedLoss("SAC variant other than v2 with twin critics")
+            self.actor = _StochasticActor(L.actor_network, L.actor_network_params)
+            self.q = _MLP(L.qvalue_network, L.qvalue_network_params)
+            self.q_detached = _MLP(L.qvalue_network, L.qvalue_network_params, detach=True)
+            self.q_target = _MLP(L.qvalue_network, L.target_qvalue_network_params)
+            self.log_alpha = L.log_alpha
+            self.target_entropy = L.target_entropy
+        else:
+            self.actor = _DeterministicActor(L.actor_network, L.actor_network_params)
+            self.actor_target = _DeterministicActor(L.actor_network, L.target_actor_network_params)
+            if self.algo == "td3":
+                if L.num_qvalue_nets != 2:
+                    raise UnsupportedLoss("TD3 with other than two critics")
+                self.q = _MLP(L.qvalue_network, L.qvalue_network_params)
+                self.q1_detached = self.q.member(0, detach=True)
+                self.q_target = _MLP(L.qvalue_network, L.target_qvalue_network_params)
+                self.policy_noise, self.noise_clip = float(L.policy_noise), float(L.noise_clip)
+                self.min_action, self.max_action = L.min_action, L.max_action
+            else:
+                self.q = _MLP(L.value_network, L.value_network_params)
+                self.q_detached = _MLP(L.value_network, L.value_network_params, detach=True)
+                self.q_target = _MLP(L.value_network, L.target_value_network_params)
+        for net in [self.q, self.q_target]:
+            if net.stacked != (self.algo != "ddpg"):
+                raise UnsupportedLoss("critic parameters not stacked as expected")
+
+    def _native_losses(self, obs, act, rew, nobs, term, done, update_actor: bool) -> dict[str, Tensor]:
+        if self.algo == "sac":
+            return self._sac_losses(obs, act, rew, nobs, term)
+        out = {}
+        with torch.no_grad():
+            if self.algo == "td3":      # TD3Loss.value_loss: the smoothing noise, then the target
+                noise = (torch.randn_like(act) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
+                next_action = (self.actor_target(nobs)[1] + noise).clamp(self.min_action, self.max_action)
+                next_value = self.q_target(torch.cat([nobs, next_action], -1)).squeeze(-1).min(0)[0].unsqueeze(-1)
+            else:
+                next_value = self.q_target(torch.cat([nobs, self.actor_target(nobs)[1]], -1))
+            target = _td0(rew, term, next_value, self.gamma).squeeze(-1)
+        pred = self.q(torch.cat([obs, act], -1)).squeeze(-1)
+        if self.algo == "td3":
+            out["loss_qvalue"] = F.mse_loss(pred, target.expand_as(pred), reduction="none").sum(0).mean()
+        else:
+            out["loss_value"] = F.mse_loss(pred, target, reduction="none").mean()
+        if update_actor:
+            param, action = self.actor(obs)
+            critic = self.q1_detached if self.algo == "td3" else self.q_detached
+            loss_actor = (-critic(torch.cat([obs, action], -1)).squeeze(-1)).mean()
+            if self.l2:
+                loss_actor = loss_actor + self.l2 * param.pow(2).mean()
+            out["loss_actor"] = loss_actor
+        return out
+
+    def _sac_losses(self, obs, act, rew, nobs, term) -> dict[str, Tensor]:
+        with torch.no_grad():
+            alpha = self.log_alpha.exp()
+            # SACLoss._compute_target_v2 (first random draw)
+            next_action, next_log_prob = self.actor.rsample_and_log_prob(nobs)
+            next_q = self.q_target(torch.cat([nobs, next_action], -1))
+            next_value = (next_q - alpha * next_log_prob.unsqueeze(-1)).min(0)[0]
+            target = _td0(rew, term, next_value, self.gamma).squeeze(-1)
+        pred = self.q(torch.cat([obs, act], -1)).squeeze(-1)
+        loss_qvalue = F.mse_loss(pred, target.expand_as(pred), reduction="none").sum(0).mean()
+        # SACLoss.actor_loss (second random draw)
+        action, log_prob = self.actor.rsample_and_log_prob(obs)
+        min_q = self.q_detached(torch.cat([obs, action], -1)).min(0)[0].squeeze(-1)
+        loss_actor = (alpha * log_prob - min_q).mean()
+        loss_alpha = (-self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+        return {"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_alpha": loss_alpha}
+
+    # -- TorchRL losses --
+    def _torchrl_losses(self, obs, act, rew, nobs, term, done, update_actor: bool) -> dict[str, Tensor]:
+        from tensordict import TensorDict
+        td = TensorDict({"observation": obs, "action": act,
+                         "next": TensorDict({"observation": nobs, "reward": rew, "terminated": term,
+                                             "done": done}, batch_size=obs.shape[:1])},
+                        batch_size=obs.shape[:1])
+        losses = self.loss_module(td)
+        out = {k: losses[k] for k in losses.keys() if isinstance(k, str) and k.startswith("loss")}
+        if self.algo != "sac" and update_actor and self.l2:
+            param = self.agent.actor(td.select("observation").clone())["param"]
+            out["loss_actor"] = out["loss_actor"] + self.l2 * param.pow(2).mean()
+        return out
+
+    # -- one update --
+    def _step(self, obs, act, nobs, rew, term, done) -> None:
+        update_actor = self.algo != "td3" or self.num_updates % self.policy_delay == 0
+        losses = self._losses(obs, act, rew, nobs, term, done, update_actor)
+        opt, clip = self.agent.optimizers, self.max_grad_norm
+        for o in self._optimizers:
+            o.zero_grad(set_to_none=True)
+        if self.algo == "sac":
+            (losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]).backward()
+            if clip:
+                for params in self._param_lists.values():
+                    torch.nn.utils.clip_grad_norm_(params, clip)
+            for o in self._optimizers:
+                o.step()
+            self._target.step()
+        else:
+            critic_loss = losses["loss_qvalue" if self.algo == "td3" else "loss_value"]
+            (critic_loss + losses["loss_actor"] if update_actor else critic_loss).backward()
+            if clip:
+                torch.nn.utils.clip_grad_norm_(self._param_lists["critic"], clip)
+                torch.nn.utils.clip_grad_norm_(self._param_lists["actor"], clip)
+            opt["critic"].step()
+            if update_actor:
+                opt["actor"].step()
+                self._target.step()
+        self._last.update(losses)
+        self.num_updates += 1
+
+    def update(self, batch) -> None:
+        """One gradient update on ``batch`` (a TensorDict of ``optim.batch_size`` transitions)."""
+        self._step(*(batch.get(k) for k in OFF_POLICY_KEYS))
+
+    def sample_and_update(self, buffer, n_updates: int) -> None:
+        """``n_updates`` updates, each on ``optim.batch_size`` transitions drawn uniformly with
+        replacement from ``buffer`` (all batches are drawn before the first update)."""
+        if n_updates <= 0:
+            return
+        if not self.opts.batched_sampling:
+            for _ in range(n_updates):
+                self.update(buffer.sample())
+            return
+        tensors = _sample_tensors(buffer, n_updates * self.batch_size, OFF_POLICY_KEYS)
+        chunks = [t.split(self.batch_size) for t in tensors]
+        for i in range(n_updates):
+            self._step(*(c[i] for c in chunks))
+
+    def stats(self) -> dict[str, float]:
+        """The losses of the last update (TD3: its last actor loss is the last one computed)."""
+        return {k: float(v.detach().mean()) for k, v in self._last.items()}
+
+
+def _sample_tensors(buffer, n: int, keys) -> list[Tensor]:
+    """``n`` transitions drawn uniformly with replacement from ``buffer``, as one tensor per key.
+
+    A plain ``ReplayBuffer(LazyTensorStorage)`` with its default sampler is read straight from
+    its storage (one ``randint``, one gather per key, as ``RandomSampler`` + ``storage.get``
+    would, for the keys asked for only); any other buffer through ``buffer.sample(n)``."""
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+    from torchrl.data.replay_buffers.samplers import RandomSampler
+    storage = buffer.storage
+    plain = (type(buffer) is ReplayBuffer and type(storage) is LazyTensorStorage
+             and type(buffer.sampler) is RandomSampler and (buffer._transform is None or len(buffer._transform) == 0)
+             and getattr(storage, "_storage", None) is not None and storage.ndim == 1)
+    if plain:
+        size = len(storage)
+        index = torch.randint(0, size, (n,), generator=getattr(buffer.sampler, "_rng", None))
+        data = storage._storage
+        return [data.get(k)[index] for k in keys]
+    batch = buffer.sample(n)
+    return [batch.get(k) for k in keys]
+
+
+# ---- PPO --------------------------------------------------------------------------------------
+
+class PPOLearner:
+    """One PPO iteration (``train.ppo_update``): GAE (TorchRL's estimator, unchanged) on the
+    collected batch ``[drones, time]``, then ``algo.epochs`` passes over it in minibatches of
+    ``algo.minibatch_size`` (one ``randperm`` per epoch, as today), one Adam step each.
+    ``update(data)`` returns the losses of the last minibatch as floats (today's keys);
+    ``stats()`` returns them again (empty before the first update)."""
+
+    def __init__(self, agent, cfg, **options):
+        if agent.algo != "ppo":
+            raise ValueError(f"PPOLearner is for ppo, not {agent.algo!r}")
+        self.agent, self.loss_module = agent, agent.loss
+        self.opts = learner_options(cfg, **options)
+        self.epochs, self.minibatch = int(cfg.algo.epochs), int(cfg.algo.minibatch_size)
+        self.max_grad_norm = cfg.optim.max_grad_norm
+        self.optimizer = agent.optimizers["all"]
+        self.params = list(agent.loss.parameters())
+        if self.opts.fused_adam:
+            _use_fused_adam([self.optimizer])
+        keys = self.loss_module.tensor_keys
+        self.keys = {"action": keys.action, "log_prob": keys.sample_log_prob, "advantage": keys.advantage,
+                     "value_target": keys.value_target}
+        self.native = False
+        if self.opts.learner in ("native", "auto"):
+            try:
+                self._build_native()
+                self.native = True
+            except UnsupportedLoss as err:
+                if self.opts.learner == "native":
+                    raise
+                _fallback_warning(err)
+        self._losses = _compiled(self._native_losses, self.opts.compile) if self.native else \
+            _compiled(self._torchrl_losses, self.opts.compile)
+        self._stats: dict[str, float] = {}
+
+    def _build_native(self) -> None:
+        L = self.loss_module
+        if type(L).__name__ != "ClipPPOLoss" or L._asymmetric_clip or L.clip_value or L.delay_actor \
+                or L.max_importance_ratio is not None or L.advantage_norm is not None or L.separate_losses \
+                or L.normalize_advantage_exclude_dims or L._entropy_coeff_map is not None or not L.functional \
+                or L.loss_critic_type != "l2" or L.reduction != "mean" or not L._has_critic:
+            raise UnsupportedLoss("PPO loss variant")
+        if not isinstance(self.keys["action"], str) or not isinstance(self.keys["log_prob"], str):
+            raise UnsupportedLoss("composite actions")
+        self.actor = _StochasticActor(L.actor_network, L.actor_network_params)
+        self.critic = _MLP(L.critic_network, L.critic_network_params)
+        in_keys = list(L.actor_network.in_keys)
+        if in_keys != list(L.critic_network.in_keys) or len(in_keys) != 1:
+            raise UnsupportedLoss("actor and critic read different inputs")
+        self.obs_key = in_keys[0]
+
+    def _native_losses(self, obs, action, old_log_prob, advantage, value_target,
+                       preimage=None, neg_log_jacobian=None) -> dict[str, Tensor]:
+        L = self.loss_module
+        if L.normalize_advantage and advantage.numel() > 1:      # torchrl._utils._standardize
+            eps = torch.finfo(torch.float).resolution
+            advantage = (advantage - advantage.mean()) / advantage.std().clamp_min(eps)
+        dist = None
+        if preimage is not None and not L.entropy_bonus:
+            log_prob = self.actor.log_prob(obs, preimage, neg_log_jacobian)
+        else:
+            dist = self.actor.dist(obs)
+            log_prob = dist.log_prob(action)
+        log_weight = (log_prob - old_log_prob).unsqueeze(-1)
+        gain1 = log_weight.exp() * advantage
+        gain2 = log_weight.clamp(*L._clip_bounds).exp() * advantage
+        gain = torch.stack([gain1, gain2], -1).min(dim=-1).values
+        out = {"loss_objective": (-gain).mean()}
+        if L.entropy_bonus:
+            entropy = L._get_entropy(dist, adv_shape=advantage.shape[:-1])
+            out["loss_entropy"] = L._weighted_loss_entropy(entropy).mean()
+        value = self.critic(obs)
+        out["loss_critic"] = (L.critic_coeff * F.mse_loss(value_target, value, reduction="none")).mean()
+        return out
+
+    def _torchrl_losses(self, td) -> dict[str, Tensor]:
+        losses = self.loss_module(td)
+        return {k: losses[k] for k in losses.keys() if isinstance(k, str) and k.startswith("loss")}
+
+    def _minibatch_step(self, losses) -> None:
+        total = losses["loss_objective"] + losses["loss_critic"]
+        if "loss_entropy" in losses:
+            total = total + losses["loss_entropy"]
+        self.optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        if self.max_grad_norm:
+            torch.nn.utils.clip_grad_norm_(self.params, self.max_grad_norm)
+        self.optimizer.step()
+
+    def update(self, data) -> dict[str, float]:
+        with torch.no_grad():
+            data = self.agent.advantage(data)
+        flat = data.reshape(-1)
+        n, mb = flat.shape[0], self.minibatch
+        last = {}
+        native = self.native
+        if native:
+            try:
+                _no_masks(self.loss_module, flat)
+            except UnsupportedLoss:
+                native = False
+        if native:
+            k = self.keys
+            action = flat.get(k["action"])
+            parts = [flat.get(self.obs_key), action, flat.get(k["log_prob"]).reshape(n),
+                     flat.get(k["advantage"]), flat.get(k["value_target"])]
+            with torch.no_grad():      # the stored actions' pre-images and Jacobians: once per batch
+                score = self.actor.score_parts(action)
+            if score is not None:
+                parts += list(score)
+            for _ in range(self.epochs):
+                perm = torch.randperm(n)
+                shuffled = [p[perm].split(mb) for p in parts]     # contiguous minibatch views
+                for tensors in zip(*shuffled):
+                    last = self._losses(*tensors)
+                    self._minibatch_step(last)
+        else:
+            keys = {*self.loss_module.in_keys, *self.keys.values()}   # in_keys lacks the GAE outputs
+            flat = flat.select(*keys, strict=False)
+            for _ in range(self.epochs):
+                for td in flat[torch.randperm(n)].split(mb):
+                    last = self._losses(td)
+                    self._minibatch_step(last)
+        self._stats = {k: float(v.detach().mean()) for k, v in last.items()}
+        return dict(self._stats)
+
+    def stats(self) -> dict[str, float]:
+        """The losses of the last minibatch of the last update."""
+        return dict(self._stats)
