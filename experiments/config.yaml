@@ -39,7 +39,11 @@ collector:
   init_random_frames: 10000   # uniform random actions before learning starts (off-policy)
   # Where the env steps run (docs/scaling.md). The trainer (updates, replay, evaluation) is
   # always this process; it sends the policy weights to the workers (weight_sync_every).
-  #   inprocess    one batched env of env.num_envs drones in this process (TorchRL Collector)
+  #   inprocess    one batched env of env.num_envs drones in this process (TorchRL Collector);
+  #                deterministic: the same seed gives the same run
+  #   async        the same batched env in one worker process, collecting the next batch while
+  #                the trainer learns from the last (AsyncCollector): both cores busy; not
+  #                bit-reproducible (when the worker picks up new weights depends on timing)
   #   multisync    `workers` processes, env.num_envs // workers drones each; every batch holds
   #                all workers' frames (MultiSyncCollector)
   #   multiasync   the same, but each batch is whichever worker is ready (MultiAsyncCollector;
@@ -49,7 +53,7 @@ collector:
   #   ray          RayCollector on a local or remote Ray cluster (ray_address)
   # distributed/submitit and ray need the optional extra: pip install -e ".[distributed]"
   backend: inprocess
-  workers: 2           # worker processes (all backends but inprocess); must divide env.num_envs
+  workers: 2           # worker processes (multisync, multiasync, distributed, ray; async has one); must divide env.num_envs
   weight_sync_every: 1 # push the trainer's weights to the workers before every Nth batch
   launcher: mp         # distributed: mp (local processes) | submitit (one Slurm job per worker)
   tcp_port: null       # distributed: trainer's rendezvous port; null = a free one (mp), 10003 (submitit)

@@ -83,6 +83,41 @@ def test_training_with_two_worker_processes(tmp_path):
     assert (tmp_path / "run" / "eval.csv").read_text().count("\n") >= 1 + 4
 
 
+def test_training_with_the_async_collector(tmp_path):
+    """One worker process collects the next batch while the trainer learns (both cores busy)."""
+    cfg = load_config(TINY + ["collector.backend=async", "task=hover", "algo=td3", "train.episodes=16",
+                              f"out={tmp_path / 'run'}"])
+    summary = train(cfg)
+    assert summary["episodes"] >= 16 and summary["env_steps"] % 64 == 0 and summary["updates"] > 0
+    assert (tmp_path / "run" / "eval.csv").read_text().count("\n") >= 1 + 4
+
+
+def test_ray_collection_with_two_workers(tmp_path):
+    """collector.backend=ray with ray installed: a local Ray cluster, two remote collectors of two
+    drones each, the weights pushed to them before every batch."""
+    pytest.importorskip("ray")
+    cfg = load_config(TINY + ["collector.backend=ray", "collector.workers=2", "task=pitch", "algo=td3"])
+    task = train_task(cfg)
+    agent = make_agent("td3", task.observation_dim, task.action_dim, cfg)
+    collector = make_collector(cfg, TrainEnvFactory(cfg, task), agent.collector_policy, 64, 128)
+    batches = []
+    try:
+        for i, data in enumerate(collector):
+            batches.append(data)
+            if i == 1:
+                _set_constant_action(agent.actor, 0.9)
+            if i == 3:
+                break
+    finally:
+        collector.shutdown()
+    assert [d.numel() for d in batches] == [64] * 4
+    assert abs(float(batches[3]["action"].mean()) - 0.9) < 0.05       # the new weights reached them
+    assert abs(float(batches[1]["action"].mean())) < 0.2              # random phase before the sync
+    summary = train(load_config(TINY + ["collector.backend=ray", "collector.workers=2", "task=hover", "algo=td3",
+                                        "train.episodes=16", f"out={tmp_path / 'run'}"]))
+    assert summary["episodes"] >= 16 and summary["updates"] > 0
+
+
 def test_backend_errors_are_clear(monkeypatch):
     cfg = load_config(TINY + ["collector.backend=ray"])
     task = train_task(cfg)

@@ -7,17 +7,19 @@ the calling process; workers hold copies of the policy and get its weights pushe
 from __future__ import annotations
 
 import itertools
+import logging
 import socket
 
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
+from torchrl.collectors import AsyncCollector, Collector, MultiAsyncCollector, MultiSyncCollector
 from torchrl.envs import EnvBase
+from torchrl.weight_update import DistributedWeightSyncScheme, RayWeightSyncScheme, SharedMemWeightSyncScheme
 
 from quad_mj.rl.train_env import TrainEnvFactory
 
-BACKENDS = ("inprocess", "multisync", "multiasync", "distributed", "ray")
+BACKENDS = ("inprocess", "async", "multisync", "multiasync", "distributed", "ray")
 _EXTRA_HINT = "pip install 'quad_mj[distributed]'  (or: pip install -e '.[distributed]')"
 
 
@@ -62,8 +64,12 @@ def _free_port() -> int:
 def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int, init_random: int):
     """The TorchRL collector that ``collector.backend`` names (docs/scaling.md).
 
-    ``inprocess``: one batched env in this process (``Collector``). ``multisync`` /
-    ``multiasync``: ``collector.workers`` processes, each stepping its own batched env of
+    ``inprocess``: one batched env in this process (``Collector``); deterministic. ``async``: the
+    whole batched env in one worker process that collects the next batch while this process
+    learns from the last (``AsyncCollector``: both cores busy on a 2-core machine; the batch is
+    collected with weights one update phase old, and when the worker picks them up depends on
+    timing, so runs are not bit-reproducible). ``multisync`` / ``multiasync``:
+    ``collector.workers`` processes, each stepping its own batched env of
     ``env.num_envs // workers`` drones (``MultiSyncCollector`` / ``MultiAsyncCollector``).
     ``distributed``: ``DistributedCollector`` over torch.distributed (gloo), its workers
     launched as local processes (``collector.launcher: mp``) or Slurm jobs (``submitit``).
@@ -79,7 +85,7 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
         return Collector(env, policy, frames_per_batch=frames_per_batch, total_frames=-1,
                          init_random_frames=init_random or None)
 
-    workers, sync_every = int(c.get("workers", 2)), int(c.get("weight_sync_every", 1))
+    workers, sync_every = (1 if backend == "async" else int(c.get("workers", 2))), int(c.get("weight_sync_every", 1))
     if workers < 1:
         raise ValueError(f"config: collector.workers = {workers} is out of range")
     if sync_every < 1:
@@ -102,17 +108,23 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
     torch_state, np_state = torch.get_rng_state(), np.random.get_state()
     threads = torch.get_num_threads()
     try:
-        if backend in ("multisync", "multiasync"):
+        if backend == "async":
+            collector = AsyncCollector(env_fns[0], policy, frames_per_batch=frames_per_batch, total_frames=-1,
+                                       init_random_frames=init_random or None, num_threads=threads,
+                                       weight_sync_schemes={"policy": SharedMemWeightSyncScheme()})
+        elif backend in ("multisync", "multiasync"):
             if backend == "multisync":
                 # frames_per_batch is the total over the workers; cat along drones: [W * n, T]
                 collector = MultiSyncCollector(env_fns, policy, frames_per_batch=frames_per_batch,
                                                total_frames=-1, init_random_frames=init_random or None,
-                                               cat_results=0, num_threads=threads)
+                                               cat_results=0, num_threads=threads,
+                                               weight_sync_schemes={"policy": SharedMemWeightSyncScheme()})
             else:
                 # each batch comes from one worker: frames_per_batch // workers frames of it
                 collector = MultiAsyncCollector(env_fns, policy, frames_per_batch=per_worker,
                                                 total_frames=-1, init_random_frames=init_random or None,
-                                                num_threads=threads)
+                                                num_threads=threads,
+                                                weight_sync_schemes={"policy": SharedMemWeightSyncScheme()})
         elif backend == "distributed":
             import torch.distributed as dist
             if not dist.is_available():
@@ -133,7 +145,9 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
             collector = DistributedCollector(env_fns, policy, frames_per_batch=frames_per_batch,
                                              total_frames=endless, init_random_frames=init_random or 0,
                                              collector_class=Collector, launcher=launcher, backend="gloo",
-                                             tcp_port=int(port), sync=True, slurm_kwargs=slurm_kwargs)
+                                             tcp_port=int(port), sync=True, slurm_kwargs=slurm_kwargs,
+                                             weight_sync_schemes={"policy": DistributedWeightSyncScheme(
+                                                 backend="gloo", sync=True)})
         else:  # ray
             try:
                 import ray  # noqa: F401
@@ -144,8 +158,12 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
             collector = RayCollector(env_fns, policy, frames_per_batch=frames_per_batch,
                                      total_frames=endless, init_random_frames=init_random or 0,
                                      collector_class=Collector, sync=True,
-                                     ray_init_config={"address": address} if address else None,
-                                     remote_configs={"num_cpus": 1, "num_gpus": 0})
+                                     # the workers' stdout (their collector's repr) stays out of the
+                                     # terminal; their errors still reach the trainer as exceptions
+                                     ray_init_config={"log_to_driver": False, "logging_level": logging.WARNING,
+                                                      **({"address": address} if address else {})},
+                                     remote_configs={"num_cpus": 1, "num_gpus": 0},
+                                     weight_sync_schemes={"policy": RayWeightSyncScheme()})
     finally:
         torch.set_rng_state(torch_state)
         np.random.set_state(np_state)

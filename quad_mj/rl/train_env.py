@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import logging
 import os
 
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
+from torchrl._utils import logger as torchrl_logger
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 
 from quad_mj.envs.core import GoalCurriculum
@@ -63,6 +65,7 @@ class TrainEnvFactory:
         cfg = OmegaConf.create(self.cfg)
         nthread = None
         if os.getpid() != self.parent_pid:
+            torchrl_logger.setLevel(logging.WARNING)      # workers keep quiet as the trainer does
             torch.set_num_threads(1)
             seed = int(np.random.SeedSequence([int(cfg.seed), self.worker]).generate_state(1)[0])
             torch.manual_seed(seed)
