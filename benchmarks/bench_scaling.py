@@ -39,8 +39,8 @@ def bench(backend: str, overrides: list[str], seconds: float, workers: int, upda
     from quad_mj.rl.agents import make_agent
     from quad_mj.rl.collectors import make_collector
     from quad_mj.rl.config import load_config, train_task
-    from quad_mj.rl.train import off_policy_update
     from quad_mj.rl.train_env import TrainEnvFactory
+    from quad_mj.rl.updates import OffPolicyLearner
 
     torch.set_num_threads(max(1, int(os.environ.get("QUAD_MJ_TORCH_THREADS", 1))))   # as quad-mj train
     cfg = load_config(["profile=fast", "algo=td3", "task=hover", *overrides,
@@ -48,6 +48,7 @@ def bench(backend: str, overrides: list[str], seconds: float, workers: int, upda
     torch.manual_seed(cfg.seed)
     task = train_task(cfg)
     agent = make_agent(cfg.algo.name, task.observation_dim, task.action_dim, cfg)
+    learner = OffPolicyLearner(agent, cfg)
     buffer = ReplayBuffer(storage=LazyTensorStorage(int(cfg.replay.size)), batch_size=int(cfg.optim.batch_size))
     fpb = int(cfg.collector.frames_per_batch)
 
@@ -71,9 +72,8 @@ def bench(backend: str, overrides: list[str], seconds: float, workers: int, upda
         fractional += cfg.optim.utd_ratio * n if updates_on else 0.0
         k, fractional = int(fractional), fractional - int(fractional)
         t = time.perf_counter()
-        for _ in range(k):
-            off_policy_update(agent, buffer.sample(), cfg, updates)
-            updates += 1
+        learner.sample_and_update(buffer, k)
+        updates += k
         update_time += time.perf_counter() - t
     wall = time.perf_counter() - start
     t = time.perf_counter()

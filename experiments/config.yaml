@@ -74,6 +74,11 @@ optim:
   max_grad_norm: null
   weight_decay: 0.0
   actor_preactivation_l2: 0.0  # DDPG/TD3: penalty on the actor's pre-tanh output (0 = none)
+  learner: auto        # auto | native | torchrl: the losses as plain tensor code on the TorchRL loss
+                       # module's own parameters (native), or the module called as it is (docs/training.md)
+  compile: false       # torch.compile of the loss computation: false | true | a mode | a backend name;
+                       # 7-13 s of warm-up, worth it for PPO runs beyond ~2 minutes
+  fused_adam: true     # the fused CPU Adam kernel (same algorithm)
 
 network:
   hidden_sizes: [256, 256]

@@ -1,7 +1,8 @@
 """Fast learners: the gradient updates of ``quad-mj train`` without per-update overhead.
 
-:class:`OffPolicyLearner` (DDPG, TD3, SAC) and :class:`PPOLearner` do what
-``train.off_policy_update`` / ``train.ppo_update`` do, on the same parameters (those of the
+:class:`OffPolicyLearner` (DDPG, TD3, SAC) and :class:`PPOLearner` do what the trainer's former
+``off_policy_update`` / ``ppo_update`` did (``benchmarks/bench_updates.py`` keeps their code as
+the reference it measures and checks against), on the same parameters (those of the
 agent's TorchRL loss module, ``agent.loss``), with the same optimizers
 (``agent.optimizers``) and target networks, so checkpoints (``agent.loss.state_dict()``,
 ``agent.optimizers[k].state_dict()``) keep saving and loading as before. What changes is how
@@ -23,10 +24,10 @@ an update is driven (``benchmarks/bench_updates.py`` measures each piece):
   :func:`quad_mj.rl.agents.make_agent`), else TorchRL's, with a warning. Why native: on this
   CPU, TorchRL's loss forward alone (TensorDict dispatch, functional parameter swaps, vmap)
   costs more than a whole hand-written update, so eager TorchRL objectives stay under 0.7x of
-  it even with every other speed-up here; ``torch.compile`` takes that overhead away (TorchRL's
-  objectives then reach 0.5x to 1.3x of the hand-written update), after 10 s to 50 s of
-  compiling. The native losses run at 1.3x to 1.7x with no warm-up
-  (``benchmarks/bench_updates.py``).
+  it even with every other speed-up here (DDPG 0.7x to 0.8x, TD3 0.45x, SAC 0.55x);
+  ``torch.compile`` takes that overhead away (TorchRL's objectives then reach 0.8x to 1.5x
+  with the best backend for each), after 10 s to 50 s of compiling, cold. The native losses
+  run at 1.3x to 1.5x with no warm-up (``benchmarks/bench_updates.py``, one thread).
 * **Optimizers**: the agent's Adam optimizers are switched to PyTorch's fused CPU kernel
   (``fused=True``: the same algorithm in one kernel per step, equal to float rounding;
   ``optim.fused_adam``).
@@ -41,9 +42,9 @@ an update is driven (``benchmarks/bench_updates.py`` measures each piece):
 * ``optim.compile`` (default off: best for runs of minutes or less): ``torch.compile`` of the
   loss computation, ``dynamic=False`` (a new batch size compiles again). ``true`` is Inductor;
   a string names a mode (``"max-autotune-no-cudagraphs"``) or a backend (``"eager"``: Dynamo
-  only, ``"aot_eager"``, ``"inductor"``). On CPU it pays for PPO (about 1.3x per iteration
-  after 7 s of compiling, cold); for DDPG, TD3 and SAC it changes little (0.9x to 1.2x), after
-  10 s to 20 s.
+  only, ``"aot_eager"``, ``"inductor"``). On CPU it pays for PPO (1.2x to 1.4x per iteration,
+  after 7 s of compiling cold, under 1 s from Inductor's on-disk cache); for DDPG, TD3 and
+  SAC it gives 0.75x to 1.25x, after 9 s to 13 s cold.
 
 Build a learner after the agent's state is final (``restore``/``warm_start``): it turns the
 optimizers to fused mode then (a later ``load_state_dict`` of an optimizer only turns it back
@@ -191,7 +192,8 @@ class _MLP:
                 if b is None:
                     raise UnsupportedLoss("MLP layers without bias")
                 self.layers.append((w.detach() if detach else w, b.detach() if detach else b))
-            elif type(child) in _FUNCTIONAL_ACTIVATIONS and (self.act is None or self.act is _FUNCTIONAL_ACTIVATIONS[type(child)]):
+            elif _FUNCTIONAL_ACTIVATIONS.get(type(child)) is not None \
+                    and self.act in (None, _FUNCTIONAL_ACTIVATIONS[type(child)]):
                 if i == len(children) - 1:
                     raise UnsupportedLoss("MLP with an activation after its last layer")
                 self.act = _FUNCTIONAL_ACTIVATIONS[type(child)]
@@ -205,7 +207,7 @@ class _MLP:
     def member(self, i: int, detach: bool = False) -> "_MLP":
         """Ensemble member ``i`` of a stacked MLP (views of the same storage)."""
         out = object.__new__(_MLP)
-        out.layers = [((w[i].detach() if detach else w[i]), (b[i].detach() if detach else b[i])) for w, b in self.layers]
+        out.layers = [(w[i].detach(), b[i].detach()) if detach else (w[i], b[i]) for w, b in self.layers]
         out.act, out.stacked = self.act, False
         return out
 
@@ -350,8 +352,8 @@ class OffPolicyLearner:
     """DDPG, TD3 and SAC gradient updates on an agent from :func:`quad_mj.rl.agents.make_agent`.
 
     ``update(batch)`` is one update on a replay batch (a TensorDict with ``observation``,
-    ``action``, ``("next", "observation" | "reward" | "terminated")``), the same as
-    ``train.off_policy_update(agent, batch, cfg, self.num_updates)``.
+    ``action``, ``("next", "observation" | "reward" | "terminated" | "done")``), the same as the
+    former ``off_policy_update(agent, batch, cfg, self.num_updates)``.
     ``sample_and_update(buffer, n)`` does ``n`` of them on batches of ``optim.batch_size``
     sampled from ``buffer``. ``stats()`` gives the losses of the last update as floats (computed
     when called). ``num_updates`` counts updates (TD3's policy delay follows it); start it at
@@ -507,7 +509,7 @@ class OffPolicyLearner:
             if update_actor:
                 opt["actor"].step()
                 self._target.step()
-        self._last.update(losses)
+        self._last.update({k: v.detach() for k, v in losses.items()})
         self.num_updates += 1
 
     def update(self, batch) -> None:
@@ -557,7 +559,7 @@ def _sample_tensors(buffer, n: int, keys) -> list[Tensor]:
 # ---- PPO --------------------------------------------------------------------------------------
 
 class PPOLearner:
-    """One PPO iteration (``train.ppo_update``): GAE (TorchRL's estimator, unchanged) on the
+    """One PPO iteration (the former ``ppo_update``): GAE (TorchRL's estimator, unchanged) on the
     collected batch ``[drones, time]``, then ``algo.epochs`` passes over it in minibatches of
     ``algo.minibatch_size`` (one ``randperm`` per epoch, as today), one Adam step each.
     ``update(data)`` returns the losses of the last minibatch as floats (today's keys);
