@@ -27,7 +27,9 @@ train:
   episodes: 5000       # budget in training episodes: a number, or a map task -> number
   max_minutes: null    # wall-clock cap (stops cleanly, with a checkpoint)
   stop_on_success: false   # stop at the first evaluation that meets the stage criterion
-  success_final_error: 0.05  # stage criterion: every eval rollout ends within this [m], no crash
+  success_final_error: 0.05  # stage criterion: every eval rollout ends within this [m], no crash ...
+  success_rate: null   # ... or, when set, this fraction of the eval rollouts held the goal ball
+                       # over their last dwell time, no crash (Stage 3: 0.9 with eval.rollouts 100)
   curriculum: null     # e.g. {goal_scale_from: 0.25, episodes: 3000}: goals start at 1/4 of
                        # their distance from the start, growing to the task's over 3000 episodes
   progress: true       # tqdm progress bar

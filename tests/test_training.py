@@ -318,3 +318,41 @@ def test_action_limit_bounds_the_actor_its_exploration_and_the_loaded_policy(tmp
         make_agent(algo, 16, 4, tiny(tmp_path, "network.action_limit=[1,0.2]"))
     with pytest.raises(ValueError, match=r"in \(0, 1\]"):
         make_agent(algo, 16, 4, tiny(tmp_path, "network.action_limit=0"))
+
+
+def test_profile_per_algo_blocks_and_command_line_precedence(tmp_path):
+    """A profile holds one recipe per stage and each algorithm's own settings keyed by algorithm
+    (``per_algo.<algo>``); the command line still has the last word."""
+    import shutil
+    exp = tmp_path / "experiments"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "experiments", exp)
+    profile = exp / "profile" / "fast.yaml"
+    profile.write_text(profile.read_text().split("per_algo:")[0]
+                       + "per_algo:\n  ppo:\n    algo: {epochs: 3}\n    optim: {lr: 5.0e-4}\n")
+    ppo = load_config(["algo=ppo", "profile=fast"], exp)
+    assert ppo.algo.epochs == 3 and ppo.optim.lr == 5.0e-4 and "per_algo" not in ppo
+    mine = load_config(["algo=ppo", "profile=fast", "algo.epochs=7", "optim.lr=1e-3"], exp)
+    assert mine.algo.epochs == 7 and mine.optim.lr == 1e-3
+    assert load_config(["algo=td3", "profile=fast"], exp).optim.lr != 5.0e-4     # other algorithms: untouched
+    profile.write_text(profile.read_text() + "  a2c:\n    optim: {lr: 1.0}\n")
+    with pytest.raises(ValueError, match="per_algo has blocks for unknown algorithms"):
+        load_config(["algo=ppo", "profile=fast"], exp)
+
+
+def test_stage_criterion_counts_final_errors_or_held_goals():
+    from quad_mj.rl.evaluate import evaluation_score, stage_criterion
+    stage1 = load_config(TINY)
+    err, held, crash = np.array([0.01, 0.04]), np.array([True, True]), np.array([False, False])
+    assert stage_criterion(stage1, err, held, crash)
+    assert not stage_criterion(stage1, np.array([0.01, 0.06]), held, crash)
+    assert not stage_criterion(stage1, err, held, np.array([False, True]))
+    stage3 = load_config(TINY + ["train.success_rate=0.9"])
+    many = np.ones(100, bool)
+    many[:10] = False                                   # 90 of 100 held
+    assert stage_criterion(stage3, np.ones(100), many, np.zeros(100, bool))
+    many[10] = False
+    assert not stage_criterion(stage3, np.zeros(100), many, np.zeros(100, bool))
+    better = {"eval_success_rate": 0.95, "eval_crash_rate": 0.0, "eval_return_mean": -5.0}
+    worse = {"eval_success_rate": 0.90, "eval_crash_rate": 0.0, "eval_return_mean": 9.0}
+    assert evaluation_score(better, stage3) > evaluation_score(worse, stage3)
+    assert evaluation_score(better, stage1) < evaluation_score(worse, stage1)

@@ -15,7 +15,8 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 from hydra.core.hydra_config import HydraConfig
 from hydra.errors import HydraException
-from omegaconf import DictConfig, OmegaConf
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from quad_mj.rl.agents import ALGOS
@@ -59,9 +60,32 @@ def load_config(overrides: list[str], directory: str | Path | None = None) -> Di
     try:
         with initialize_config_dir(config_dir=str(directory.resolve()), version_base="1.3"):
             cfg = compose(config_name="config", overrides=overrides)
+        cfg = apply_per_algo(cfg, overrides)
     except (HydraException, OmegaConfBaseException) as err:
         raise ValueError(f"bad config override: {err}") from err
     validate(cfg)
+    return cfg
+
+
+def apply_per_algo(cfg: DictConfig, overrides: list[str]) -> DictConfig:
+    """Merge the profile's block for this algorithm, ``per_algo.<algo.name>`` (a profile keeps one
+    recipe per stage, and each algorithm's own settings inside it, keyed by algorithm), then the
+    command line's ``key=value`` overrides again, so that they still have the last word."""
+    blocks = cfg.get("per_algo")
+    if blocks is None:
+        return cfg
+    unknown = set(blocks) - set(ALGOS)
+    if unknown:
+        raise ValueError(f"config: per_algo has blocks for unknown algorithms {sorted(unknown)}; known: {ALGOS}")
+    block = blocks.get(cfg.algo.name)
+    with open_dict(cfg):
+        del cfg["per_algo"]
+        if block is not None:
+            cfg.merge_with(block)
+        for override in OverridesParser.create().parse_overrides(overrides):
+            if override.is_delete() or override.key_or_group in GROUPS or override.package:
+                continue
+            OmegaConf.update(cfg, override.key_or_group, override.value(), merge=False)
     return cfg
 
 

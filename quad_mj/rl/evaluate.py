@@ -38,12 +38,33 @@ def evaluate_agent(agent: Agent, task: Task, cfg: DictConfig, run_dir: Path | No
     success = np.array([f["success"] for f in flights])
     if run_dir is not None and cfg.eval.record:
         record_flights(flights[:1], run_dir / "flights", task.name, prefix=f"eval_ep{episodes:06d}")
-    solved = bool((final_errors < cfg.train.success_final_error).all() and not crashed.any())
+    solved = stage_criterion(cfg, final_errors, success, crashed)
     return {"eval_return_mean": float(returns.mean()), "eval_return_std": float(returns.std()),
             "eval_final_error_mean": float(final_errors.mean()),
             "eval_final_error_max": float(final_errors.max()),
             "eval_success_rate": float(success.mean()), "eval_crash_rate": float(crashed.mean()),
             "solved": int(solved)}
+
+
+def stage_criterion(cfg: DictConfig, final_errors: np.ndarray, success: np.ndarray, crashed: np.ndarray) -> bool:
+    """The stage criterion on one evaluation, no crash in either form:
+    ``train.success_rate`` null: every rollout ends within ``train.success_final_error`` (Stage 1);
+    a number: at least that fraction of the rollouts reached the goal ball and held it for the
+    dwell time at the end (Stage 3: 0.9 of 100 goals)."""
+    if crashed.any():
+        return False
+    rate = cfg.train.get("success_rate")
+    if rate is None:
+        return bool((final_errors < cfg.train.success_final_error).all())
+    return bool(success.mean() >= float(rate))
+
+
+def evaluation_score(result: dict, cfg: DictConfig) -> tuple:
+    """How evaluations rank for the best policy: by held goals (less crashes) first when the
+    criterion counts them, then by mean return."""
+    if cfg.train.get("success_rate") is None:
+        return (result["eval_return_mean"],)
+    return (result["eval_success_rate"] - result["eval_crash_rate"], result["eval_return_mean"])
 
 
 def _int_option(pairs: dict, key: str, default: int, minimum: int) -> int:

@@ -36,7 +36,7 @@ from quad_mj.rl.checkpoint import (BEST_POLICY, CHECKPOINT, restore, save_best_p
 from quad_mj.rl.collectors import make_collector
 from quad_mj.rl.config import episode_budget, load_config, run_dir_of, train_task
 from quad_mj.rl.curriculum import curriculum_of
-from quad_mj.rl.evaluate import evaluate_agent
+from quad_mj.rl.evaluate import evaluate_agent, evaluation_score
 from quad_mj.rl.runlog import RunLog
 from quad_mj.rl.train_env import TrainEnvFactory
 from quad_mj.rl.updates import OffPolicyLearner, PPOLearner
@@ -95,8 +95,11 @@ def evaluate_and_keep_best(agent, task, cfg, run_dir: Path, counters: dict, log:
            "wall_time": round(counters["wall_time"], 3), **result}
     log.write("eval", row, counters["env_steps"])
     first_solve = result["solved"] and counters["solved_at"] is None
-    if result["eval_return_mean"] > counters["best_eval"] or first_solve:
-        counters["best_eval"] = max(result["eval_return_mean"], counters["best_eval"])
+    score, best = list(evaluation_score(result, cfg)), counters["best_eval"]
+    if isinstance(best, (int, float)):            # a checkpoint written before scores were tuples
+        best = [best] if math.isfinite(best) else None
+    if best is None or score > best or first_solve:
+        counters["best_eval"] = score if best is None else max(score, best)
         if first_solve:
             counters["solved_at"] = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
                                      "wall_time": round(counters["wall_time"], 1)}
@@ -139,7 +142,7 @@ def train(cfg: DictConfig) -> dict:
     buffer = ReplayBuffer(storage=LazyTensorStorage(int(cfg.replay.size)),
                           batch_size=int(cfg.optim.batch_size)) if off_policy else None
     counters = {"env_steps": 0, "episodes": 0, "updates": 0, "wall_time": 0.0,
-                "next_eval": int(cfg.eval.every_episodes), "best_eval": -math.inf, "solved_at": None}
+                "next_eval": int(cfg.eval.every_episodes), "best_eval": None, "solved_at": None}
     if resume:
         counters.update(restore(run_dir, agent, buffer, cfg))
         say(f"quad-mj train: resumed {run_dir} at {counters['episodes']} episodes, "
