@@ -22,6 +22,38 @@ env:
   crash_penalty: 0.0   # reward on an out-of-bounds step; 0 = the paper's reward (docs/tasks.md)
   action_repeat: 1     # control periods each action is held; 1 = the paper (docs/tasks.md)
   position_error_clip: null  # observed position error clipped to this norm [m]; null = the paper
+  alpha_thrust: null   # alpha_T of (25): the thrust channel spans hover x (1 +- alpha_T); null = the task's
+                       # (the paper's 0.2); 0.5 leaves authority for a +-20 % mass error (docs/sim2real.md)
+  action_history: 0    # observation option: the full actions before the previous one (L2F: 16-32)
+  error_integral: 0.0  # observation option: the position-error integral [m s], clipped to +-this; 0 = off
+  # Sim-to-real conditions (docs/sim2real.md), all off by default: the paper's exact plant.
+  # env.sim2real=sim2real turns on the documented preset of every one; each can also be set alone.
+  sim2real: null
+  randomization:       # the plant of each drone, drawn at every reset: [low, high] multipliers of the
+    preset: null       # nominal airframe (com_offset: [m]); env.randomization=sim2real: the documented ranges
+    mass: null
+    inertia: null
+    arm_length: null
+    ct: null
+    cq: null
+    motor_time_constant: null
+    motor_time_constant_down: null   # slowing down, as a multiple of the speeding-up constant
+    rpm_min: null
+    rpm_max: null
+    com_offset: null
+  sensors:             # observation noise and bias: std of (position error, euler, body velocity, rates)
+    noise: null
+    bias: null
+    latency: null      # control periods
+  wind:                # F_dist of (17): constant [low, high] N per episode, gusts, pushes
+    constant: null
+    gust: null
+    gust_time_constant: null
+    push_force: null
+    push_duration: null
+    push_probability: null
+  action_latency: null # control periods between a decision and the rotors' command (MuJoCo's actuator delay)
+  motor_noise: null    # relative std of each commanded rotor speed
 
 train:
   episodes: 5000       # budget in training episodes: a number, or a map task -> number
@@ -85,6 +117,8 @@ optim:
 network:
   hidden_sizes: [256, 256]
   activation: relu
+  asymmetric_critic: false   # the critics see the privileged state (true kinematics, rotor speeds,
+                             # plant draw, wind) instead of the observation; the actor does not
   action_limit: null   # actor output bound per action entry in (0, 1], e.g. [1, 0.2, 0.2, 0.2]:
                        # the policy commands at most that fraction of a channel's full scale
 

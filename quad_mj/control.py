@@ -151,6 +151,22 @@ class Gains:
     """Yaw-rate reference limit [rad/s]."""
     thrust_margin: float = 0.8
     """Fraction of the thrust headroom the vertical acceleration reference may use."""
+    integral: float = 0.0
+    """Integral action on the position error [1/s]: the position loops act on
+    ``e + integral * int(e dt)``; 0 (the default) is the memoryless design. It removes the
+    steady offset a constant disturbance (wind, a mass or thrust-coefficient error) leaves."""
+    integral_limit: float = 0.5
+    """Anti-windup: ``integral * int(e dt)`` is clipped to this [m] per axis, and stops
+    integrating while the position loop's reference is saturated ..."""
+    rate_integral: float = 0.0
+    """Integral action in the rate loop [1/s]: the torque adds ``J k_rate rate_integral
+    int(omega_ref - omega dt)``, which removes the steady attitude error a constant torque
+    (a thrust mismatch between rotors, an offset centre of mass) leaves; 0 is off. Anti-windup:
+    each axis' integral is clipped to ``rate_integral_limit`` [rad]."""
+    rate_integral_limit: float = 0.5
+    integral_speed: float = 0.3
+    """... or while the drone moves faster than this [m/s] (integral separation: the integral is
+    for the steady offset a disturbance holds the drone at, not for the approach)."""
 
     def __post_init__(self) -> None:
         for name, m in (("xy_poles", 4), ("z_poles", 2), ("yaw_poles", 2)):
@@ -159,6 +175,13 @@ class Gains:
                 raise ValueError(f"Gains.{name} must be {m} poles with negative real parts, "
                                  f"got {getattr(self, name)!r}")
             object.__setattr__(self, name, poles)
+        if not (math.isfinite(self.rate_integral) and self.rate_integral >= 0 and self.rate_integral_limit > 0):
+            raise ValueError(f"Gains.rate_integral must be >= 0 [1/s] and rate_integral_limit > 0 [rad], got "
+                             f"{self.rate_integral!r}, {self.rate_integral_limit!r}")
+        if not (math.isfinite(self.integral) and self.integral >= 0 and self.integral_limit > 0
+                and self.integral_speed > 0):
+            raise ValueError(f"Gains.integral must be >= 0 [1/s], integral_limit [m] and integral_speed [m/s] > 0, "
+                             f"got {self.integral!r}, {self.integral_limit!r}, {self.integral_speed!r}")
         for name in ("v_max_xy", "v_max_z", "tilt_max", "tilt_rate_max", "yaw_rate_max",
                      "thrust_margin"):
             v = getattr(self, name)
@@ -237,7 +260,9 @@ class CascadedController:
     ``CascadedController(task, airframe=None, **gains)``: ``task`` is a name or a
     :class:`~quad_mj.tasks.Task`; keyword arguments override fields of :class:`Gains` (the
     defaults come from :func:`default_gains`). Call it on observations:
-    ``(obs_dim,) -> (k,)`` or ``(N, obs_dim) -> (N, k)``, k = ``task.action_dim``.
+    ``(obs_dim,) -> (k,)`` or ``(N, obs_dim) -> (N, k)``, k = ``task.action_dim``. With
+    ``integral > 0`` it keeps one position-error integral per row, over calls made once per
+    decision (``task.action_repeat`` control periods); :meth:`reset` clears it.
     """
 
     def __init__(self, task: str | Task, airframe: Airframe | None = None, **gains):
@@ -273,10 +298,14 @@ class CascadedController:
         self._yaw = bool(lim.torque_unlocked[2])
         self._scale = np.where(lim.torque_unlocked, np.asarray(self.task.tau_scale, float), 1.0)
         self._channels = list(self.task.channels)
+        self._dt = self.task.action_repeat * self.task.control_period
+        self._integral: np.ndarray | None = None
+        self._rate_integral: np.ndarray | None = None
 
     # policy interface
     def reset(self) -> None:
-        """No internal state: nothing to reset (kept for the policy interface)."""
+        """Clear the integrals (a memoryless controller has nothing else)."""
+        self._integral = self._rate_integral = None
 
     @property
     def action_dim(self) -> int:
@@ -287,10 +316,10 @@ class CascadedController:
         single = obs.ndim == 1
         if single:
             obs = obs[None]
-        if obs.ndim != 2 or obs.shape[-1] not in (_BASE_OBS_DIM, _BASE_OBS_DIM + 4):
+        if obs.ndim != 2 or obs.shape[-1] not in (_BASE_OBS_DIM, _BASE_OBS_DIM + 4, self.task.observation_dim):
             raise ValueError(f"observation must have shape (obs_dim,) or (N, obs_dim) with obs_dim "
-                             f"{_BASE_OBS_DIM} or {_BASE_OBS_DIM + 4} (quad_mj.tasks.observation), "
-                             f"got {np.shape(observation)}")
+                             f"{_BASE_OBS_DIM}, {_BASE_OBS_DIM + 4} or the task's {self.task.observation_dim} "
+                             f"(quad_mj.tasks.observation), got {np.shape(observation)}")
         if not np.all(np.isfinite(obs[:, :12])):
             raise ValueError("observation contains NaN or inf")
         full = self.full_action(obs[:, 0:3], obs[:, 3:6], obs[:, 6:9], obs[:, 9:12])
@@ -309,6 +338,7 @@ class CascadedController:
         phi, theta, psi = eta[:, 0], eta[:, 1], eta[:, 2]
         kx, kv, ka, kq = self.k_xy
         kz, kw = self.k_z
+        e = self._integrate(e, v, kx, kz)
 
         # vertical: altitude -> climb rate -> vertical acceleration
         vz_ref = np.clip(-kz * e[:, 2], -g.v_max_z, g.v_max_z)
@@ -351,7 +381,14 @@ class CascadedController:
 
         # rate loop: torque = J k (omega_ref - omega) + omega x J omega
         k_rate = np.array([kq, kq, self.k_yaw[1]])
-        torque = self._inertia * k_rate * (body_ref - w) + np.cross(w, w * self._inertia)
+        rate_error = body_ref - w
+        if g.rate_integral > 0:
+            if self._rate_integral is None or self._rate_integral.shape != rate_error.shape:
+                self._rate_integral = np.zeros_like(rate_error)
+            self._rate_integral = np.clip(self._rate_integral + rate_error * self._dt,
+                                          -g.rate_integral_limit, g.rate_integral_limit)
+            rate_error = rate_error + g.rate_integral * self._rate_integral
+        torque = self._inertia * k_rate * rate_error + np.cross(w, w * self._inertia)
         torque = np.where(lim.torque_unlocked, torque, 0.0)
 
         full = np.zeros((n, 4))
@@ -362,6 +399,24 @@ class CascadedController:
         locked[self._channels] = False
         full[:, locked] = 0.0
         return np.clip(full, -1.0, 1.0)
+
+
+    def _integrate(self, e: np.ndarray, v: np.ndarray, kx: float, kz: float) -> np.ndarray:
+        """The position error the loops act on: ``e + ki int(e dt)``, the integral advanced by
+        this call's decision (conditional integration: not while the position loop saturates)."""
+        g = self.gains
+        if g.integral <= 0:
+            return e
+        if self._integral is None or self._integral.shape != e.shape:
+            self._integral = np.zeros_like(e)
+        corrected = e + g.integral * self._integral
+        saturated = np.stack([np.abs(kx * corrected[:, 0]) > g.v_max_xy, np.abs(kx * corrected[:, 1]) > g.v_max_xy,
+                              np.abs(kz * corrected[:, 2]) > g.v_max_z], -1)
+        moving = np.linalg.norm(v, axis=-1, keepdims=True) > g.integral_speed
+        grow = np.where((saturated & (np.sign(e) == np.sign(self._integral))) | moving, 0.0, e * self._dt)
+        bound = g.integral_limit / g.integral
+        self._integral = np.clip(self._integral + grow, -bound, bound)
+        return corrected
 
 
 def _clip_norm(vec: np.ndarray, limit) -> np.ndarray:

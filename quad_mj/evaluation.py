@@ -27,6 +27,7 @@ from quad_mj.control import CascadedController
 from quad_mj.metrics import PAPER_SAC_STAGE2, aggregate, table2_metrics
 from quad_mj.rollouts import episodes as split_episodes
 from quad_mj.rollouts import fly_batch, sample_starts
+from quad_mj.sim2real import ROBUST_SUITE
 from quad_mj.tasks import InitialStateSampler, Task, get_task
 from quad_mj.viz.recording import safe_record_flight
 
@@ -79,17 +80,62 @@ def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, s
             "reward_terms": {name: np.concatenate([[0.0], v]) for name, v in ep["reward_terms"].items()},
             "crashed": ep["crashed"], "end_reason": ep["end_reason"], "steps": k - 1,
             "success": bool(not ep["crashed"] and np.all(ep["distance"][-dwell:] <= task.goal_radius)),
-            "task": task.name,
+            "task": task.name, "conditions": ep["conditions"],
         })
     return flights
 
 
 def flight_metrics(flight: dict) -> dict:
+    """Table II metrics of one flight, with its outcome and, under sim-to-real conditions, what
+    its plant and wind were (``perturbation``)."""
     m = table2_metrics(flight["time"], flight["position"], flight["goal"], crashed=flight["crashed"])
     m.update({"success": flight["success"], "crashed": flight["crashed"],
               "return": float(np.sum(flight["reward"])), "steps": flight["steps"],
               "start": flight["position"][0].tolist(), "goal": flight["goal"].tolist()})
+    if "conditions" in flight:
+        m["perturbation"] = perturbation(flight["conditions"])
     return m
+
+
+def perturbation(conditions: Mapping) -> dict:
+    """A flight's plant draw and wind in words (multipliers of the nominal plant)."""
+    plant = np.asarray(conditions["plant"])
+    named = {"mass": plant[0], "inertia_mean": plant[1:4].mean(), "arm_length": plant[4], "ct": plant[5],
+             "cq": plant[6], "motor_time_constant": plant[7], "motor_time_constant_down": plant[8],
+             "rpm_min": plant[9], "rpm_max": plant[10], "com_offset_m": float(np.linalg.norm(plant[11:14])),
+             "rotor_mismatch_max": float(np.abs(plant[14:18] - 1.0).max()),
+             "wind_N": float(np.linalg.norm(conditions["wind"])), "pushed": bool(conditions["pushed"])}
+    return {k: (float(v) if not isinstance(v, bool) else v) for k, v in named.items()}
+
+
+BREAKDOWN_BINS = {"mass": (0.9, 1.1), "ct": (0.95, 1.05), "motor_time_constant": (0.8, 1.1),
+                  "wind_N": (0.15, 0.35), "com_offset_m": (0.0015, 0.003)}
+"""Per perturbation, the two edges that split the flights into low / middle / high."""
+
+
+def breakdown(per_episode: list[dict]) -> dict:
+    """Held-goal and crash rates and the median final error of the flights, binned by each
+    perturbation (low / middle / high of :data:`BREAKDOWN_BINS`, and pushed or not)."""
+    flights = [m for m in per_episode if "perturbation" in m]
+    if not flights:
+        return {}
+
+    def summary(group: list[dict]) -> dict:
+        return {"flights": len(group), "success_rate": float(np.mean([m["success"] for m in group])),
+                "crash_rate": float(np.mean([m["crashed"] for m in group])),
+                "final_error_median": float(np.median([m["final_error"] for m in group]))}
+
+    out = {}
+    for name, (low, high) in BREAKDOWN_BINS.items():
+        values = np.array([m["perturbation"][name] for m in flights])
+        bins = {f"< {low:g}": values < low, f"{low:g} - {high:g}": (values >= low) & (values <= high),
+                f"> {high:g}": values > high}
+        out[name] = {label: summary([m for m, keep in zip(flights, mask) if keep]) for label, mask in bins.items()
+                     if mask.any()}
+    pushed = np.array([m["perturbation"]["pushed"] for m in flights])
+    out["pushed"] = {label: summary([m for m, keep in zip(flights, mask) if keep])
+                     for label, mask in (("no", ~pushed), ("yes", pushed)) if mask.any()}
+    return out
 
 
 def evaluate(policy: Policy, task: str | Task, episodes: int = 5, *, out: str | Path | None = None,
@@ -98,6 +144,8 @@ def evaluate(policy: Policy, task: str | Task, episodes: int = 5, *, out: str | 
     flights = fly(policy, task, episodes, **fly_kwargs)
     per_episode = [flight_metrics(f) for f in flights]
     result = {"aggregate": aggregate(per_episode), "episodes": per_episode}
+    if get_task(task).sim2real.active:
+        result["breakdown"] = breakdown(per_episode)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -170,18 +218,33 @@ def goal_reaching(policy: Policy, task: str | Task = "goal3d", episodes: int = 1
 # ---- policies ---------------------------------------------------------------------------------
 
 BASELINE_NAMES = ("pid", "baseline", "cascaded")
+INTEGRAL_GAINS = {"integral": 1.0, "integral_speed": 0.1, "rate_integral": 2.0}
+"""``policy=pid_integral``: the baseline with integral action in the position and rate loops."""
+SUITES = ("nominal", "robust")
+
+
+def suite_task(task: Task, suite: str = "nominal") -> Task:
+    """The task of an evaluation suite: ``nominal`` (the task as it is) or ``robust`` (the
+    held-out robustness suite: goal3d flights under :data:`quad_mj.sim2real.ROBUST_SUITE`,
+    whatever the task's own sim-to-real conditions; the policy's action scaling is kept)."""
+    if suite not in SUITES:
+        raise ValueError(f"unknown suite {suite!r}; known: {', '.join(SUITES)}")
+    if suite == "nominal":
+        return task
+    return task.with_options(sim2real=ROBUST_SUITE)
 
 
 def make_policy(name: str, task: Task, airframe: Airframe | None = None
                 ) -> tuple[Policy, Callable[[], None] | None]:
     """A built-in policy by name -> (policy, reset function or None): ``pid`` (the baseline
     cascaded controller) or ``zero`` (hover command)."""
-    if name in BASELINE_NAMES:
-        controller = CascadedController(task, airframe=airframe)
-        return controller, getattr(controller, "reset", None)
+    if name in BASELINE_NAMES or name == "pid_integral":
+        controller = CascadedController(task, airframe=airframe, **(INTEGRAL_GAINS if name == "pid_integral" else {}))
+        return controller, controller.reset
     if name == "zero":
         return (lambda obs: np.zeros((obs.shape[0], task.action_dim))), None
-    raise ValueError(f"unknown policy {name!r}: use policy=pid, policy=zero or checkpoint=RUN_DIR")
+    raise ValueError(f"unknown policy {name!r}: use policy=pid, policy=pid_integral, policy=zero or "
+                     "checkpoint=RUN_DIR")
 
 
 def parse_start(value: str | None):

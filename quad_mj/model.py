@@ -27,7 +27,9 @@ INTEGRATORS = {
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
 }
-DEFAULT_TIMESTEP = 0.005
+CONTROL_PERIOD = 0.005
+"""Ts, the agent's control period [s] (Sec. VI-A)."""
+DEFAULT_TIMESTEP = CONTROL_PERIOD
 DEFAULT_INTEGRATOR = "Euler"
 
 # The visual scene (:func:`add_scene`): names and defaults.
@@ -67,7 +69,8 @@ def load_template(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
 
 def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TIMESTEP,
                integrator: str = DEFAULT_INTEGRATOR, floor: bool = False, motor_model: str = "rpm",
-               template: str | os.PathLike | None = None, scene: bool = False) -> mujoco.MjSpec:
+               template: str | os.PathLike | None = None, scene: bool = False,
+               action_latency: int = 0, movable_com: bool = False) -> mujoco.MjSpec:
     """The template with every airframe-derived number rewritten from ``airframe``.
 
     ``motor_model='rpm'`` (the paper): the rotor activations are speeds [RPM] and ctrl is the
@@ -92,6 +95,8 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
     spec.option.gravity = [0.0, 0.0, -airframe.g]
 
     body = spec.body(BODY_NAME)
+    if movable_com:      # a centre of mass off the body frame (plant randomization): no 'simple' body
+        body.simple = 0
     body.mass = airframe.mass
     body.inertia = list(airframe.inertia)
     body.ipos = [0.0, 0.0, 0.0]
@@ -117,6 +122,13 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
         act.ctrlrange = ctrl_range
     if thrust:
         spec.plugins[0].config = {"lag": "thrust"}
+    if action_latency:
+        # MuJoCo's own actuator delay: the rotors see each command action_latency periods late
+        # (quad_mj.physics.BatchSimulator fills the history of a reset with the reset's command)
+        steps = int(round(action_latency * CONTROL_PERIOD / timestep))
+        for name in ROTOR_NAMES:
+            spec.actuator(name).delay = steps * timestep
+            spec.actuator(name).nsample = steps + 2
     key = spec.key("hover")
     key.act = [hover] * 4
     key.ctrl = [hover] * 4

@@ -14,6 +14,7 @@ inertial linear velocity, ``qvel[3:6]`` the body rate (P, Q, R); ``act`` the fou
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from typing import Sequence
 
@@ -23,7 +24,8 @@ from mujoco import batch as mj_batch
 
 from quad_mj.airframe import Airframe
 from quad_mj.mixer import Mixer, check_action
-from quad_mj.model import BODY_NAME, DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, build_model
+from quad_mj.model import BODY_NAME, CONTROL_PERIOD, DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, build_model
+from quad_mj.sim2real import PLANT_FIELDS
 
 MOTOR_MODELS = ("rpm", "thrust")
 """'rpm': the paper's lag (30) on rotor speed (default); 'thrust': the same lag on thrust."""
@@ -31,8 +33,6 @@ MOTOR_MODELS = ("rpm", "thrust")
 _BAD_STATE_WARNINGS = [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
                        int(mujoco.mjtWarning.mjWARN_BADQACC)]
 
-CONTROL_PERIOD = 0.005
-"""Ts, the agent's control period [s] (Sec. VI-A)."""
 
 
 # ---- kinematics -------------------------------------------------------------------------------
@@ -199,6 +199,16 @@ class SingleBatch:
     def __init__(self, model: mujoco.MjModel):
         self.model = model
         self.data = mujoco.MjData(model)
+        self._own_model = False
+
+    def expand(self, name: str) -> np.ndarray:
+        """A live (1, ...) view of a model field of this simulation's own copy of the model."""
+        if not self._own_model:
+            self.model, self._own_model = copy.copy(self.model), True
+        return getattr(self.model, name)[None]
+
+    def set_const(self, ids=None) -> None:
+        mujoco.mj_setConst(self.model, self.data)
 
     def bind(self, name: str) -> np.ndarray:
         """A live (1, ...) view of an MjData array field."""
@@ -242,7 +252,8 @@ class BatchSimulator:
 
     def __init__(self, airframe: Airframe | None = None, num_drones: int = 1, *,
                  timestep: float = DEFAULT_TIMESTEP, integrator: str = DEFAULT_INTEGRATOR,
-                 nthread: int | None = None, floor: bool = False, motor_model: str = "rpm"):
+                 nthread: int | None = None, floor: bool = False, motor_model: str = "rpm",
+                 action_latency: int = 0, movable_com: bool = False):
         self.airframe = airframe or Airframe()
         if motor_model not in MOTOR_MODELS:
             raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {motor_model!r}")
@@ -257,7 +268,8 @@ class BatchSimulator:
             raise ValueError(f"integrator {integrator!r}: motor_model='rpm' needs integrator='Euler' "
                              "(MuJoCo integrates the motor lag (30) exactly only there; RK4 is about 3 % off)")
         self.model = build_model(self.airframe, timestep=timestep, integrator=integrator, floor=floor,
-                                 motor_model=motor_model)
+                                 motor_model=motor_model, action_latency=action_latency, movable_com=movable_com)
+        self.action_latency = int(action_latency)
         if nthread is None:
             nthread = 1 if self.num_drones < 256 else 0
         self.batch = (SingleBatch(self.model) if self.num_drones == 1
@@ -268,6 +280,8 @@ class BatchSimulator:
         self._ctrl = self.batch.bind("ctrl")
         self._time = None if self.num_drones == 1 else self.batch.bind("time")
         self._xfrc = self.batch.bind("xfrc_applied")
+        self._history = self.batch.bind("history") if self.model.nhistory else None
+        self._plant: dict[str, np.ndarray] | None = None
         self._body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, BODY_NAME)
         self._records: dict[int, dict] = {}
         self._rpm_command = np.full((self.num_drones, 4), self.airframe.hover_rpm)
@@ -296,8 +310,42 @@ class BatchSimulator:
         self._act[idx] = act_from_rpm(rpm, self.airframe.ct, self.motor_model)
         self._ctrl[idx] = self._act[idx]
         self._rpm_command[idx] = rpm
+        if self._history is not None:        # the delayed commands before t = 0: the reset's
+            for j, i in enumerate(idx):
+                self._history[i] = self._ctrl_history(self._ctrl[i])
         if self._disturbed:
             self.set_disturbance(0.0, 0.0, idx)
+
+    def _ctrl_history(self, ctrl: np.ndarray) -> np.ndarray:
+        """MuJoCo's actuator history buffer of a drone reset at t = 0 whose command was ``ctrl``
+        all along (the delayed actuators then see it until a new command has come through)."""
+        data = mujoco.MjData(self.model)
+        for a in range(self.model.nu):
+            n = int(self.model.actuator_history[a, 0]) if self.model.actuator_history.ndim == 2 else 0
+            if n > 0:
+                mujoco.mj_initCtrlHistory(self.model, data, a, None, np.full((n, 1), ctrl[a]))
+        return data.history.copy()
+
+    def set_plant(self, ids, values: dict) -> None:
+        """Give drones ``ids`` their own plant: ``values`` from
+        :func:`quad_mj.sim2real.plant_draw_fields`, one dict per drone, written into per-drone
+        copies of the model fields (``mujoco.batch.Batch.expand``), then ``mj_setConst``."""
+        if self._plant is None:
+            self._plant = {name: self.batch.expand(name) for name in PLANT_FIELDS}
+            self._sites = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, f"rotor{k + 1}") for k in range(4)]
+        f, body = self._plant, self._body
+        for i, v in zip(np.asarray(ids).reshape(-1), values):
+            f["body_mass"][i, body] = v["body_mass"]
+            f["body_inertia"][i, body] = v["body_inertia"]
+            f["body_ipos"][i, body] = v["body_ipos"]
+            f["site_pos"][i, self._sites] = v["site_pos"]
+            f["actuator_gainprm"][i, :, 0] = v["ct"]
+            f["actuator_gear"][i, :, 5] = -v["spin"] * v["cq"] / v["ct"]
+            f["actuator_dynprm"][i, :, 0] = v["tm"]
+            f["actuator_dynprm"][i, :, 1] = v["tm_down"]
+            f["actuator_ctrlrange"][i] = v["rpm_range"] if self.motor_model == "rpm" else \
+                np.outer(v["ct"], 0) + v["ct"][:, None] * v["rpm_range"][None] ** 2
+        self.batch.set_const(np.asarray(ids).reshape(-1))
 
     def set_disturbance(self, force_world=0.0, torque_body=0.0, ids=None) -> None:
         """Hold an external force (17), inertial frame [N], and torque of (19), body frame [N m],

@@ -132,7 +132,10 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
             array[length[i] - 1:, i] = 0.0
     return {**rec, "action": actions, "full_action": fulls, "reward": rewards, "reward_terms": terms,
             "time": np.arange(steps + 1) * CONTROL_PERIOD, "goal": core.goal.copy(), "length": length,
-            "crashed": reason != int(EndReason.TIME_LIMIT), "end_reason": reason}
+            "crashed": reason != int(EndReason.TIME_LIMIT), "end_reason": reason,
+            "conditions": {"plant": core.conditions.plant_state.copy(),
+                           "wind": core.conditions.wind_constant.copy(),
+                           "pushed": core.conditions.push_at >= 0}}
 
 
 def fly(controller: Callable, task: str | Task, start, goal, seconds: float,
@@ -162,6 +165,7 @@ def _episode(rec: dict, i: int) -> dict:
     out["distance"] = np.linalg.norm(out["position"] - out["goal"], axis=-1)
     out["crashed"] = bool(rec["crashed"][i])
     out["end_reason"] = int(rec["end_reason"][i])
+    out["conditions"] = {k: v[i] for k, v in rec["conditions"].items()}
     return out
 
 

@@ -236,6 +236,10 @@ def _show_goal(physics, goal: np.ndarray, radius: float) -> None:
 
 def _make(task: Task, time_limit=None, random=None, environment_kwargs=None, airframe=None,
           motor_model="rpm"):
+    if task.sim2real.active or task.action_history or task.error_integral:
+        raise ValueError(f"task {task.name!r} has sim-to-real conditions or observation options (sim2real, "
+                         "action_history, error_integral) that the dm_control front end does not apply; use "
+                         "the gymnasium or TorchRL env, which do")
     physics = Physics.from_airframe(airframe, motor_model)
     environment_kwargs = dict(environment_kwargs or {})
     if "control_timestep" not in environment_kwargs and "n_sub_steps" not in environment_kwargs:

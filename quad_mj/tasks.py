@@ -26,6 +26,7 @@ import numpy as np
 from quad_mj.airframe import Airframe
 from quad_mj.mixer import Mixer
 from quad_mj.reward import PAPER_WEIGHTS, RewardWeights
+from quad_mj.sim2real import NOMINAL, Sim2Real
 
 OBSERVATION_LAYOUT = (
     ("position_error", 3), ("euler", 3), ("body_velocity", 3), ("body_rates", 3),
@@ -175,6 +176,16 @@ class Task:
     new action every 5 ms); an env step with k > 1 returns the sum of the k rewards (so an
     episode's undiscounted return is unchanged) and stops at the control period that ends the
     episode. docs/tasks.md explains why this helps learning at 200 Hz."""
+    action_history: int = 0
+    """Observation option: append the ``action_history`` full actions before the previous one
+    (L2F observes 16-32); 0 is the paper's observation."""
+    error_integral: float = 0.0
+    """Observation option: append the integral of the observed position error over the episode
+    [m s], each axis clipped to +-``error_integral`` (anti-windup); 0 is off. It is the memory a
+    memoryless policy lacks to remove a steady offset."""
+    sim2real: Sim2Real = NOMINAL
+    """Randomized plant, noisy and late sensors, action latency, motor noise, wind
+    (:mod:`quad_mj.sim2real`); the default is the paper's exact plant."""
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -191,6 +202,16 @@ class Task:
             raise ValueError(f"Task.action_repeat must be an integer >= 1 (1 = a new action every "
                              f"Ts, the paper), got {self.action_repeat!r}")
         object.__setattr__(self, "action_repeat", int(self.action_repeat))
+        if isinstance(self.action_history, bool) or int(self.action_history) != self.action_history \
+                or not 0 <= self.action_history <= 64:
+            raise ValueError(f"Task.action_history must be a whole number of actions in [0, 64], "
+                             f"got {self.action_history!r}")
+        object.__setattr__(self, "action_history", int(self.action_history))
+        if not (math.isfinite(self.error_integral) and self.error_integral >= 0):
+            raise ValueError(f"Task.error_integral is the integral's clip [m s], >= 0 (0: off), "
+                             f"got {self.error_integral!r}")
+        if not isinstance(self.sim2real, Sim2Real):
+            raise ValueError(f"Task.sim2real must be a quad_mj.sim2real.Sim2Real, got {type(self.sim2real).__name__}")
         if not self.position_error_clip > 0:
             raise ValueError(f"Task.position_error_clip must be > 0 [m] (inf = no clipping, the paper), "
                              f"got {self.position_error_clip!r}")
@@ -200,8 +221,15 @@ class Task:
         return len(self.channels)
 
     @property
+    def observation_layout(self) -> tuple[tuple[str, int], ...]:
+        """(name, size) of each part of the observation, in order."""
+        return (OBSERVATION_LAYOUT + ((ROTOR_OBSERVATION,) if self.rotor_speed_observation else ())
+                + ((("action_history", 4 * self.action_history),) if self.action_history else ())
+                + ((("error_integral", 3),) if self.error_integral else ()))
+
+    @property
     def observation_dim(self) -> int:
-        return sum(n for _, n in OBSERVATION_LAYOUT) + (4 if self.rotor_speed_observation else 0)
+        return sum(n for _, n in self.observation_layout)
 
     @property
     def max_steps(self) -> int:
@@ -278,16 +306,30 @@ def clip_norm(vectors: np.ndarray, max_norm: float) -> np.ndarray:
 def observation(position_error: np.ndarray, euler: np.ndarray, body_velocity: np.ndarray,
                 body_rates: np.ndarray, previous_action: np.ndarray,
                 rotor_speed: np.ndarray | None = None, hover_rpm: float = 1.0,
-                position_error_clip: float = math.inf) -> np.ndarray:
-    """The observation of Sec. V-A / VI-C, float32, (N, 16) or (N, 20) with rotor speeds; the
-    position error clipped to ``position_error_clip`` in norm (the variant of that name)."""
+                position_error_clip: float = math.inf, action_history: np.ndarray | None = None,
+                error_integral: np.ndarray | None = None) -> np.ndarray:
+    """The observation of Sec. V-A / VI-C, float32, (N, d): position error (clipped to
+    ``position_error_clip`` in norm, the variant of that name), Euler angles, body velocity, body
+    rates, the previous full action; then, when given, the rotor speeds as ``w / w_hover - 1``,
+    the earlier actions (N, H, 4) and the position-error integral (N, 3), in the order of
+    :attr:`Task.observation_layout`."""
     n = previous_action.shape[:-1]
-    out = np.empty(n + (16 if rotor_speed is None else 20,), np.float32)
+    extra = (0 if rotor_speed is None else 4) + (0 if action_history is None else action_history[0].size) \
+        + (0 if error_integral is None else 3)
+    out = np.empty(n + (16 + extra,), np.float32)
     out[..., 0:3] = clip_norm(position_error, position_error_clip)
     out[..., 3:6] = euler
     out[..., 6:9] = body_velocity
     out[..., 9:12] = body_rates
     out[..., 12:16] = previous_action
+    at = 16
     if rotor_speed is not None:
-        out[..., 16:20] = rotor_speed / hover_rpm - 1.0
+        out[..., at:at + 4] = rotor_speed / hover_rpm - 1.0
+        at += 4
+    if action_history is not None:
+        h = action_history.reshape(n + (-1,))
+        out[..., at:at + h.shape[-1]] = h
+        at += h.shape[-1]
+    if error_integral is not None:
+        out[..., at:at + 3] = error_integral
     return out

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quad_mj.envs.core import QuadTaskCore, decision_result
+from quad_mj.envs.core import QuadTaskCore, booked_observation, decision_result
 from quad_mj.envs.periods import PERIOD_TERMS, PeriodKernel
 from quad_mj.mixer import expand_action
 from quad_mj.physics import Periods, body_velocity, euler_zyx
@@ -169,7 +169,7 @@ def test_kernel_equals_the_numpy_reference_on_random_states(seed):
     book = PeriodKernel(task, n)(periods, goal, steps_in_goal, step_count, per_period=True)
     out = period_outcomes(task, periods, goal, steps_in_goal, step_count)
     want = decision_outcome(task, out, rotor, previous_action, 4108.0)
-    got = decision_result(task, book, rotor, previous_action, 4108.0)
+    got = decision_result(booked_observation(task, book, rotor, previous_action, 4108.0), book)
     assert_same_decision(got, want)
     np.testing.assert_array_equal(book.period_reason, out.reason)
     np.testing.assert_array_equal(book.period_terminated, out.terminated)

@@ -499,3 +499,18 @@ def test_plugin_rejects_a_model_it_cannot_drive(edit, message):
     with pytest.raises(ValueError, match="quad_mj.rotor refused the model") as info:
         rotor.compile_spec(spec)
     assert message in str(info.value)
+
+
+def test_asymmetric_motor_lag_follows_its_own_time_constants():
+    """dynprm[1] > 0: a rotor slowing down follows (30) with that time constant, exactly; speeding
+    up still follows dynprm[0]. Per drone, through mujoco.batch's per-simulation fields."""
+    sim = BatchSimulator(num_drones=2)
+    sim.batch.expand("actuator_dynprm")[1, :, 1] = 0.2
+    t = np.arange(1, 41) * H
+    for w0, w1 in ((8000.0, 2000.0), (2000.0, 8000.0)):
+        sim.reset(rotor_rpm=[w0] * 4)
+        sim.apply_rotor_command(np.full((2, 4), w1))
+        rpm = sim.advance(40).rotor_rpm[:, :, 0]
+        np.testing.assert_allclose(rpm[0], w1 + (w0 - w1) * np.exp(-t / 0.076), rtol=1e-10)
+        slow = 0.2 if w1 < w0 else 0.076
+        np.testing.assert_allclose(rpm[1], w1 + (w0 - w1) * np.exp(-t / slow), rtol=1e-10)

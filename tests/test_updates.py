@@ -10,6 +10,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from quad_mj.envs.core import PRIVILEGED_DIM
 from quad_mj.rl.agents import make_agent
 from quad_mj.rl.config import load_config
 from quad_mj.rl.updates import OffPolicyLearner, PPOLearner, _use_fused_adam
@@ -127,6 +128,8 @@ def ppo_batch(agent, drones=16, steps=32, obs=20, seed=0):
                              "done": done, "terminated": done & (torch.rand(drones, steps, 1, generator=g) < 0.5),
                              "truncated": torch.zeros(drones, steps, 1, dtype=torch.bool)}, [drones, steps])
     td["collector", "traj_ids"] = torch.zeros(drones, steps, dtype=torch.long)
+    td["state"] = torch.randn(drones, steps, PRIVILEGED_DIM, generator=g)           # for an asymmetric critic
+    td["next", "state"] = torch.randn(drones, steps, PRIVILEGED_DIM, generator=g)
     return td
 
 
@@ -135,6 +138,7 @@ def ppo_batch(agent, drones=16, steps=32, obs=20, seed=0):
     (["algo.epochs=1", "algo.minibatch_size=512"], ATOL),            # one minibatch step
     (["algo.minibatch_size=128"], 1e-4),                             # 2 epochs x 4 minibatches
     (["algo.minibatch_size=128", "algo.entropy_coeff=0.01", "optim.max_grad_norm=0.5"], 1e-4),
+    (["algo.minibatch_size=128", "network.asymmetric_critic=true"], 1e-4),   # the critic reads "state"
 ])
 def test_ppo_update_matches_today(extra, tol, learner):
     extra = [*extra, "algo.epochs=2"] if "algo.epochs=1" not in extra else extra

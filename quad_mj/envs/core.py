@@ -20,7 +20,9 @@ import dataclasses
 import numpy as np
 
 from quad_mj.airframe import Airframe
+from quad_mj.envs.conditions import PLANT_STATE_DIM, FlightConditions
 from quad_mj.envs.periods import PERIOD_TERMS, DecisionBook, PeriodKernel
+from quad_mj.model import CONTROL_PERIOD
 from quad_mj.physics import BatchSimulator, Periods, body_velocity, euler_zyx
 from quad_mj.tasks import EndReason, Task, get_task, observation
 
@@ -54,6 +56,10 @@ class GoalCurriculum:
         return min(1.0, self.scale_from + (1.0 - self.scale_from) * progress / self.length)
 
 
+PRIVILEGED_DIM = 12 + 4 + 4 + PLANT_STATE_DIM + 3
+"""Size of :meth:`QuadTaskCore.privileged_state`."""
+
+
 def row_generators(seed: int | None, rows: range) -> list[np.random.Generator]:
     root = np.random.SeedSequence(seed)
     return [np.random.Generator(np.random.PCG64(
@@ -71,11 +77,9 @@ def booked_observation(task: Task, book: DecisionBook, rotor_rpm: np.ndarray, pr
                        task.position_error_clip)
 
 
-def decision_result(task: Task, book: DecisionBook, rotor_rpm: np.ndarray, previous_action: np.ndarray,
-                    hover_rpm: float):
-    """(obs, reward, terminated, truncated, info) of a booked decision: the observation of each
-    drone's counted end period, and copies of the kernel's buffers (a caller may keep them)."""
-    obs = booked_observation(task, book, rotor_rpm, previous_action, hover_rpm)
+def decision_result(obs: np.ndarray, book: DecisionBook):
+    """(obs, reward, terminated, truncated, info) of a booked decision, with copies of the
+    kernel's buffers (a caller may keep them)."""
     reason = book.reason.copy()
     info = {"end_reason": reason, "distance": book.distance.copy(), "success": reason == EndReason.SUCCESS,
             **{f"reward/{name}": book.terms[:, i].copy() for i, name in enumerate(PERIOD_TERMS)}}
@@ -101,7 +105,9 @@ class QuadTaskCore:
                  motor_model: str = "rpm"):
         self.task = get_task(task)
         self.num_envs = int(num_envs)
-        self.sim = BatchSimulator(airframe, self.num_envs, nthread=nthread, motor_model=motor_model)
+        self.sim = BatchSimulator(airframe, self.num_envs, nthread=nthread, motor_model=motor_model,
+                                  action_latency=self.task.sim2real.action_latency,
+                                  movable_com=self.task.sim2real.plant.com_offset is not None)
         self.airframe = self.sim.airframe
         self.mixer = self.task.mixer(self.airframe)
         self.row_offset = int(row_offset)
@@ -124,6 +130,11 @@ class QuadTaskCore:
         self.episodes = 0
         """Episodes ended and reset (the resets of rows after the first)."""
         self._started = np.zeros(n, bool)
+        self.conditions = FlightConditions(self.task.sim2real, self.sim, self.airframe, self.task.max_steps,
+                                           self.task.action_repeat, seed)
+        self.action_history = np.zeros((n, self.task.action_history, 4)) if self.task.action_history else None
+        self.error_integral = np.zeros((n, 3)) if self.task.error_integral else None
+        self._measured: np.ndarray | None = None     # what the sensors showed at the last decision's end
         self.seed(seed)
 
     @property
@@ -169,22 +180,35 @@ class QuadTaskCore:
             self.previous_action[idx] = 0.0
             self.step_count[idx] = 0
             self.steps_in_goal[idx] = 0
+            if self.action_history is not None:
+                self.action_history[idx] = 0.0
+            if self.error_integral is not None:
+                self.error_integral[idx] = 0.0
+            self.conditions.reset(idx, self._rngs, self.kinematics()[idx])
+        self._measured = None
         return self.observe()
 
-    def observe(self) -> np.ndarray:
-        """The (N, d) observation of the current state."""
+    def kinematics(self) -> np.ndarray:
+        """(N, 12) the true position error, Euler angles, body velocity and body rates now."""
         qpos, qvel = self.sim.qpos, self.sim.qvel
         quat = qpos[:, 3:7]
+        return np.concatenate([qpos[:, 0:3] - self.goal, euler_zyx(quat), body_velocity(quat, qvel[:, 0:3]),
+                               qvel[:, 3:6]], axis=1)
+
+    def observe(self) -> np.ndarray:
+        """The (N, d) observation of the current state, as the sensors show it."""
         rotor = self.sim.rotor_rpm if self.task.rotor_speed_observation else None
-        return observation(qpos[:, 0:3] - self.goal, euler_zyx(quat), body_velocity(quat, qvel[:, 0:3]),
-                           qvel[:, 3:6], self.previous_action, rotor, self.airframe.hover_rpm,
-                           self.task.position_error_clip)
+        return self._observation(self.conditions.measure(self.kinematics(), None, None), rotor)
+
+    def _observation(self, kin: np.ndarray, rotor: np.ndarray | None) -> np.ndarray:
+        return observation(kin[:, 0:3], kin[:, 3:6], kin[:, 6:9], kin[:, 9:12], self.previous_action, rotor,
+                           self.airframe.hover_rpm, self.task.position_error_clip, self.action_history,
+                           self.error_integral)
 
     def step(self, action, periods: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """One decision (:meth:`decide`) as (obs, reward, terminated, truncated, info) arrays."""
         book = self.decide(action, periods)
-        return decision_result(self.task, book, self.periods.rotor_rpm, self.previous_action,
-                               self.airframe.hover_rpm)
+        return decision_result(self.booked_observation(), book)
 
     def decide(self, action, periods: int | None = None) -> DecisionBook:
         """One decision: Action2RPM, then the action held for ``task.action_repeat`` control
@@ -194,20 +218,43 @@ class QuadTaskCore:
         if action.shape != (self.num_envs, self.action_dim):
             raise ValueError(f"action must have shape ({self.num_envs}, {self.action_dim}) for "
                              f"task {self.task.name!r} (channels {self.task.channels}), got {action.shape}")
+        if self.action_history is not None:                  # the actions before the previous one
+            self.action_history[:, 1:] = self.action_history[:, :-1]
+            self.action_history[:, 0] = self.previous_action
         _, rpm = self.mixer.command(action, self.previous_action, self._rpm)   # the full action is
-        self.sim.command_clamped(rpm)                                           # the next observation's
+        self.sim.command_clamped(self.conditions.command(rpm))                 # the next observation's
         k = self.task.action_repeat if periods is None else int(periods)
+        self.conditions.hold_wind(k)
         self.periods = self.sim.advance(k)
-        self.book = self.kernel(self.periods, self.goal, self.steps_in_goal, self.step_count, self.record_periods)
+        self.book = self.kernel(self.periods, self.goal, self.steps_in_goal, self.step_count, self.record_periods,
+                                kinematics=self.conditions.latency > 0)
         self.step_count += k
         self.env_steps += self.num_envs
         self.steps_in_goal[:] = self.book.steps_in_goal
+        self._measured = self.conditions.measure(self.book.kinematics, self.book.period_kinematics,
+                                                 self.book.last_period)
+        if self.error_integral is not None:
+            clip = self.task.error_integral
+            self.error_integral[:] = np.clip(self.error_integral + self._measured[:, 0:3] * (k * CONTROL_PERIOD),
+                                             -clip, clip)
         return self.book
 
     def booked_observation(self) -> np.ndarray:
-        """The observation that ends the last decision."""
-        return booked_observation(self.task, self.book, self.periods.rotor_rpm, self.previous_action,
-                                  self.airframe.hover_rpm)
+        """The observation that ends the last decision, as the sensors show it."""
+        rotor = None
+        if self.task.rotor_speed_observation:
+            r, last = self.periods.rotor_rpm, self.book.last_period
+            rotor = r[:, -1] if r.shape[1] == 1 else r[np.arange(self.num_envs), last]
+        return self._observation(self._measured, rotor)
+
+    def privileged_state(self) -> np.ndarray:
+        """(N, :data:`PRIVILEGED_DIM`) float32 what an asymmetric critic may see: the true
+        kinematics and rotor speeds (after the last decision, or the reset), the previous full
+        action, the plant draw (:data:`~quad_mj.envs.conditions.PLANT_STATE`) and the wind force."""
+        kin = self.kinematics()
+        rotor = self.sim.rotor_rpm / self.airframe.hover_rpm - 1.0
+        return np.concatenate([kin, rotor, self.previous_action, self.conditions.plant_state,
+                               self.conditions.wind_force], axis=1).astype(np.float32)
 
     def state(self):
         return self.sim.state()

@@ -40,7 +40,7 @@ class _Args(ctypes.Structure):
                 ("kinematics", _p), ("reward", _p), ("terms", _p), ("terminated", _p), ("truncated", _p),
                 ("reason", _p), ("distance", _p), ("last_period", _p), ("steps_in_goal_out", _p),
                 ("period_reward", _p), ("period_terms", _p), ("period_reason", _p),
-                ("period_terminated", _p)]
+                ("period_terminated", _p), ("period_kinematics", _p)]
 
 
 _periods = LIB.quad_mj_periods
@@ -67,6 +67,7 @@ class DecisionBook:
     period_terms: np.ndarray | None = None        # (N, k, len(PERIOD_TERMS))
     period_reason: np.ndarray | None = None       # (N, k)
     period_terminated: np.ndarray | None = None   # (N, k) bool
+    period_kinematics: np.ndarray | None = None   # (N, k, 12), when asked for
 
     @property
     def position_error(self) -> np.ndarray:
@@ -106,6 +107,7 @@ class PeriodKernel:
             setattr(self._args, name, pointer(getattr(self.book, name)))
         self._args.steps_in_goal_out = pointer(self.book.steps_in_goal)
         self._per_period: dict[int, tuple] = {}
+        self._kinematics: np.ndarray | None = None
         self._bound: tuple = ()
 
     def _period_buffers(self, k: int) -> tuple:
@@ -117,9 +119,10 @@ class PeriodKernel:
         return buffers
 
     def __call__(self, periods: Periods, goal: np.ndarray, steps_in_goal: np.ndarray,
-                 step_count: np.ndarray, per_period: bool = False) -> DecisionBook:
+                 step_count: np.ndarray, per_period: bool = False, kinematics: bool = False) -> DecisionBook:
         """Book one decision from its periods; ``steps_in_goal`` and ``step_count`` (N,) int64 are
-        the counters before it, ``goal`` (N, 3)."""
+        the counters before it, ``goal`` (N, 3). ``per_period``: also every period's reward, terms,
+        reason and end; ``kinematics``: every period's kinematics."""
         a = self._args
         given = (periods, goal, steps_in_goal, step_count)
         if len(self._bound) != len(given) or any(x is not y for x, y in zip(given, self._bound)):
@@ -149,5 +152,12 @@ class PeriodKernel:
         else:
             a.period_reward = a.period_terms = a.period_reason = a.period_terminated = None
             book.period_reward = book.period_terms = book.period_reason = book.period_terminated = None
+        if kinematics:
+            k = int(a.k)
+            if self._kinematics is None or self._kinematics.shape[1] != k:
+                self._kinematics = np.zeros((self.n, k, 12))
+            a.period_kinematics, book.period_kinematics = pointer(self._kinematics), self._kinematics
+        else:
+            a.period_kinematics, book.period_kinematics = None, None
         _periods(ctypes.byref(a))
         return book

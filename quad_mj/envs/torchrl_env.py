@@ -3,7 +3,9 @@
 Batch size ``[num_envs]``; partial resets through the ``"_reset"`` mask (TorchRL's collectors
 send it for the sub-envs that are done). Keys: ``observation`` (float32), ``action``,
 ``reward``, ``done``/``terminated``/``truncated`` and ``success`` (bool, ``[N, 1]``), and the
-per-drone ``end_reason`` (int64, see :class:`quad_mj.tasks.EndReason`).
+per-drone ``end_reason`` (int64, see :class:`quad_mj.tasks.EndReason`); with
+``privileged_state=True`` also ``state`` (float32, what an asymmetric critic sees:
+:meth:`~quad_mj.envs.core.QuadTaskCore.privileged_state`).
 """
 
 from __future__ import annotations
@@ -14,8 +16,8 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from quad_mj.envs.core import QuadTaskCore
-from quad_mj.tasks import Task
+from quad_mj.envs.core import PRIVILEGED_DIM, QuadTaskCore
+from quad_mj.tasks import Task, get_task
 
 
 class QuadTorchEnv(EnvBase):
@@ -23,8 +25,7 @@ class QuadTorchEnv(EnvBase):
 
     def __init__(self, task: str | Task = "hover", num_envs: int = 1, *, airframe=None,
                  seed: int | None = None, nthread: int | None = None, motor_model: str = "rpm",
-                 device="cpu", **task_changes):
-        from quad_mj.tasks import get_task
+                 device="cpu", privileged_state: bool = False, **task_changes):
         task = get_task(task)
         if task_changes:
             task = task.with_options(**task_changes)
@@ -33,11 +34,14 @@ class QuadTorchEnv(EnvBase):
         self.core = QuadTaskCore(task, num_envs, airframe=airframe, seed=seed, nthread=nthread,
                                  motor_model=motor_model)
         B = self.batch_size
+        self.privileged_state = bool(privileged_state)
+        extra = {"state": Unbounded((*B, PRIVILEGED_DIM), dtype=torch.float32, device=device)} \
+            if self.privileged_state else {}
         self.observation_spec = Composite(
             observation=Unbounded((*B, task.observation_dim), dtype=torch.float32, device=device),
             end_reason=Unbounded((*B, 1), dtype=torch.int64, device=device),
             success=Categorical(2, (*B, 1), dtype=torch.bool, device=device),
-            shape=B, device=device)
+            shape=B, device=device, **extra)
         self.action_spec = Bounded(-1.0, 1.0, (*B, task.action_dim), dtype=torch.float32, device=device)
         self.reward_spec = Unbounded((*B, 1), dtype=torch.float32, device=device)
         self.done_spec = Composite(
@@ -55,18 +59,21 @@ class QuadTorchEnv(EnvBase):
             mask = tensordict.get("_reset").reshape(self.batch_size).cpu().numpy()
         obs = self.core.reset(mask)
         false = torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device)
-        return TensorDict({
+        out = TensorDict({
             "observation": self._to(obs, torch.float32),
             "end_reason": torch.zeros((*self.batch_size, 1), dtype=torch.int64, device=self.device),
             "done": false, "terminated": false.clone(), "truncated": false.clone(),
             "success": false.clone(),
         }, batch_size=self.batch_size, device=self.device)
+        if self.privileged_state:
+            out["state"] = self._to(self.core.privileged_state(), torch.float32)
+        return out
 
     def _step(self, tensordict: TensorDict) -> TensorDict:
         action = tensordict.get("action").detach().cpu().numpy().astype(np.float64)
         obs, reward, terminated, truncated, info = self.core.step(action)
         col = (*self.batch_size, 1)
-        return TensorDict({
+        out = TensorDict({
             "observation": self._to(obs, torch.float32),
             "reward": self._to(reward.reshape(col), torch.float32),
             "terminated": self._to(terminated.reshape(col), torch.bool),
@@ -75,6 +82,9 @@ class QuadTorchEnv(EnvBase):
             "success": self._to(info["success"].reshape(col), torch.bool),
             "end_reason": self._to(info["end_reason"].reshape(col), torch.int64),
         }, batch_size=self.batch_size, device=self.device)
+        if self.privileged_state:
+            out["state"] = self._to(self.core.privileged_state(), torch.float32)
+        return out
 
     def _set_seed(self, seed: int | None) -> None:
         self.core.seed(seed)

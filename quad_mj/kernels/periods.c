@@ -58,6 +58,8 @@ typedef struct {
   double* period_terms;
   int64_t* period_reason;
   uint8_t* period_terminated;
+  // optional (NULL to skip): (n, k, 12) every period's kinematics (for a delayed observation)
+  double* period_kinematics;
 } QuadPeriods;
 
 static int all_finite(const double* x, int64_t count) {
@@ -160,6 +162,11 @@ void quad_mj_periods(const QuadPeriods* a) {
       }
       terms[T_CRASH] = (why == OUT_OF_BOUNDS || why == NON_FINITE) ? a->crash_penalty : 0.0;
       r += terms[T_CRASH];
+      if (a->period_kinematics) {
+        for (int c = 0; c < 12; c++) {
+          a->period_kinematics[(i * k + j) * 12 + c] = kin[c];
+        }
+      }
       if (a->period_reward) {
         a->period_reward[i * k + j] = r;
         a->period_reason[i * k + j] = why;

@@ -22,6 +22,8 @@ from torchrl.modules.distributions import NormalParamExtractor
 from torchrl.objectives import ClipPPOLoss, DDPGLoss, SACLoss, SoftUpdate, TD3Loss
 from torchrl.objectives.value import GAE
 
+from quad_mj.envs.core import PRIVILEGED_DIM
+
 ALGOS = ("ddpg", "td3", "sac", "ppo")
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "silu": nn.SiLU}
 
@@ -92,12 +94,23 @@ def make_stochastic_actor(obs_dim: int, action_dim: int, cfg) -> ProbabilisticAc
                               return_log_prob=True)
 
 
+def critic_input(obs_dim: int, cfg) -> tuple[str, int]:
+    """(key, size) of what the critics see: the observation, or with
+    ``network.asymmetric_critic`` the env's privileged ``state`` (true kinematics, rotor speeds,
+    plant draw, wind: the actor still sees only the observation)."""
+    if cfg.network.get("asymmetric_critic", False):
+        return "state", PRIVILEGED_DIM
+    return "observation", obs_dim
+
+
 def make_qvalue(obs_dim: int, action_dim: int, cfg) -> ValueOperator:
-    return ValueOperator(_mlp(obs_dim + action_dim, 1, cfg), in_keys=["observation", "action"])
+    key, size = critic_input(obs_dim, cfg)
+    return ValueOperator(_mlp(size + action_dim, 1, cfg), in_keys=[key, "action"])
 
 
 def make_value(obs_dim: int, cfg) -> ValueOperator:
-    return ValueOperator(_mlp(obs_dim, 1, cfg), in_keys=["observation"])
+    key, size = critic_input(obs_dim, cfg)
+    return ValueOperator(_mlp(size, 1, cfg), in_keys=[key])
 
 
 def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:

@@ -34,8 +34,9 @@ CHECKPOINT = "checkpoint.pt"
 BEST_POLICY = "best_policy.pt"
 MUST_MATCH = ("algo.name", "task", "network.hidden_sizes", "network.activation",
               "env.rotor_speed_observation", "env.action_repeat", "network.action_limit",
-              "env.position_error_clip")
-DEFAULTS = {"env.action_repeat": 1, "network.action_limit": None, "env.position_error_clip": None}
+              "env.position_error_clip", "env.action_history", "env.error_integral", "network.asymmetric_critic")
+DEFAULTS = {"env.action_repeat": 1, "network.action_limit": None, "env.position_error_clip": None,
+            "env.action_history": 0, "env.error_integral": 0.0, "network.asymmetric_critic": False}
 """Values of keys that configs written before the key existed imply."""
 
 

@@ -9,6 +9,7 @@ The configs are Hydra configs (``experiments/config.yaml``, ``algo/*.yaml``,
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -20,6 +21,8 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from quad_mj.rl.agents import ALGOS
+from quad_mj.sim2real import Sim2Real
+from quad_mj.sim2real import from_config as sim2real_from_config
 from quad_mj.tasks import Task, get_task
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
@@ -43,6 +46,21 @@ def group_choices(group: str, directory: Path | None = None) -> list[str]:
     return sorted(names, key=lambda n: (ALGOS.index(n) if n in ALGOS else len(ALGOS), n))
 
 
+PRESET_SECTIONS = ("env.randomization",)
+"""Config sections a preset name may replace on the command line (``env.randomization=sim2real``
+is ``env.randomization.preset=sim2real``)."""
+
+
+def expand_presets(overrides: list[str]) -> list[str]:
+    out = []
+    for override in overrides:
+        key, sep, value = override.partition("=")
+        if sep and key in PRESET_SECTIONS and not value.startswith(("{", "[")) and value not in ("null", ""):
+            override = f"{key}.preset={value}"
+        out.append(override)
+    return out
+
+
 def check_group_overrides(overrides: list[str], directory: Path) -> None:
     """``algo=foo`` or ``profile=bar`` that names no file: say what the options are."""
     for override in overrides:
@@ -55,7 +73,7 @@ def check_group_overrides(overrides: list[str], directory: Path) -> None:
 def load_config(overrides: list[str], directory: str | Path | None = None) -> DictConfig:
     """Compose ``experiments/config.yaml`` with Hydra overrides (``key=value`` strings)."""
     directory = Path(directory) if directory is not None else config_dir()
-    overrides = list(overrides)
+    overrides = expand_presets(list(overrides))
     check_group_overrides(overrides, directory)
     try:
         with initialize_config_dir(config_dir=str(directory.resolve()), version_base="1.3"):
@@ -91,7 +109,7 @@ def apply_per_algo(cfg: DictConfig, overrides: list[str]) -> DictConfig:
 
 def validate(cfg: DictConfig) -> None:
     """Raise ValueError naming the first field that is out of range."""
-    get_task(cfg.task)
+    train_task(cfg)
     checks = [("env.num_envs", cfg.env.num_envs >= 1), ("optim.lr", cfg.optim.lr > 0),
               ("optim.batch_size", cfg.optim.batch_size >= 1), ("optim.utd_ratio", cfg.optim.utd_ratio > 0),
               ("optim.gamma", 0 < cfg.optim.gamma <= 1), ("optim.polyak", 0 < cfg.optim.polyak <= 1),
@@ -138,4 +156,44 @@ def train_task(cfg: DictConfig) -> Task:
         task = task.with_options(action_repeat=int(env.action_repeat))
     if env.get("position_error_clip") is not None:
         task = task.with_options(position_error_clip=float(env.position_error_clip))
+    if env.get("alpha_thrust") is not None:
+        task = task.with_options(alpha_thrust=float(env.alpha_thrust))
+    if env.get("action_history"):
+        task = task.with_options(action_history=int(env.action_history))
+    if env.get("error_integral"):
+        task = task.with_options(error_integral=float(env.error_integral))
+    conditions = sim2real_of(env)
+    if conditions.active:
+        task = task.with_options(sim2real=conditions)
     return task
+
+
+def sim2real_of(env: DictConfig) -> Sim2Real:
+    """The sim-to-real conditions of an ``env`` config section: ``env.sim2real`` (a preset, or
+    null), with ``env.randomization`` (a preset and/or [low, high] per parameter), ``env.sensors``,
+    ``env.wind``, ``env.action_latency`` and ``env.motor_noise`` overriding its parts."""
+    def given(section) -> dict:
+        if section is None:
+            return {}
+        if isinstance(section, str):
+            return {"preset": section}
+        return {k: (tuple(v) if OmegaConf.is_list(v) else v) for k, v in section.items() if v is not None}
+
+    spec: dict = {}
+    if env.get("sim2real"):
+        spec["preset"] = str(env.sim2real)
+    plant = given(env.get("randomization"))
+    if plant.get("preset"):
+        preset = plant.pop("preset")
+        base = sim2real_from_config(preset).plant
+        plant = {**{f.name: getattr(base, f.name) for f in dataclasses.fields(base)}, **plant}
+    for key, part in (("plant", plant), ("sensors", given(env.get("sensors"))), ("wind", given(env.get("wind")))):
+        if part:
+            spec[key] = part
+    for key in ("action_latency", "motor_noise"):
+        if env.get(key) is not None:
+            spec[key] = env.get(key)
+    try:
+        return sim2real_from_config(spec or None)
+    except ValueError as err:
+        raise ValueError(f"config: env: {err}") from err

@@ -16,13 +16,16 @@ import torch
 from omegaconf import DictConfig
 
 from quad_mj.overrides import parse_overrides
-from quad_mj.evaluation import evaluate, fly, make_policy, parse_start, record_flights
+from quad_mj.evaluation import evaluate, fly, make_policy, parse_start, record_flights, suite_task
 from quad_mj.metrics import format_table
 from quad_mj.rl.agents import Agent, numpy_policy
 from quad_mj.rl.checkpoint import load_policy, run_task
 from quad_mj.tasks import Task, get_task
 
-EVAL_OPTIONS = ("policy", "checkpoint", "task", "episodes", "seed", "start", "horizon", "out", "record")
+EVAL_OPTIONS = ("policy", "checkpoint", "task", "episodes", "seed", "start", "horizon", "out", "record", "suite",
+                "alpha_thrust")
+ROBUST_SEED = 20251215
+"""The robustness suite's seed: no training run or in-training evaluation draws it."""
 
 
 def evaluate_agent(agent: Agent, task: Task, cfg: DictConfig, run_dir: Path | None, episodes: int) -> dict:
@@ -87,19 +90,28 @@ def main(args: list[str]) -> int:
     checkpoint = pairs.get("checkpoint")
     if not checkpoint and "policy" not in pairs:
         raise ValueError("give policy=pid (the baseline controller) or checkpoint=RUN_DIR")
-    episodes = _int_option(pairs, "episodes", 5, 1)
-    seed = _int_option(pairs, "seed", 0, 0)
+    suite = pairs.get("suite", "nominal")
+    robust = suite == "robust"
+    episodes = _int_option(pairs, "episodes", 100 if robust else 5, 1)
+    seed = _int_option(pairs, "seed", ROBUST_SEED if robust else 0, 0)
     if checkpoint:   # the task the run trained on: its observation, action repeat, variants
-        task = run_task(checkpoint, pairs.get("task"))
+        task = suite_task(run_task(checkpoint, pairs.get("task") or ("goal3d" if robust else None)), suite)
         policy, reset = load_policy(checkpoint, task), None
     else:
-        task = get_task(pairs.get("task") or "hover")
+        task = suite_task(get_task(pairs.get("task") or ("goal3d" if robust else "hover")), suite)
+        if "alpha_thrust" in pairs:                # a built-in policy may fly a wider thrust channel
+            task = task.with_options(alpha_thrust=float(pairs["alpha_thrust"]))
         policy, reset = make_policy(pairs["policy"], task)
+    if checkpoint and "alpha_thrust" in pairs:
+        raise ValueError("alpha_thrust= applies to built-in policies; a trained policy keeps its run's")
     out = pairs.get("out", f"eval_{task.name}")
     result = evaluate(policy, task, episodes, out=out, record=pairs.get("record", "true").lower() != "false",
                       seed=seed, start=parse_start(pairs.get("start")),
                       horizon=float(pairs["horizon"]) if "horizon" in pairs else None, reset_policy=reset)
     print(format_table(result["aggregate"]))
+    for name, bins in result.get("breakdown", {}).items():
+        print(f"  {name}: " + "; ".join(f"{label}: {b['success_rate']:.0%} held, {b['crash_rate']:.0%} crashed "
+                                        f"({b['flights']})" for label, b in bins.items()))
     print(f"wrote {Path(out) / 'metrics.json'}")
     for p in result.get("recordings", []):
         print(f"wrote {p}")

@@ -26,7 +26,8 @@ def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offse
     ``curriculum``: the goal-distance curriculum the env applies at its resets.
     """
     env = QuadTorchEnv(task, cfg.env.num_envs if num_envs is None else int(num_envs), seed=cfg.seed,
-                       motor_model=cfg.env.motor_model, nthread=nthread)
+                       motor_model=cfg.env.motor_model, nthread=nthread,
+                       privileged_state=bool(cfg.network.get("asymmetric_critic", False)))
     if row_offset:
         env.core.row_offset = int(row_offset)
         env.core.seed(cfg.seed)

@@ -393,6 +393,9 @@ class OffPolicyLearner:
     # -- native losses --
     def _build_native(self) -> None:
         L = self.loss_module
+        critic = L.value_network if self.algo == "ddpg" else L.qvalue_network
+        if list(critic.in_keys) != ["observation", "action"] or list(L.actor_network.in_keys) != ["observation"]:
+            raise UnsupportedLoss(f"critic inputs {list(critic.in_keys)} (an asymmetric critic)")
         if getattr(L, "_value_estimator", None) is None or type(L.value_estimator).__name__ != "TD0Estimator":
             raise UnsupportedLoss("value estimator other than TD(0)")
         if L.value_estimator.average_rewards or L.loss_function != "l2" or L.reduction != "mean":
@@ -603,12 +606,13 @@ class PPOLearner:
             raise UnsupportedLoss("composite actions")
         self.actor = _StochasticActor(L.actor_network, L.actor_network_params)
         self.critic = _MLP(L.critic_network, L.critic_network_params)
-        in_keys = list(L.actor_network.in_keys)
-        if in_keys != list(L.critic_network.in_keys) or len(in_keys) != 1:
-            raise UnsupportedLoss("actor and critic read different inputs")
+        in_keys, critic_keys = list(L.actor_network.in_keys), list(L.critic_network.in_keys)
+        if len(in_keys) != 1 or len(critic_keys) != 1:
+            raise UnsupportedLoss("actor or critic reads more than one input")
         self.obs_key = in_keys[0]
+        self.critic_key = None if critic_keys == in_keys else critic_keys[0]   # an asymmetric critic
 
-    def _native_losses(self, obs, action, old_log_prob, advantage, value_target,
+    def _native_losses(self, obs, action, old_log_prob, advantage, value_target, critic_obs,
                        preimage=None, neg_log_jacobian=None) -> dict[str, Tensor]:
         L = self.loss_module
         if L.normalize_advantage and advantage.numel() > 1:      # torchrl._utils._standardize
@@ -628,7 +632,7 @@ class PPOLearner:
         if L.entropy_bonus:
             entropy = L._get_entropy(dist, adv_shape=advantage.shape[:-1])
             out["loss_entropy"] = L._weighted_loss_entropy(entropy).mean()
-        value = self.critic(obs)
+        value = self.critic(obs if critic_obs is None else critic_obs)
         out["loss_critic"] = (L.critic_coeff * F.mse_loss(value_target, value, reduction="none")).mean()
         return out
 
@@ -663,15 +667,17 @@ class PPOLearner:
             action = flat.get(k["action"])
             parts = [flat.get(self.obs_key), action, flat.get(k["log_prob"]).reshape(n),
                      flat.get(k["advantage"]), flat.get(k["value_target"])]
+            if self.critic_key is not None:
+                parts.append(flat.get(self.critic_key))
             with torch.no_grad():      # the stored actions' pre-images and Jacobians: once per batch
                 score = self.actor.score_parts(action)
-            if score is not None:
-                parts += list(score)
             for _ in range(self.epochs):
                 perm = torch.randperm(n)
                 shuffled = [p[perm].split(mb) for p in parts]     # contiguous minibatch views
-                for tensors in zip(*shuffled):
-                    last = self._losses(*tensors)
+                extra = [x[perm].split(mb) for x in score] if score is not None else []
+                for i, tensors in enumerate(zip(*shuffled)):
+                    critic_obs = tensors[5] if self.critic_key is not None else None
+                    last = self._losses(*tensors[:5], critic_obs, *(e[i] for e in extra))
                     self._minibatch_step(last)
         else:
             keys = {*self.loss_module.in_keys, *self.keys.values()}   # in_keys lacks the GAE outputs

@@ -15,7 +15,8 @@
 //
 // Parameters live in standard per-actuator model fields, so mujoco.batch can give every
 // simulation its own (Batch.expand):
-//   actuator_dynprm[0]   Tm, the motor time constant [s]
+//   actuator_dynprm[0]   Tm, the motor time constant [s] (of speeding up, when dynprm[1] > 0)
+//   actuator_dynprm[1]   the time constant of slowing down [s]; 0: the same as speeding up
 //   actuator_gainprm[0]  ct, thrust per RPM^2 [N/RPM^2]
 //   actuator_gainprm[1]  Jm, rotor inertia about its axis [kg m^2]
 //   actuator_gainprm[2]  s, spin direction: +1 counter-clockwise seen from +z, -1 clockwise
@@ -111,6 +112,25 @@ static int rotor_nstate(const mjModel* m, int instance) {
   return 0;
 }
 
+// Asymmetric lag: a rotor slowing down (ctrl < act) follows (30) with dynprm[1] instead of
+// dynprm[0]. MuJoCo integrates the filterexact activation as act + act_dot Tm (1 - e^(-h/Tm))
+// with Tm = dynprm[0]; scaling act_dot by (1 - e^(-h/T_down)) / (1 - e^(-h/Tm)) makes that the
+// exact update of the falling lag, act + (ctrl - act)(1 - e^(-h/T_down)).
+static void rotor_act_dot(const mjModel* m, mjData* d, int instance) {
+  const mjtNum h = m->opt.timestep;
+  for (int i = 0; i < m->nu; i++) {
+    const mjtNum* dyn = m->actuator_dynprm + i * mjNDYN;
+    if (m->actuator_plugin[i] != instance || !(dyn[1] > 0)) {
+      continue;
+    }
+    int adr = m->actuator_actadr[i] + m->actuator_actnum[i] - 1;
+    if (d->act_dot[adr] < 0) {
+      mjtNum up = mju_max(mjMINVAL, dyn[0]), down = mju_max(mjMINVAL, dyn[1]);
+      d->act_dot[adr] *= (1 - mju_exp(-h / down)) / (1 - mju_exp(-h / up));
+    }
+  }
+}
+
 static int rotor_init(const mjModel* m, mjData* d, int instance) {
   int body = -1, count = 0;
   for (int i = 0; i < m->nu; i++) {
@@ -127,6 +147,9 @@ static int rotor_init(const mjModel* m, mjData* d, int instance) {
     }
     if (!(gain[0] > 0) || !(gain[1] >= 0) || !(gain[2] == 1 || gain[2] == -1)) {
       return fail("gainprm must be (ct > 0, Jm >= 0, spin +1 or -1)", i);
+    }
+    if (!(m->actuator_dynprm[i * mjNDYN] > 0) || !(m->actuator_dynprm[i * mjNDYN + 1] >= 0)) {
+      return fail("dynprm must be (Tm > 0, slowing-down time constant >= 0)", i);
     }
     int b = rotor_body(m, i);
     if (body >= 0 && b != body) {
@@ -211,5 +234,6 @@ int quad_mj_rotor_register(void) {
   plugin.init = rotor_init;
   plugin.reset = rotor_reset;
   plugin.compute = rotor_compute;
+  plugin.actuator_act_dot = rotor_act_dot;
   return mjp_registerPlugin(&plugin);
 }

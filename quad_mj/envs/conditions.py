@@ -1,0 +1,143 @@
+"""A task's sim-to-real conditions (:class:`quad_mj.sim2real.Sim2Real`) applied to N drones.
+
+:class:`FlightConditions` is the part of :class:`~quad_mj.envs.core.QuadTaskCore` that draws each
+drone's plant, sensor bias, wind and pushes at its resets (from the drone's own random stream,
+after its start and goal), and at every decision perturbs the rotor command, holds the wind
+force and turns the true kinematics into what the sensors show (latency, bias, noise). With the
+default, nominal conditions it does nothing and costs nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quad_mj.airframe import Airframe
+from quad_mj.physics import BatchSimulator
+from quad_mj.sim2real import PlantRandomization, Sim2Real, plant_draw_fields
+
+PLANT_STATE = ("mass", "inertia", "arm_length", "ct", "cq", "motor_time_constant", "motor_time_constant_down",
+               "rpm_min", "rpm_max", "com_offset", "rotor_mismatch")
+PLANT_STATE_DIM = 1 + 3 + 1 + 1 + 1 + 1 + 1 + 1 + 1 + 3 + 4
+"""The plant draw as the privileged state shows it: every multiplier, and the com offset [m]."""
+
+
+def unit_vectors(rng: np.random.Generator, n: int, horizontal: bool = False) -> np.ndarray:
+    v = rng.standard_normal((n, 3))
+    if horizontal:
+        v[:, 2] = 0.0
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+
+
+class FlightConditions:
+    """The sim-to-real conditions of ``n`` drones of one simulator."""
+
+    def __init__(self, conditions: Sim2Real, sim: BatchSimulator, nominal: Airframe, max_steps: int,
+                 repeat: int, seed: int | None):
+        self.c, self.sim, self.nominal = conditions, sim, nominal
+        n = sim.num_drones
+        self.active = conditions.active
+        self.wind_active, self.sensors_active = conditions.wind.active, conditions.sensors.active
+        self.motor_noise = conditions.motor_noise
+        self.plant_state = np.tile(self._plant_vector(PlantRandomization().sample(np.random.default_rng(0))), (n, 1))
+        self.bias = np.zeros((n, 12))
+        self.wind_constant = np.zeros((n, 3))
+        self.gust = np.zeros((n, 3))
+        self.push = np.zeros((n, 3))
+        self.push_at = np.full(n, -1, dtype=np.int64)       # the decision a push starts at (-1: none)
+        self.push_left = np.zeros(n, dtype=np.int64)
+        self.decision = np.zeros(n, dtype=np.int64)
+        self.max_steps, self.repeat = max_steps, repeat
+        self.latency = conditions.sensors.latency
+        self.history: np.ndarray | None = None              # (n, latency, 12) the periods before
+        self.noise_sigma = conditions.sensors.per_component("noise")
+        self.noise_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31 - 1,)))
+
+    @staticmethod
+    def _plant_vector(draw: dict) -> np.ndarray:
+        return np.concatenate([np.atleast_1d(draw[name]) for name in PLANT_STATE])
+
+    # ---- resets ---------------------------------------------------------------------------------
+
+    def reset(self, idx: np.ndarray, rngs: list[np.random.Generator], kinematics: np.ndarray) -> None:
+        """Draw the conditions of drones ``idx`` (each from its own generator) and start their
+        observation history at ``kinematics`` (len(idx), 12), the reset state."""
+        if not self.active:
+            return
+        c = self.c
+        if c.plant.active:
+            draws = [c.plant.sample(rngs[i]) for i in idx]
+            self.sim.set_plant(idx, [plant_draw_fields(self.nominal, d) for d in draws])
+            self.plant_state[idx] = np.stack([self._plant_vector(d) for d in draws])
+        if any(c.sensors.bias):
+            sigma = c.sensors.per_component("bias")
+            self.bias[idx] = np.stack([rngs[i].standard_normal(12) for i in idx]) * sigma
+        w = c.wind
+        if w.constant is not None:
+            magnitude = np.array([rngs[i].uniform(*w.constant) for i in idx])
+            self.wind_constant[idx] = magnitude[:, None] * np.stack([unit_vectors(rngs[i], 1, True)[0] for i in idx])
+        self.gust[idx] = 0.0
+        self.push[idx], self.push_left[idx], self.push_at[idx] = 0.0, 0, -1
+        if w.push_force > 0 and w.push_probability > 0:
+            decisions = max(1, self.max_steps // self.repeat)
+            for i in idx:
+                r = rngs[i]
+                if r.random() < w.push_probability:
+                    self.push_at[i] = int(r.integers(0, max(1, decisions // 2)))
+                    self.push[i] = w.push_force * unit_vectors(r, 1)[0]
+        self.decision[idx] = 0
+        if self.latency:
+            if self.history is None:
+                self.history = np.zeros((self.sim.num_drones, self.latency, 12))
+            self.history[idx] = kinematics[:, None, :]
+
+    # ---- decisions ------------------------------------------------------------------------------
+
+    def command(self, rpm: np.ndarray) -> np.ndarray:
+        """The rotor command perturbed by motor-speed noise (within the nominal limits)."""
+        if self.motor_noise <= 0:
+            return rpm
+        noisy = rpm * (1.0 + self.motor_noise * self.noise_rng.standard_normal(rpm.shape))
+        return np.clip(noisy, self.nominal.rpm_min, self.nominal.rpm_max)
+
+    def hold_wind(self, periods: int) -> None:
+        """The wind force of this decision (constant + gust + push), held for its periods; the
+        gust follows g <- g a + sigma sqrt(1 - a^2) e, a = exp(-dt / tau), dt the decision's
+        duration."""
+        if not self.wind_active:
+            return
+        w = self.c.wind
+        if w.gust > 0:
+            a = np.exp(-periods * 0.005 / w.gust_time_constant)
+            self.gust = self.gust * a + w.gust * np.sqrt(1.0 - a * a) * self.noise_rng.standard_normal(self.gust.shape)
+        force = self.wind_constant + self.gust
+        if w.push_force > 0:
+            starting = self.decision == self.push_at
+            self.push_left[starting] = max(1, int(round(w.push_duration / (periods * 0.005))))
+            pushing = self.push_left > 0
+            force = force + np.where(pushing[:, None], self.push, 0.0)
+            self.push_left[pushing] -= 1
+        self.decision += 1
+        self.sim.set_disturbance(force)
+
+    @property
+    def wind_force(self) -> np.ndarray:
+        """(n, 3) the disturbance force held now [N]."""
+        return self.sim.force_world
+
+    def measure(self, end_kinematics: np.ndarray, period_kinematics: np.ndarray | None,
+                last_period: np.ndarray | None) -> np.ndarray:
+        """What the sensors show at the end of a decision: the kinematics ``latency`` periods old
+        (from this decision's periods and the ones before), with the bias and fresh noise added."""
+        if not self.active:
+            return end_kinematics
+        kin = end_kinematics
+        if self.latency and period_kinematics is not None:
+            n, k = period_kinematics.shape[:2]
+            timeline = np.concatenate([self.history, period_kinematics], axis=1)   # (n, L + k, 12)
+            kin = timeline[np.arange(n), last_period]       # period last is at L + last: L periods before it
+            self.history = timeline[:, -self.latency:].copy()
+        if self.sensors_active:
+            kin = kin + self.bias
+            if any(self.c.sensors.noise):
+                kin = kin + self.noise_sigma * self.noise_rng.standard_normal(kin.shape)
+        return kin

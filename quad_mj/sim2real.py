@@ -1,0 +1,276 @@
+"""What separates the simulator from a real flight, as named options (all off by default).
+
+A :class:`Sim2Real` bundles them; a task carries one (``Task.sim2real``) and every batched front
+end applies it (:class:`quad_mj.envs.core.QuadTaskCore`):
+
+* :class:`PlantRandomization`: each drone's plant drawn anew at every reset, per parameter a
+  range of multipliers of the nominal airframe (the controller, mixer included, keeps the nominal
+  model, as it would on a real drone);
+* :class:`SensorModel`: Gaussian noise and a per-episode bias on the observed position error,
+  attitude, body velocity and body rates, and an observation latency in control periods;
+* ``action_latency``: control periods between a decision and the rotors' command (MuJoCo's own
+  actuator delay); ``motor_noise``: relative noise on each commanded rotor speed;
+* :class:`WindModel`: a constant wind force per episode, gusts (a first-order, Dryden-type
+  filtered noise) and random pushes, through the disturbance force F_dist of (17).
+
+docs/sim2real.md has the ranges, where they come from, and what they do to the policies.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Mapping
+
+import numpy as np
+
+from quad_mj.airframe import Airframe
+
+Range = tuple[float, float]
+
+PLANT_PARAMETERS = ("mass", "inertia", "arm_length", "ct", "cq", "motor_time_constant",
+                    "motor_time_constant_down", "rpm_min", "rpm_max", "com_offset", "rotor_mismatch")
+"""The plant parameters a :class:`PlantRandomization` can vary."""
+
+
+def _check_range(owner: str, name: str, value, positive: bool = True) -> Range | None:
+    if value is None:
+        return None
+    try:
+        low, high = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}.{name} must be a range [low, high], got {value!r}") from None
+    if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+        raise ValueError(f"{owner}.{name} must be a finite range with low <= high, got {value!r}")
+    if positive and low <= 0:
+        raise ValueError(f"{owner}.{name} = [{low}, {high}]: a multiplier of the nominal value must be > 0 "
+                         "(a plant with a zero or negative value is not physical)")
+    return (low, high)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantRandomization:
+    """Per-drone, per-episode plant variation; each field is a range ``(low, high)``, drawn
+    uniformly at every reset, or None (nominal).
+
+    Multipliers of the nominal airframe, one draw per drone: ``mass``, ``inertia`` (each
+    principal moment drawn on its own), ``arm_length``, ``ct``, ``cq``, ``motor_time_constant``,
+    ``rpm_min`` and ``rpm_max`` (the limits the motors can reach). ``motor_time_constant_down``:
+    the time constant of slowing down, as a multiple of the drawn speeding-up one (an asymmetric
+    lag; None: the same). ``rotor_mismatch``: a further multiplier of each rotor's thrust and drag
+    coefficients, drawn per rotor (motor-to-motor spread). ``com_offset``: the centre of mass
+    displaced by this range [m] on each body axis (absolute, not a multiplier).
+    """
+
+    mass: Range | None = None
+    inertia: Range | None = None
+    arm_length: Range | None = None
+    ct: Range | None = None
+    cq: Range | None = None
+    motor_time_constant: Range | None = None
+    motor_time_constant_down: Range | None = None
+    rpm_min: Range | None = None
+    rpm_max: Range | None = None
+    com_offset: Range | None = None
+    rotor_mismatch: Range | None = None
+
+    def __post_init__(self) -> None:
+        for name in PLANT_PARAMETERS:
+            checked = _check_range("PlantRandomization", name, getattr(self, name), positive=name != "com_offset")
+            object.__setattr__(self, name, checked)
+        if self.com_offset is not None and max(abs(v) for v in self.com_offset) > 0.05:
+            raise ValueError(f"PlantRandomization.com_offset = {self.com_offset}: a centre-of-mass offset is "
+                             "a few millimetres to centimetres; keep it within +-0.05 m")
+
+    @property
+    def active(self) -> bool:
+        return any(getattr(self, name) is not None for name in PLANT_PARAMETERS)
+
+    def sample(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """One drone's draw: every parameter's multipliers (1 where nominal), com offset [m]."""
+        shapes = {"mass": (), "inertia": (3,), "arm_length": (), "ct": (), "cq": (),
+                  "motor_time_constant": (), "motor_time_constant_down": (), "rpm_min": (),
+                  "rpm_max": (), "com_offset": (3,), "rotor_mismatch": (4,)}
+        draw = {}
+        for name, shape in shapes.items():
+            bounds = getattr(self, name)
+            nominal = 0.0 if name == "com_offset" else 1.0
+            draw[name] = np.full(shape, nominal) if bounds is None else rng.uniform(bounds[0], bounds[1], shape)
+        return draw
+
+
+SIM2REAL_PLANT = PlantRandomization(mass=(0.8, 1.2), inertia=(0.8, 1.2), arm_length=(0.95, 1.05),
+                                    ct=(0.9, 1.1), cq=(0.8, 1.2), motor_time_constant=(0.6, 1.3),
+                                    motor_time_constant_down=(1.0, 2.0), rpm_min=(0.9, 1.1),
+                                    rpm_max=(0.95, 1.05), com_offset=(-0.003, 0.003),
+                                    rotor_mismatch=(0.97, 1.03))
+"""The documented ranges (docs/sim2real.md): +-20 % mass and inertia as Molchanov et al. and L2F
+randomize, +-10 % thrust coefficient with +-3 % between rotors, a motor lag from 0.6 to 1.3 x
+the nominal 76 ms, slowing down up to twice as slowly (measured Crazyflie motors: 0.05-0.09 s up,
+0.07-0.3 s down), and a 3 mm centre-of-mass offset (a 1 cm offset of this 1 kg airframe needs
+0.1 N m of roll torque, twice the goal3d task's full scale)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorModel:
+    """Observation noise and latency. ``noise`` and ``bias``: standard deviations of Gaussian
+    noise drawn at every decision, and of a bias drawn at every reset, on (position error [m],
+    Euler angles [rad], body velocity [m/s], body rates [rad/s]); ``latency``: the observation
+    shows the state this many control periods old."""
+
+    noise: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    bias: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    latency: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("noise", "bias"):
+            value = tuple(float(v) for v in getattr(self, name))
+            if len(value) != 4 or not all(math.isfinite(v) and v >= 0 for v in value):
+                raise ValueError(f"SensorModel.{name} must be four standard deviations >= 0 (position error, "
+                                 f"euler, body velocity, body rates), got {getattr(self, name)!r}")
+            object.__setattr__(self, name, value)
+        if isinstance(self.latency, bool) or int(self.latency) != self.latency or self.latency < 0:
+            raise ValueError(f"SensorModel.latency must be a whole number of control periods >= 0, "
+                             f"got {self.latency!r}")
+        object.__setattr__(self, "latency", int(self.latency))
+
+    @property
+    def active(self) -> bool:
+        return any(self.noise) or any(self.bias) or self.latency > 0
+
+    def per_component(self, field: str) -> np.ndarray:
+        """The (12,) standard deviations of ``noise`` or ``bias`` over the observed kinematics."""
+        return np.repeat(np.asarray(getattr(self, field)), 3)
+
+
+@dataclasses.dataclass(frozen=True)
+class WindModel:
+    """Disturbance forces through F_dist of (17), inertial frame [N].
+
+    ``constant``: a horizontal force of a magnitude drawn in this range at every reset, in a
+    random direction; ``gust``: the standard deviation of a gust force per axis, a first-order
+    (Dryden-type) filtered white noise of time constant ``gust_time_constant`` [s];
+    ``push_force``: with probability ``push_probability`` per episode, a push of this force in a
+    random direction for ``push_duration`` [s], at a random time in the first half of the
+    episode."""
+
+    constant: Range | None = None
+    gust: float = 0.0
+    gust_time_constant: float = 0.5
+    push_force: float = 0.0
+    push_duration: float = 0.1
+    push_probability: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "constant", _check_range("WindModel", "constant", self.constant, positive=False))
+        if self.constant is not None and self.constant[0] < 0:
+            raise ValueError(f"WindModel.constant is a force magnitude range [N], >= 0, got {self.constant}")
+        for name in ("gust", "push_force"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"WindModel.{name} must be >= 0 [N], got {getattr(self, name)!r}")
+        if not (self.gust_time_constant > 0 and self.push_duration > 0):
+            raise ValueError("WindModel.gust_time_constant and push_duration must be > 0 [s]")
+        if not 0 <= self.push_probability <= 1:
+            raise ValueError(f"WindModel.push_probability must be in [0, 1], got {self.push_probability!r}")
+
+    @property
+    def active(self) -> bool:
+        return self.constant is not None or self.gust > 0 or (self.push_force > 0 and self.push_probability > 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Sim2Real:
+    """Every sim-to-real option of a task; the default is the paper's exact, noise-free plant."""
+
+    plant: PlantRandomization = PlantRandomization()
+    sensors: SensorModel = SensorModel()
+    wind: WindModel = WindModel()
+    action_latency: int = 0
+    """Control periods between a decision and its command reaching the rotors."""
+    motor_noise: float = 0.0
+    """Relative standard deviation of each commanded rotor speed, drawn at every decision."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.action_latency, bool) or int(self.action_latency) != self.action_latency \
+                or self.action_latency < 0:
+            raise ValueError(f"Sim2Real.action_latency must be a whole number of control periods >= 0, "
+                             f"got {self.action_latency!r}")
+        object.__setattr__(self, "action_latency", int(self.action_latency))
+        if not (math.isfinite(self.motor_noise) and 0 <= self.motor_noise < 0.5):
+            raise ValueError(f"Sim2Real.motor_noise is a relative standard deviation in [0, 0.5), "
+                             f"got {self.motor_noise!r}")
+
+    @property
+    def active(self) -> bool:
+        return (self.plant.active or self.sensors.active or self.wind.active or self.action_latency > 0
+                or self.motor_noise > 0)
+
+
+NOMINAL = Sim2Real()
+SIM2REAL = Sim2Real(plant=SIM2REAL_PLANT,
+                    sensors=SensorModel(noise=(0.003, 0.003, 0.01, 0.02), bias=(0.005, 0.002, 0.0, 0.005), latency=1),
+                    wind=WindModel(constant=(0.0, 0.3), gust=0.05, gust_time_constant=0.5, push_force=0.5,
+                                   push_duration=0.1, push_probability=0.5),
+                    action_latency=1, motor_noise=0.005)
+"""The ``sim2real`` preset (docs/sim2real.md says where each number comes from): the plant of
+:data:`SIM2REAL_PLANT`; sensor noise of 3 mm, 3 mrad, 1 cm/s and 0.02 rad/s with biases of 5 mm,
+2 mrad and 0.005 rad/s (a motion-capture or well-tuned onboard estimate); one control period
+(5 ms) of observation and of action latency; 0.5 % motor-speed noise; a wind of up to 0.3 N (3 %
+of the weight) with 0.05 N gusts, and a 0.5 N push of 0.1 s in half of the episodes."""
+ROBUST_SUITE = SIM2REAL
+"""The conditions of the held-out robustness suite (``quad-mj eval suite=robust``): the preset's
+ranges, on draws of a seed no training run uses."""
+PRESETS = {"nominal": NOMINAL, "sim2real": SIM2REAL}
+
+
+def from_config(spec: Mapping | str | None) -> Sim2Real:
+    """A :class:`Sim2Real` from a config value: None, a preset name, or a mapping with the keys
+    ``preset``, ``plant``, ``sensors``, ``wind``, ``action_latency``, ``motor_noise`` (a preset's
+    fields overridden by the others). Errors name the field."""
+    if spec is None:
+        return NOMINAL
+    if isinstance(spec, str):
+        if spec not in PRESETS:
+            raise ValueError(f"config: unknown sim2real preset {spec!r}; known: {', '.join(PRESETS)}")
+        return PRESETS[spec]
+    spec = dict(spec)
+    unknown = set(spec) - {"preset", "plant", "sensors", "wind", "action_latency", "motor_noise"}
+    if unknown:
+        raise ValueError(f"config: unknown sim2real option(s) {sorted(unknown)}; known: preset, plant, sensors, "
+                         "wind, action_latency, motor_noise")
+    base = from_config(spec.pop("preset", None))
+    changes = {}
+    for key, cls in (("plant", PlantRandomization), ("sensors", SensorModel), ("wind", WindModel)):
+        if key in spec:
+            part = dict(spec.pop(key) or {})
+            fields = {f.name for f in dataclasses.fields(cls)}
+            if set(part) - fields:
+                raise ValueError(f"config: unknown {key} option(s) {sorted(set(part) - fields)}; known: {sorted(fields)}")
+            changes[key] = dataclasses.replace(getattr(base, key), **part)
+    return dataclasses.replace(base, **changes, **spec)
+
+
+# ---- applying a plant draw to a batch's per-simulation model fields ----------------------------
+
+PLANT_FIELDS = ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_gainprm", "actuator_gear",
+                "actuator_dynprm", "actuator_ctrlrange")
+"""The model fields a plant draw writes (made per-simulation by ``Batch.expand``)."""
+
+
+def plant_draw_fields(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The values of :data:`PLANT_FIELDS` for the quad's body, rotor sites and rotor actuators
+    for one drone's draw (the rotor sites' x and y scaled by the arm-length multiplier)."""
+    ct = nominal.ct * draw["ct"] * draw["rotor_mismatch"]
+    cq = nominal.cq * draw["cq"] * draw["rotor_mismatch"]
+    spin = nominal.spin_directions
+    tm = nominal.motor_time_constant * draw["motor_time_constant"]
+    down = tm * draw["motor_time_constant_down"]
+    rotor = nominal.rotor_positions.copy()
+    rotor[:, :2] *= draw["arm_length"]
+    return {"body_mass": nominal.mass * draw["mass"],
+            "body_inertia": np.asarray(nominal.inertia) * draw["inertia"],
+            "body_ipos": draw["com_offset"],
+            "site_pos": rotor,
+            "ct": ct, "cq": cq, "spin": spin, "tm": np.full(4, tm),
+            "tm_down": np.full(4, 0.0 if draw["motor_time_constant_down"] == 1.0 else down),
+            "rpm_range": np.array([nominal.rpm_min * draw["rpm_min"], nominal.rpm_max * draw["rpm_max"]])}

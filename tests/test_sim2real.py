@@ -1,0 +1,247 @@
+"""Sim-to-real conditions (quad_mj.sim2real) as the batched core applies them, against hand values."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from quad_mj.envs.core import PRIVILEGED_DIM, QuadTaskCore
+from quad_mj.physics import BatchSimulator
+from quad_mj.sim2real import (NOMINAL, PRESETS, SIM2REAL, PlantRandomization, SensorModel, Sim2Real, WindModel,
+                              from_config)
+from quad_mj.tasks import get_task
+
+H, G = 0.005, 9.81
+
+
+def task_with(**sim2real):
+    return get_task("hover").with_options(sim2real=Sim2Real(**sim2real), dwell_time=math.inf, horizon=100.0)
+
+
+# ---- the plant --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("field, value, message", [
+    ("mass", (-0.1, 1.2), "mass = \\[-0.1, 1.2\\]: a multiplier of the nominal value must be > 0"),
+    ("motor_time_constant", (0.0, 1.0), "motor_time_constant = \\[0.0, 1.0\\]"),
+    ("ct", (1.2, 0.8), "ct must be a finite range with low <= high"),
+    ("com_offset", (-0.2, 0.2), "keep it within"),
+    ("inertia", "wide", "inertia must be a range"),
+])
+def test_physically_impossible_ranges_are_refused(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        PlantRandomization(**{field: value})
+
+
+def test_heavier_drone_falls_at_the_nominal_hover_command():
+    """mass x 1.2 with the nominal mixer: the zero action commands the nominal hover speed, which
+    carries 1/1.2 of the weight: a = -g (1 - 1/1.2) from rest, to the Euler step's precision."""
+    core = QuadTaskCore(task_with(plant=PlantRandomization(mass=(1.2, 1.2))), 2, seed=0)
+    core.reset()
+    assert core.sim.model.body_mass[1] == pytest.approx(1.023)           # the shared model is nominal
+    np.testing.assert_allclose(core.conditions.plant_state[:, 0], 1.2)
+    z0 = core.sim.qpos[:, 2].copy()
+    for _ in range(20):
+        core.step(np.zeros((2, 1)))
+    t = 20 * H
+    a = -G * (1 - 1 / 1.2)
+    np.testing.assert_allclose(core.sim.qpos[:, 2] - z0, a * H * H * 20 * 21 / 2, rtol=1e-6)
+    assert a * t < 0
+
+
+def test_each_drone_and_each_episode_gets_its_own_plant():
+    plant = PlantRandomization(mass=(0.8, 1.2), ct=(0.9, 1.1), motor_time_constant=(0.5, 1.5),
+                               rpm_max=(0.9, 1.0), com_offset=(-0.01, 0.01), rotor_mismatch=(0.97, 1.03))
+    core = QuadTaskCore(task_with(plant=plant), 3, seed=1)
+    core.reset()
+    first = core.conditions.plant_state.copy()
+    assert len({round(v, 9) for v in first[:, 0]}) == 3                  # three masses
+    f = core.sim._plant
+    np.testing.assert_allclose(f["body_mass"][:, 1], 1.023 * first[:, 0])
+    # layout: mass, inertia (3), arm, ct, cq, tm, tm_down, rpm_min, rpm_max, com (3), mismatch (4)
+    np.testing.assert_allclose(f["actuator_gainprm"][:, :, 0], 1.4865e-7 * first[:, 5:6] * first[:, 14:18])
+    np.testing.assert_allclose(f["actuator_dynprm"][:, :, 0], 0.076 * first[:, 7:8] * np.ones((1, 4)))
+    np.testing.assert_allclose(f["actuator_ctrlrange"][:, 0, 1], 9000 * first[:, 10])
+    np.testing.assert_allclose(f["body_ipos"][:, 1], first[:, 11:14])
+    gear = f["actuator_gear"][:, :, 5]
+    # drag per newton of thrust: cq / ct, the common ct draw in it (cq nominal), the mismatch cancels
+    np.testing.assert_allclose(np.abs(gear), 2.925e-9 / (1.4865e-7 * first[:, 5:6]) * np.ones((1, 4)), rtol=1e-12)
+    core.reset([1])
+    again = core.conditions.plant_state
+    np.testing.assert_array_equal(again[[0, 2]], first[[0, 2]])
+    assert not np.allclose(again[1], first[1])                           # a new episode, a new plant
+    same = QuadTaskCore(task_with(plant=plant), 3, seed=1)
+    same.reset()
+    np.testing.assert_array_equal(same.conditions.plant_state, first)     # the seed fixes the draws
+
+
+def test_thrust_coefficient_error_shows_and_single_drone_plants_are_private():
+    """ct x 0.9: at the nominal hover command the thrust is 0.9 m g, a = -0.1 g; a one-drone core
+    varies its own copy of the model, not the one other simulators share."""
+    core = QuadTaskCore(task_with(plant=PlantRandomization(ct=(0.9, 0.9))), 1, seed=0)
+    core.reset()
+    z0 = core.sim.qpos[0, 2]
+    core.step(np.zeros((1, 1)))
+    assert (core.sim.qvel[0, 2]) / H == pytest.approx(-0.1 * G, rel=1e-6)
+    assert core.sim.qpos[0, 2] < z0
+    assert BatchSimulator().model.actuator_gainprm[0, 0] == pytest.approx(1.4865e-7)
+
+
+# ---- sensors ----------------------------------------------------------------------------------
+
+def test_sensor_noise_and_bias_show_in_the_observation_only():
+    sensors = SensorModel(noise=(0.01, 0.02, 0.03, 0.04), bias=(0.05, 0.0, 0.0, 0.0))
+    noisy = QuadTaskCore(get_task("goal3d").with_options(sim2real=Sim2Real(sensors=sensors)), 512, seed=2)
+    clean = QuadTaskCore("goal3d", 512, seed=2)
+    obs_n, obs_c = noisy.reset(), clean.reset()
+    residual = (obs_n[:, :12] - obs_c[:, :12]).astype(np.float64)
+    bias = noisy.conditions.bias
+    np.testing.assert_allclose(bias[:, 3:].std(), 0.0)
+    assert bias[:, :3].std() == pytest.approx(0.05, rel=0.1)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        a = rng.uniform(-0.05, 0.05, (512, 4))
+        obs_n, r_n, *_ = noisy.step(a)
+        obs_c, r_c, *_ = clean.step(a)
+        np.testing.assert_array_equal(r_n, r_c)                          # the reward sees the true state
+    noise = (obs_n[:, :12] - obs_c[:, :12]).astype(np.float64) - bias
+    for part, sigma in enumerate((0.01, 0.02, 0.03, 0.04)):
+        assert noise[:, 3 * part:3 * part + 3].std() == pytest.approx(sigma, rel=0.1)
+    assert abs(residual.mean()) < 0.01
+
+
+@pytest.mark.parametrize("repeat", [1, 4])
+def test_observation_latency_shows_the_state_some_periods_old(repeat):
+    latency = 3
+    task = get_task("goal3d").with_options(action_repeat=repeat, sim2real=Sim2Real(sensors=SensorModel(latency=latency)))
+    late, now = QuadTaskCore(task, 4, seed=3), QuadTaskCore(task.with_options(sim2real=NOMINAL), 4, seed=3)
+    late.reset(), now.reset()
+    truth = [now.kinematics()]
+    rng = np.random.default_rng(1)
+    for step in range(12):
+        a = rng.uniform(-0.3, 0.3, (4, 4))
+        obs_late, *_ = late.step(a)
+        now.step(a)
+        truth += [now.kinematics()] if repeat == 1 else list(np.swapaxes(_period_kinematics(now), 0, 1))
+        end = len(truth) - 1
+        expected = truth[max(0, end - latency)]
+        np.testing.assert_allclose(obs_late[:, 3:12], expected[:, 3:12], rtol=1e-5, atol=1e-6)
+
+
+def _period_kinematics(core):
+    """Every period's kinematics of the last decision, from its recorded states (numpy)."""
+    from quad_mj.physics import body_velocity, euler_zyx
+    p = core.periods
+    quat = p.qpos[..., 3:7]
+    return np.concatenate([p.qpos[..., 0:3] - core.goal[:, None], euler_zyx(quat), body_velocity(quat, p.qvel[..., 0:3]),
+                           p.qvel[..., 3:6]], axis=-1)
+
+
+# ---- actuators --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("num", [1, 3])
+def test_action_latency_delays_the_rotor_command_by_whole_periods(num):
+    sim = BatchSimulator(num_drones=num, action_latency=2)
+    sim.reset()
+    sim.apply_rotor_command(np.full((num, 4), 6000.0))
+    rpm = sim.advance(6).rotor_rpm[:, :, 0]
+    hover = sim.airframe.hover_rpm
+    np.testing.assert_allclose(rpm[:, :2], hover, rtol=1e-12)                   # two periods: nothing yet
+    t = np.arange(1, 5) * H
+    np.testing.assert_allclose(rpm[:, 2:], np.broadcast_to(6000 + (hover - 6000) * np.exp(-t / 0.076), (num, 4)),
+                               rtol=1e-10)
+
+
+def test_motor_noise_perturbs_each_commanded_rotor_speed():
+    core = QuadTaskCore(task_with(motor_noise=0.02), 2000, seed=0)
+    core.reset()
+    core.step(np.zeros((2000, 1)))
+    relative = core.rpm_command / core.airframe.hover_rpm - 1.0
+    assert relative.std() == pytest.approx(0.02, rel=0.05)
+    assert abs(relative.mean()) < 0.002
+
+
+# ---- wind -------------------------------------------------------------------------------------
+
+def test_constant_wind_pushes_the_drone_with_f_over_m():
+    core = QuadTaskCore(task_with(wind=WindModel(constant=(0.5, 0.5))), 3, seed=4)
+    core.reset()
+    force = core.conditions.wind_constant
+    np.testing.assert_allclose(np.linalg.norm(force, axis=1), 0.5)
+    np.testing.assert_allclose(force[:, 2], 0.0)                            # horizontal
+    core.step(np.zeros((3, 1)))
+    np.testing.assert_allclose(core.sim.qvel[:, 0:2] / H, force[:, 0:2] / 1.023, rtol=1e-6)
+
+
+def test_gusts_and_pushes():
+    wind = WindModel(gust=0.2, gust_time_constant=0.05, push_force=2.0, push_duration=0.02, push_probability=1.0)
+    core = QuadTaskCore(get_task("hover").with_options(sim2real=Sim2Real(wind=wind), horizon=2.0), 400, seed=5)
+    core.reset()
+    assert (core.conditions.push_at >= 0).all() and (core.conditions.push_at < 200).all()
+    forces, pushes = [], []
+    for _ in range(300):                                                      # pushes start in the first 200
+        core.step(np.zeros((400, 1)))
+        forces.append(core.conditions.gust.copy())
+        pushes.append(np.linalg.norm(core.sim.force_world - core.conditions.gust, axis=1) > 1.0)
+    gust = np.array(forces[50:])
+    assert gust.std() == pytest.approx(0.2, rel=0.1)                          # the stationary std
+    lag = np.mean(gust[1:] * gust[:-1]) / np.mean(gust * gust)
+    assert lag == pytest.approx(math.exp(-0.005 / 0.05), abs=0.03)            # first-order correlation
+    np.testing.assert_array_equal(np.array(pushes).sum(0), 4)                 # 20 ms of 5 ms decisions, once
+
+
+# ---- observation options and the privileged state ---------------------------------------------
+
+def test_action_history_and_error_integral_observations():
+    task = get_task("goal3d").with_options(action_history=2, error_integral=0.5)
+    assert [name for name, _ in task.observation_layout][-2:] == ["action_history", "error_integral"]
+    assert task.observation_dim == 16 + 8 + 3
+    core = QuadTaskCore(task, 2, seed=0)
+    obs = core.reset()
+    np.testing.assert_array_equal(obs[:, 16:], 0.0)
+    actions = [np.full((2, 4), 0.1 * i) for i in (1, 2, 3)]
+    integral = np.zeros((2, 3))
+    for a in actions:
+        obs, *_ = core.step(a)
+        integral = np.clip(integral + core.kinematics()[:, 0:3] * H, -0.5, 0.5)
+    np.testing.assert_allclose(obs[:, 12:16], 0.3, atol=1e-6)                # the previous action
+    np.testing.assert_allclose(obs[:, 16:20], 0.2, atol=1e-6)                # the one before it
+    np.testing.assert_allclose(obs[:, 20:24], 0.1, atol=1e-6)                # and before that
+    np.testing.assert_allclose(obs[:, 24:27], integral, rtol=1e-5, atol=1e-7)
+
+
+def test_error_integral_is_clipped():
+    core = QuadTaskCore(get_task("goal3d").with_options(error_integral=0.01), 1, seed=0)
+    core.reset()
+    for _ in range(50):
+        obs, *_ = core.step(np.zeros((1, 4)))
+    assert np.abs(obs[0, 16:19]).max() == pytest.approx(0.01)
+
+
+def test_privileged_state_holds_the_truth_and_the_conditions():
+    task = get_task("goal3d").with_options(sim2real=SIM2REAL, rotor_speed_observation=True)
+    core = QuadTaskCore(task, 4, seed=6)
+    core.reset()
+    core.step(np.zeros((4, 4)))
+    state = core.privileged_state()
+    assert state.shape == (4, PRIVILEGED_DIM) and state.dtype == np.float32
+    np.testing.assert_allclose(state[:, :12], core.kinematics(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(state[:, 20:20 + 18], core.conditions.plant_state, rtol=1e-6)
+    np.testing.assert_allclose(state[:, -3:], core.sim.force_world, rtol=1e-6)
+
+
+# ---- configuration ----------------------------------------------------------------------------
+
+def test_sim2real_from_config():
+    assert from_config(None) is NOMINAL and from_config("sim2real") is PRESETS["sim2real"]
+    mine = from_config({"preset": "sim2real", "plant": {"mass": [0.9, 1.1]}, "action_latency": 1})
+    assert mine.plant.mass == (0.9, 1.1) and mine.plant.ct == SIM2REAL.plant.ct and mine.action_latency == 1
+    with pytest.raises(ValueError, match="unknown sim2real preset 'windy'"):
+        from_config("windy")
+    with pytest.raises(ValueError, match="unknown plant option"):
+        from_config({"plant": {"weight": [1, 2]}})
+    with pytest.raises(ValueError, match="motor_noise"):
+        from_config({"motor_noise": -0.1})
+    assert dataclasses.replace(SIM2REAL).active and not NOMINAL.active
