@@ -15,6 +15,7 @@ init_from: null        # warm start from another run's best policy (curriculum: 
 device: cpu
 
 env:
+  airframe: table1     # table1 (the paper's) | crazyflie (a Crazyflie 2.x-class nano quad; tasks scaled to it)
   num_envs: 8          # drones stepped together in the batched env
   motor_model: rpm     # rpm: the paper's lag (30) on rotor speed; thrust: lag on thrust
   rotor_speed_observation: false
@@ -62,6 +63,8 @@ train:
   success_final_error: 0.05  # stage criterion: every eval rollout ends within this [m], no crash ...
   success_rate: null   # ... or, when set, this fraction of the eval rollouts held the goal ball
                        # over their last dwell time, no crash (Stage 3: 0.9 with eval.rollouts 100)
+  criterion: null      # final_error | held_goals | table2 (the Table II flight beats the paper's three
+                       # numbers: Stage 2); null: held_goals when success_rate is set, else final_error
   curriculum: null     # e.g. {goal_scale_from: 0.25, episodes: 3000}: goals start at 1/4 of
                        # their distance from the start, growing to the task's over 3000 episodes
   progress: true       # tqdm progress bar

@@ -172,3 +172,33 @@ class Airframe:
 
 def _pinv(matrix: np.ndarray) -> np.ndarray:
     return np.linalg.pinv(matrix)
+
+
+CRAZYFLIE = Airframe(
+    mass=0.027, arm_length=0.0397, inertia=(1.4e-5, 1.4e-5, 2.17e-5), rotor_inertia=5.0e-8,
+    motor_time_constant=0.05, ct=3.16e-10, cq=7.94e-12, rpm_min=0.0, rpm_max=21714.0, rotor_radius=0.0231)
+"""A Crazyflie 2.x-class nano quadcopter (docs/sim2real.md has the sources):
+
+* mass 27 g, arm 39.7 mm (centre to rotor axis), inertia (1.4, 1.4, 2.17) x 1e-5 kg m^2,
+  thrust and drag coefficients 3.16e-10 N/RPM^2 and 7.94e-12 N m/RPM^2, thrust-to-weight 2.25
+  (hence rpm_max = 1.5 hover speed = 21,714 RPM): gym-pybullet-drones' ``cf2x.urdf`` (Panerati et
+  al., 2021), from Foerster's system identification of the Crazyflie 2.0 (ETH Zurich, 2015);
+* motor time constant 50 ms, speeding up: within the 0.05-0.09 s measured for Crazyflie motors
+  (L2F, Crazyflow); slowing down is slower still (the sim2real randomization's asymmetric lag);
+* rotor inertia 5e-8 kg m^2: an estimate (a 0.4 g, 46 mm propeller and its motor bell), small
+  enough that its gyroscopic torque hardly matters.
+"""
+
+AIRFRAMES = {"table1": Airframe(), "crazyflie": CRAZYFLIE}
+"""Named airframes: the paper's Table I and a Crazyflie-class one."""
+
+
+def get_airframe(airframe: str | Airframe | None) -> Airframe:
+    """An :class:`Airframe`, or one of :data:`AIRFRAMES` by name (None: Table I)."""
+    if airframe is None:
+        return Airframe()
+    if isinstance(airframe, Airframe):
+        return airframe
+    if airframe not in AIRFRAMES:
+        raise ValueError(f"unknown airframe {airframe!r}; known: {', '.join(AIRFRAMES)}")
+    return AIRFRAMES[airframe]

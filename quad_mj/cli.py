@@ -20,6 +20,7 @@ COMMANDS = {
     "replay": ("quad_mj.viz.replay", "main", "replay a .rrd recording, or write its report"),
     "plot": ("quad_mj.viz.plots", "main", "training curves of one or more runs as PNG"),
     "export-mjcf": ("quad_mj.model", "export_main", "write the MJCF of an airframe to a file"),
+    "export": ("quad_mj.export", "main", "a trained policy as ONNX or one C99 file (checkpoint=RUN format=onnx|c)"),
 }
 
 

@@ -246,6 +246,14 @@ class Task:
         """``dataclasses.replace`` under a friendlier name (unknown fields raise TypeError)."""
         return dataclasses.replace(self, **changes)
 
+    def for_airframe(self, airframe: Airframe) -> "Task":
+        """The task scaled to another airframe: the full-scale torques of (26) scaled by the
+        moments of inertia, so that a full-scale action gives the same angular acceleration as
+        on the Table I airframe (thrust is relative to hover already; positions, bounds and
+        goals stay in metres)."""
+        ratio = np.asarray(airframe.inertia) / np.asarray(Airframe().inertia)
+        return self.with_options(tau_scale=tuple(float(t) for t in np.asarray(self.tau_scale) * ratio))
+
 
 HOVER = Task(
     name="hover",

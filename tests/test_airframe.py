@@ -199,3 +199,23 @@ def test_missing_template_raises(monkeypatch, tmp_path):
     with pytest.raises(FileNotFoundError, match="QUAD_MJ_MJCF") as info:
         build_model(Airframe())
     assert str(missing) in str(info.value)
+
+
+def test_crazyflie_airframe_by_hand_and_flown_by_the_baseline():
+    from quad_mj.airframe import AIRFRAMES, CRAZYFLIE, get_airframe
+    from quad_mj.control import CascadedController
+    from quad_mj.evaluation import fly
+    from quad_mj.tasks import get_task
+    assert get_airframe("crazyflie") is CRAZYFLIE and set(AIRFRAMES) == {"table1", "crazyflie"}
+    hover = math.sqrt(0.027 * 9.81 / (4 * 3.16e-10))                # 14,476 RPM
+    assert CRAZYFLIE.hover_rpm == pytest.approx(hover)
+    assert CRAZYFLIE.thrust_max * 4 / (0.027 * 9.81) == pytest.approx(2.25, rel=1e-3)   # thrust to weight
+    task = get_task("goal3d").for_airframe(CRAZYFLIE)
+    # the same angular acceleration per unit of action as on the Table I airframe
+    np.testing.assert_allclose(np.array(task.tau_scale) / CRAZYFLIE.inertia,
+                               np.array(get_task("goal3d").tau_scale) / Airframe().inertia)
+    controller = CascadedController(task, airframe=CRAZYFLIE)
+    flights = fly(controller, task, 10, seed=2, airframe=CRAZYFLIE)
+    assert all(f["success"] and not f["crashed"] for f in flights)
+    with pytest.raises(ValueError, match="unknown airframe 'mavic'"):
+        get_airframe("mavic")

@@ -356,3 +356,31 @@ def test_stage_criterion_counts_final_errors_or_held_goals():
     worse = {"eval_success_rate": 0.90, "eval_crash_rate": 0.0, "eval_return_mean": 9.0}
     assert evaluation_score(better, stage3) > evaluation_score(worse, stage3)
     assert evaluation_score(better, stage1) < evaluation_score(worse, stage1)
+
+
+def test_a_crazyflie_run_trains_evaluates_and_exports_on_its_airframe(tmp_path):
+    from quad_mj.rl.checkpoint import run_airframe
+    summary = train(tiny(tmp_path / "cf", "algo=td3", "task=goal3d", "env.airframe=crazyflie", "train.episodes=8"))
+    run = Path(summary["run_dir"])
+    assert run_airframe(run).mass == pytest.approx(0.027)
+    task = ckpt.run_task(run)
+    assert task.tau_scale[0] == pytest.approx(0.05 * 1.4e-5 / 0.0095)
+    with pytest.raises(ValueError, match="env.airframe: unknown airframe"):
+        tiny(tmp_path / "x", "env.airframe=mavic")
+
+
+def test_table2_criterion_flies_the_nominal_pitch_flight(tmp_path):
+    from quad_mj.rl.config import criterion_of
+    from quad_mj.rl.evaluate import stage_criterion
+    cfg = tiny(tmp_path, "algo=td3", "task=pitch", "train.criterion=table2", "train.episodes=8")
+    assert criterion_of(cfg) == "table2" and criterion_of(tiny(tmp_path)) == "final_error"
+    good = {"final_error": 0.01, "t_reach_0_10": 5.0, "rmse_3d": 0.4, "crashed": False}
+    slow = {**good, "t_reach_0_10": 14.0}
+    none = np.zeros(2, bool)
+    assert stage_criterion(cfg, np.zeros(2), none, none, good)
+    assert not stage_criterion(cfg, np.zeros(2), none, none, slow)
+    summary = train(cfg)
+    rows = (Path(summary["run_dir"]) / "eval.csv").read_text().splitlines()
+    assert "table2_rmse_3d" in rows[0] and rows[1].split(",")[-1] != ""     # the flight was flown and logged
+    with pytest.raises(ValueError, match="train.criterion must be one of"):
+        tiny(tmp_path, "train.criterion=fastest")

@@ -26,7 +26,7 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from quad_mj.rl.agents import Agent, make_deterministic_actor, make_stochastic_actor, numpy_policy
-from quad_mj.rl.config import train_task
+from quad_mj.rl.config import airframe_of, train_task
 from quad_mj.tasks import Task, get_task
 
 FORMAT_VERSION = 1
@@ -34,9 +34,11 @@ CHECKPOINT = "checkpoint.pt"
 BEST_POLICY = "best_policy.pt"
 MUST_MATCH = ("algo.name", "task", "network.hidden_sizes", "network.activation",
               "env.rotor_speed_observation", "env.action_repeat", "network.action_limit",
-              "env.position_error_clip", "env.action_history", "env.error_integral", "network.asymmetric_critic")
+              "env.position_error_clip", "env.action_history", "env.error_integral", "network.asymmetric_critic",
+              "env.airframe")
 DEFAULTS = {"env.action_repeat": 1, "network.action_limit": None, "env.position_error_clip": None,
-            "env.action_history": 0, "env.error_integral": 0.0, "network.asymmetric_critic": False}
+            "env.action_history": 0, "env.error_integral": 0.0, "network.asymmetric_critic": False,
+            "env.airframe": "table1"}
 """Values of keys that configs written before the key existed imply."""
 
 
@@ -137,6 +139,11 @@ def run_task(run_dir: str | Path, task_name: str | None = None) -> Task:
     if task_name:
         cfg.task = task_name
     return train_task(cfg)
+
+
+def run_airframe(run_dir: str | Path):
+    """The airframe a run trained on (``env.airframe``)."""
+    return airframe_of(OmegaConf.create(run_config(run_dir)))
 
 
 def load_actor(run_dir: str | Path, task: Task | None = None):

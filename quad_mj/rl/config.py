@@ -20,6 +20,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
+from quad_mj.airframe import Airframe, get_airframe
 from quad_mj.rl.agents import ALGOS
 from quad_mj.sim2real import Sim2Real
 from quad_mj.sim2real import from_config as sim2real_from_config
@@ -110,6 +111,7 @@ def apply_per_algo(cfg: DictConfig, overrides: list[str]) -> DictConfig:
 def validate(cfg: DictConfig) -> None:
     """Raise ValueError naming the first field that is out of range."""
     train_task(cfg)
+    criterion_of(cfg)
     checks = [("env.num_envs", cfg.env.num_envs >= 1), ("optim.lr", cfg.optim.lr > 0),
               ("optim.batch_size", cfg.optim.batch_size >= 1), ("optim.utd_ratio", cfg.optim.utd_ratio > 0),
               ("optim.gamma", 0 < cfg.optim.gamma <= 1), ("optim.polyak", 0 < cfg.optim.polyak <= 1),
@@ -122,6 +124,18 @@ def validate(cfg: DictConfig) -> None:
     if cfg.collector.frames_per_batch % cfg.env.num_envs:
         raise ValueError(f"config: collector.frames_per_batch ({cfg.collector.frames_per_batch}) must be a "
                          f"multiple of env.num_envs ({cfg.env.num_envs})")
+
+
+CRITERIA = ("final_error", "held_goals", "table2")
+
+
+def criterion_of(cfg: DictConfig) -> str:
+    """``train.criterion``, or (null) ``held_goals`` when ``train.success_rate`` is set, else
+    ``final_error``."""
+    name = cfg.train.get("criterion") or ("held_goals" if cfg.train.get("success_rate") is not None else "final_error")
+    if name not in CRITERIA:
+        raise ValueError(f"config: train.criterion must be one of {', '.join(CRITERIA)} (or null), got {name!r}")
+    return name
 
 
 def episode_budget(cfg: DictConfig) -> int:
@@ -142,9 +156,20 @@ def run_dir_of(cfg: DictConfig) -> Path:
     return Path("runs") / f"{cfg.algo.name}_{cfg.task}_{profile}_s{cfg.seed}"
 
 
+def airframe_of(cfg: DictConfig) -> Airframe:
+    """The airframe a config flies: ``env.airframe`` (table1, the paper's; crazyflie)."""
+    try:
+        return get_airframe(cfg.env.get("airframe") or "table1")
+    except ValueError as err:
+        raise ValueError(f"config: env.airframe: {err}") from err
+
+
 def train_task(cfg: DictConfig) -> Task:
-    """The task a config trains on: ``cfg.task`` with the ``env.*`` variants it names."""
+    """The task a config trains on: ``cfg.task`` with the ``env.*`` variants it names, scaled to
+    ``env.airframe`` (:meth:`~quad_mj.tasks.Task.for_airframe`)."""
     task = get_task(cfg.task)
+    if (cfg.env.get("airframe") or "table1") != "table1":
+        task = task.for_airframe(airframe_of(cfg))
     env = cfg.env
     if env.rotor_speed_observation:
         task = task.with_options(rotor_speed_observation=True)

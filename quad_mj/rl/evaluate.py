@@ -16,14 +16,17 @@ import torch
 from omegaconf import DictConfig
 
 from quad_mj.overrides import parse_overrides
-from quad_mj.evaluation import evaluate, fly, make_policy, parse_start, record_flights, suite_task
+from quad_mj.evaluation import (TABLE2_TARGETS, beats_table2, evaluate, fly, make_policy, nominal_pitch_flight,
+                                parse_start, record_flights, suite_task)
 from quad_mj.metrics import format_table
 from quad_mj.rl.agents import Agent, numpy_policy
-from quad_mj.rl.checkpoint import load_policy, run_task
+from quad_mj.airframe import get_airframe
+from quad_mj.rl.checkpoint import load_policy, run_airframe, run_task
+from quad_mj.rl.config import airframe_of, criterion_of
 from quad_mj.tasks import Task, get_task
 
 EVAL_OPTIONS = ("policy", "checkpoint", "task", "episodes", "seed", "start", "horizon", "out", "record", "suite",
-                "alpha_thrust")
+                "alpha_thrust", "airframe")
 ROBUST_SEED = 20251215
 """The robustness suite's seed: no training run or in-training evaluation draws it."""
 
@@ -33,7 +36,7 @@ def evaluate_agent(agent: Agent, task: Task, cfg: DictConfig, run_dir: Path | No
     the ``eval.seed`` starts; the first is recorded under RUN_DIR/flights/."""
     rng_state = torch.get_rng_state()  # evaluation must not shift the training RNG streams
     flights = fly(numpy_policy(agent.actor), task, cfg.eval.rollouts, seed=cfg.eval.seed,
-                  motor_model=cfg.env.motor_model)
+                  airframe=airframe_of(cfg), motor_model=cfg.env.motor_model)
     torch.set_rng_state(rng_state)
     returns = np.array([f["reward"].sum() for f in flights])
     final_errors = np.array([np.linalg.norm(f["position"][-1] - f["goal"]) for f in flights])
@@ -41,33 +44,48 @@ def evaluate_agent(agent: Agent, task: Task, cfg: DictConfig, run_dir: Path | No
     success = np.array([f["success"] for f in flights])
     if run_dir is not None and cfg.eval.record:
         record_flights(flights[:1], run_dir / "flights", task.name, prefix=f"eval_ep{episodes:06d}")
-    solved = stage_criterion(cfg, final_errors, success, crashed)
+    table2 = None
+    if criterion_of(cfg) == "table2":      # Stage 2: the Table II flight itself, from (0, 0, 0)
+        table2 = nominal_pitch_flight(numpy_policy(agent.actor), task)
+        torch.set_rng_state(rng_state)
+    solved = stage_criterion(cfg, final_errors, success, crashed, table2)
+    extra = {} if table2 is None else {f"table2_{k}": table2[k] for k in TABLE2_TARGETS}
     return {"eval_return_mean": float(returns.mean()), "eval_return_std": float(returns.std()),
+            **extra,
             "eval_final_error_mean": float(final_errors.mean()),
             "eval_final_error_max": float(final_errors.max()),
             "eval_success_rate": float(success.mean()), "eval_crash_rate": float(crashed.mean()),
             "solved": int(solved)}
 
 
-def stage_criterion(cfg: DictConfig, final_errors: np.ndarray, success: np.ndarray, crashed: np.ndarray) -> bool:
-    """The stage criterion on one evaluation, no crash in either form:
-    ``train.success_rate`` null: every rollout ends within ``train.success_final_error`` (Stage 1);
-    a number: at least that fraction of the rollouts reached the goal ball and held it for the
-    dwell time at the end (Stage 3: 0.9 of 100 goals)."""
+def stage_criterion(cfg: DictConfig, final_errors: np.ndarray, success: np.ndarray, crashed: np.ndarray,
+                    table2: dict | None = None) -> bool:
+    """The stage criterion on one evaluation (``train.criterion``), no crash in any form:
+    ``final_error`` (Stage 1): every rollout ends within ``train.success_final_error``;
+    ``held_goals`` (Stage 3): at least ``train.success_rate`` of the rollouts reached the goal
+    ball and held it over the last dwell time; ``table2`` (Stage 2): the Table II flight from
+    (0, 0, 0) beats all three of the paper's numbers (:func:`quad_mj.evaluation.beats_table2`)."""
     if crashed.any():
         return False
-    rate = cfg.train.get("success_rate")
-    if rate is None:
-        return bool((final_errors < cfg.train.success_final_error).all())
-    return bool(success.mean() >= float(rate))
+    name = criterion_of(cfg)
+    if name == "table2":
+        return bool(table2 is not None and beats_table2(table2)["all"])
+    if name == "held_goals":
+        return bool(success.mean() >= float(cfg.train.get("success_rate") or 0.9))
+    return bool((final_errors < cfg.train.success_final_error).all())
 
 
 def evaluation_score(result: dict, cfg: DictConfig) -> tuple:
     """How evaluations rank for the best policy: by held goals (less crashes) first when the
-    criterion counts them, then by mean return."""
-    if cfg.train.get("success_rate") is None:
-        return (result["eval_return_mean"],)
-    return (result["eval_success_rate"] - result["eval_crash_rate"], result["eval_return_mean"])
+    criterion counts them; for the Table II criterion by how many of its numbers are beaten;
+    then by mean return."""
+    name = criterion_of(cfg)
+    if name == "held_goals":
+        return (result["eval_success_rate"] - result["eval_crash_rate"], result["eval_return_mean"])
+    if name == "table2" and "table2_final_error" in result:
+        beaten = beats_table2({k: result[f"table2_{k}"] for k in TABLE2_TARGETS} | {"crashed": False})
+        return (sum(beaten[k] for k in TABLE2_TARGETS), result["eval_return_mean"])
+    return (result["eval_return_mean"],)
 
 
 def _int_option(pairs: dict, key: str, default: int, minimum: int) -> int:
@@ -94,20 +112,25 @@ def main(args: list[str]) -> int:
     robust = suite == "robust"
     episodes = _int_option(pairs, "episodes", 100 if robust else 5, 1)
     seed = _int_option(pairs, "seed", ROBUST_SEED if robust else 0, 0)
-    if checkpoint:   # the task the run trained on: its observation, action repeat, variants
+    if checkpoint and ("alpha_thrust" in pairs or "airframe" in pairs):
+        raise ValueError("alpha_thrust= and airframe= apply to built-in policies; a trained policy keeps its run's")
+    if checkpoint:   # the task the run trained on: its observation, action repeat, variants, airframe
         task = suite_task(run_task(checkpoint, pairs.get("task") or ("goal3d" if robust else None)), suite)
+        airframe = run_airframe(checkpoint)
         policy, reset = load_policy(checkpoint, task), None
     else:
+        airframe = get_airframe(pairs.get("airframe"))
         task = suite_task(get_task(pairs.get("task") or ("goal3d" if robust else "hover")), suite)
+        if "airframe" in pairs and pairs["airframe"] != "table1":
+            task = task.for_airframe(airframe)
         if "alpha_thrust" in pairs:                # a built-in policy may fly a wider thrust channel
             task = task.with_options(alpha_thrust=float(pairs["alpha_thrust"]))
-        policy, reset = make_policy(pairs["policy"], task)
-    if checkpoint and "alpha_thrust" in pairs:
-        raise ValueError("alpha_thrust= applies to built-in policies; a trained policy keeps its run's")
+        policy, reset = make_policy(pairs["policy"], task, airframe)
     out = pairs.get("out", f"eval_{task.name}")
     result = evaluate(policy, task, episodes, out=out, record=pairs.get("record", "true").lower() != "false",
                       seed=seed, start=parse_start(pairs.get("start")),
-                      horizon=float(pairs["horizon"]) if "horizon" in pairs else None, reset_policy=reset)
+                      horizon=float(pairs["horizon"]) if "horizon" in pairs else None, reset_policy=reset,
+                      airframe=airframe)
     print(format_table(result["aggregate"]))
     for name, bins in result.get("breakdown", {}).items():
         print(f"  {name}: " + "; ".join(f"{label}: {b['success_rate']:.0%} held, {b['crash_rate']:.0%} crashed "

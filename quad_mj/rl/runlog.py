@@ -11,7 +11,7 @@ from omegaconf import DictConfig
 TRAIN_FIELDS = ["episodes", "env_steps", "wall_time", "train_return"]
 EVAL_FIELDS = ["episodes", "env_steps", "wall_time", "eval_return_mean", "eval_return_std",
                "eval_final_error_mean", "eval_final_error_max", "eval_success_rate", "eval_crash_rate",
-               "solved"]
+               "solved", "table2_final_error", "table2_t_reach_0_10", "table2_rmse_3d"]
 
 
 class RunLog:

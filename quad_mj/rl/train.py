@@ -102,7 +102,8 @@ def evaluate_and_keep_best(agent, task, cfg, run_dir: Path, counters: dict, log:
         counters["best_eval"] = score if best is None else max(score, best)
         if first_solve:
             counters["solved_at"] = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
-                                     "wall_time": round(counters["wall_time"], 1)}
+                                     "wall_time": round(counters["wall_time"], 1),
+                                     "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
         save_best_policy(run_dir, agent, cfg, task, row, counters)
     counters["next_eval"] += int(cfg.eval.every_episodes)
     return result
@@ -243,7 +244,8 @@ def train(cfg: DictConfig) -> dict:
     save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
     log.close()
     summary = {"run_dir": str(run_dir), "stop_reason": stop_reason, "last_losses": learner.stats(),
-               **{k: counters[k] for k in ("env_steps", "episodes", "updates", "wall_time", "best_eval", "solved_at")}}
+               **{k: counters[k] for k in ("env_steps", "episodes", "updates", "wall_time", "best_eval", "solved_at")},
+               "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"quad-mj train: {stop_reason}; {counters['episodes']} episodes, {counters['env_steps']} env steps, "
           f"{counters['wall_time']:.0f} s; solved at {counters['solved_at']}; run in {run_dir}")

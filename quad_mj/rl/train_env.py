@@ -13,6 +13,7 @@ from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 
 from quad_mj.envs.core import GoalCurriculum
 from quad_mj.envs.torchrl_env import QuadTorchEnv
+from quad_mj.rl.config import airframe_of
 from quad_mj.rl.curriculum import curriculum_of
 
 
@@ -26,7 +27,7 @@ def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offse
     ``curriculum``: the goal-distance curriculum the env applies at its resets.
     """
     env = QuadTorchEnv(task, cfg.env.num_envs if num_envs is None else int(num_envs), seed=cfg.seed,
-                       motor_model=cfg.env.motor_model, nthread=nthread,
+                       airframe=airframe_of(cfg), motor_model=cfg.env.motor_model, nthread=nthread,
                        privileged_state=bool(cfg.network.get("asymmetric_critic", False)))
     if row_offset:
         env.core.row_offset = int(row_offset)

@@ -1,0 +1,220 @@
+"""``quad-mj export``: a trained policy out of the simulator, as ONNX or as one C99 file.
+
+    quad-mj export checkpoint=RUN format=onnx out=policy.onnx
+    quad-mj export checkpoint=RUN format=c out=policy.c [task=goal3d]
+
+What leaves is the deterministic actor of the run's best policy, observation -> action: the MLP,
+then the squashing onto the action bounds, ``low + (high - low) (tanh(x) + 1) / 2`` (for SAC and
+PPO ``x`` is the mean of the tanh-normal, for DDPG and TD3 the network's output). The C file
+also carries Action2RPM (25)-(29) of the nominal airframe, ``quad_mj_action_to_rpm``: what a
+firmware needs between the action and the motors. The observation layout, its units and the
+scaling are written at the top of each file and in docs/sim2real.md ("Leaving the simulator").
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from quad_mj.mixer import CHANNEL_NAMES
+from quad_mj.overrides import parse_overrides
+from quad_mj.rl.checkpoint import load_actor, run_airframe, run_task
+from quad_mj.tasks import Task
+
+FORMATS = ("onnx", "c")
+_ACTIVATIONS = {nn.ReLU: "relu", nn.Tanh: "tanh", nn.ELU: "elu", nn.SiLU: "silu"}
+
+
+class ExportedPolicy(nn.Module):
+    """The deterministic actor as plain layers: ``Linear``/activation pairs, the output rows that
+    are the action (the mean half for a stochastic actor), and the tanh squashing."""
+
+    def __init__(self, layers: list[nn.Linear], activation: type, action_dim: int, low, high):
+        super().__init__()
+        self.layers = nn.ModuleList(layers)
+        self.activation = activation()
+        self.action_dim = action_dim
+        self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        x = observation
+        for layer in self.layers[:-1]:
+            x = self.activation(layer(x))
+        x = self.layers[-1](x)[..., :self.action_dim]
+        return self.low + (self.high - self.low) * (torch.tanh(x) + 1.0) / 2.0
+
+
+def exported_policy(actor, action_dim: int) -> ExportedPolicy:
+    """The :class:`ExportedPolicy` of a TorchRL actor from :mod:`quad_mj.rl.agents`."""
+    linears = [m for m in actor.modules() if isinstance(m, nn.Linear)]
+    activations = {type(m) for m in actor.modules() if type(m) in _ACTIVATIONS}
+    if not linears or len(activations) != 1:
+        raise ValueError("the actor is not a plain MLP with one activation type; it cannot be exported")
+    bounds = _action_bounds(actor)
+    layers = [nn.Linear(m.in_features, m.out_features) for m in linears]
+    for new, old in zip(layers, linears):
+        new.load_state_dict(old.state_dict())
+    return ExportedPolicy(layers, activations.pop(), action_dim, *bounds).eval()
+
+
+def _action_bounds(actor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The actor's [low, high]: the tanh-normal's bounds, or the TanhModule's action spec."""
+    for module in actor.modules():
+        kwargs = getattr(module, "distribution_kwargs", None)
+        if kwargs and "low" in kwargs:
+            return torch.as_tensor(kwargs["low"]).clone(), torch.as_tensor(kwargs["high"]).clone()
+        spec = getattr(module, "spec", None)
+        if spec is not None and "action" in getattr(spec, "keys", lambda: [])():
+            space = spec["action"].space
+            return space.low.clone(), space.high.clone()
+    raise ValueError("cannot find the actor's action bounds")
+
+
+def layout_lines(task: Task) -> list[str]:
+    """The observation layout as text: index range, name, units."""
+    units = {"position_error": "p - p_goal [m], inertial frame" + (
+                f", scaled down to norm <= {task.position_error_clip} m" if math.isfinite(task.position_error_clip) else ""),
+             "euler": "Z-Y-X Euler angles (phi, theta, psi) [rad]",
+             "body_velocity": "(U, V, W) = R_ib^T v [m/s], body frame",
+             "body_rates": "(P, Q, R) [rad/s], body frame",
+             "previous_action": "the full 4-channel action of the last decision, clipped to [-1, 1] (locked channels 0)",
+             "rotor_speed": "realized rotor speeds w_i / w_hover - 1",
+             "action_history": f"the {task.action_history} full actions before the previous one, most recent first",
+             "error_integral": f"integral of the observed position error over the episode [m s], clipped to "
+                               f"+-{task.error_integral}"}
+    lines, at = [], 0
+    for name, size in task.observation_layout:
+        lines.append(f"obs[{at}:{at + size}]  {name}: {units[name]}")
+        at += size
+    return lines
+
+
+def _c_float(value: float) -> str:
+    """A C float literal that parses back to the same float32 (always with a dot or exponent)."""
+    text = f"{float(value):.9g}"
+    return text + ("f" if any(c in text for c in ".en") else ".0f")
+
+
+def _c_array(name: str, values: np.ndarray) -> str:
+    """A C99 float array of ``values`` (1-D or 2-D), nested braces per row."""
+    values = np.asarray(values, dtype=np.float32)
+
+    def row(r):
+        return "{" + ", ".join(_c_float(v) for v in r) + "}"
+    body = row(values) if values.ndim == 1 else "{\n  " + ",\n  ".join(row(r) for r in values) + "}"
+    dims = "".join(f"[{d}]" for d in values.shape)
+    return f"static const float {name}{dims} = {body};"
+
+
+def to_c(policy: ExportedPolicy, task: Task, airframe, source: str) -> str:
+    """One dependency-free C99 file: the weights, ``quad_mj_policy`` and ``quad_mj_action_to_rpm``."""
+    layers = list(policy.layers)
+    act = _ACTIVATIONS[type(policy.activation)]
+    obs_dim, action_dim = layers[0].in_features, policy.action_dim
+    width = max(layer.out_features for layer in layers)
+    parts = ["/* quad_mj policy, exported by `quad-mj export` from " + source + ".",
+             " *",
+             f" * quad_mj_policy(obs, action): observation ({obs_dim} floats) -> action ({action_dim} floats) of the",
+             f" * task {task.name!r}, channels " + ", ".join(CHANNEL_NAMES[c] for c in task.channels) + ".",
+             " * Observation layout:"]
+    parts += [" *   " + line for line in layout_lines(task)]
+    parts += [" * Action: each entry in [low, high] of the actor's bounds, a fraction of the channel's full scale:",
+              f" *   thrust T = T_hover (1 + {task.alpha_thrust} a_T), torques tau = (tau_x, tau_y, tau_z) scale "
+              f"{tuple(task.tau_scale)} N m x a.",
+              f" * One decision every {task.action_repeat} x 5 ms; quad_mj_action_to_rpm maps the full action to rotor",
+              " * speeds [RPM] as the simulator's mixer does (25)-(29), for the airframe the run was trained on.",
+              " */", "", "#include <math.h>", "",
+              f"#define QUAD_MJ_OBS_DIM {obs_dim}", f"#define QUAD_MJ_ACTION_DIM {action_dim}", ""]
+    for i, layer in enumerate(layers):
+        w = layer.weight.detach().numpy()
+        b = layer.bias.detach().numpy()
+        if i == len(layers) - 1:
+            w, b = w[:action_dim], b[:action_dim]
+        parts += [_c_array(f"W{i}", w), _c_array(f"B{i}", b)]
+    parts += [_c_array("LOW", policy.low.numpy()), _c_array("HIGH", policy.high.numpy()), ""]
+    activation = {"relu": "return x > 0.0f ? x : 0.0f;", "tanh": "return tanhf(x);",
+                  "elu": "return x > 0.0f ? x : expf(x) - 1.0f;", "silu": "return x / (1.0f + expf(-x));"}[act]
+    parts += [f"static float activation(float x) {{ {activation} }}", "",
+              "static void dense(const float *w, const float *b, int in, int out, const float *x, float *y, int act) {",
+              "  for (int o = 0; o < out; o++) {",
+              "    float s = b[o];",
+              "    for (int i = 0; i < in; i++) s += w[o * in + i] * x[i];",
+              "    y[o] = act ? activation(s) : s;",
+              "  }",
+              "}", "",
+              "void quad_mj_policy(const float obs[QUAD_MJ_OBS_DIM], float action[QUAD_MJ_ACTION_DIM]) {",
+              f"  float a[{width}], b[{width}];"]
+    src = "obs"
+    for i, layer in enumerate(layers):
+        out = layer.out_features if i < len(layers) - 1 else action_dim
+        dst = "a" if i % 2 == 0 else "b"
+        last = i == len(layers) - 1
+        parts.append(f"  dense(&W{i}[0][0], B{i}, {layer.in_features}, {out}, {src}, {dst}, {0 if last else 1});")
+        src = dst
+    parts += ["  for (int k = 0; k < QUAD_MJ_ACTION_DIM; k++)",
+              f"    action[k] = LOW[k] + (HIGH[k] - LOW[k]) * (tanhf({src}[k]) + 1.0f) * 0.5f;",
+              "}", ""]
+    pinv = np.asarray(airframe.allocation_pinv)
+    parts += ["/* (25)-(29): full action (a_T, a_tau_x, a_tau_y, a_tau_z), locked channels 0, -> rotor speeds [RPM]. */",
+              _c_array("PINV", pinv), "",
+              "void quad_mj_action_to_rpm(const float full_action[4], float rpm[4]) {",
+              "  float a[4], u[4];",
+              "  for (int k = 0; k < 4; k++) a[k] = full_action[k] < -1.0f ? -1.0f : (full_action[k] > 1.0f ? 1.0f : full_action[k]);",
+              f"  u[0] = {_c_float(airframe.hover_thrust)} * (1.0f + {_c_float(task.alpha_thrust)} * a[0]);",
+              f"  u[1] = {_c_float(task.tau_scale[0])} * a[1];",
+              f"  u[2] = {_c_float(task.tau_scale[1])} * a[2];",
+              f"  u[3] = {_c_float(task.tau_scale[2])} * a[3];",
+              "  for (int r = 0; r < 4; r++) {",
+              "    float w2 = PINV[r][0] * u[0] + PINV[r][1] * u[1] + PINV[r][2] * u[2] + PINV[r][3] * u[3];",
+              "    float w = sqrtf(w2 > 0.0f ? w2 : 0.0f);",
+              f"    rpm[r] = w < {_c_float(airframe.rpm_min)} ? {_c_float(airframe.rpm_min)} : "
+              f"(w > {_c_float(airframe.rpm_max)} ? {_c_float(airframe.rpm_max)} : w);",
+              "  }",
+              "}", ""]
+    return "\n".join(parts)
+
+
+def export(checkpoint: str | Path, fmt: str, out: str | Path, task_name: str | None = None) -> Path:
+    """Write the run's best policy to ``out`` as ``fmt`` (onnx | c); returns the path."""
+    if fmt not in FORMATS:
+        raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    task = run_task(checkpoint, task_name)
+    actor, saved = load_actor(checkpoint, None)
+    if saved["obs_dim"] != task.observation_dim or saved["action_dim"] != task.action_dim:
+        raise ValueError(f"checkpoint {checkpoint} holds an actor of observation size {saved['obs_dim']} and action size "
+                         f"{saved['action_dim']}, but task {task.name!r} with this run's observation options has the "
+                         f"layout {[name for name, _ in task.observation_layout]} ({task.observation_dim} values) and "
+                         f"{task.action_dim} actions; export with the task the run was trained on")
+    policy = exported_policy(actor, task.action_dim)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if fmt == "onnx":
+        dummy = torch.zeros(1, task.observation_dim)
+        torch.onnx.export(policy, (dummy,), str(out), input_names=["observation"], output_names=["action"],
+                          dynamic_axes={"observation": {0: "batch"}, "action": {0: "batch"}}, dynamo=False)
+        import onnx
+        model = onnx.load(str(out))
+        model.doc_string = "quad_mj policy; observation layout: " + "; ".join(layout_lines(task))
+        onnx.save(model, str(out))
+    else:
+        out.write_text(to_c(policy, task, run_airframe(checkpoint), str(Path(checkpoint).name)))
+    return out
+
+
+def main(args: list[str]) -> int:
+    pairs, rest = parse_overrides(args)
+    known = {"checkpoint", "format", "out", "task"}
+    if rest or set(pairs) - known:
+        raise ValueError(f"unknown export option(s) {sorted(set(pairs) - known) + rest}; known: {sorted(known)}")
+    if "checkpoint" not in pairs:
+        raise ValueError("give checkpoint=RUN_DIR (a quad-mj train run directory)")
+    fmt = pairs.get("format", "onnx")
+    out = pairs.get("out", f"policy.{fmt}")
+    path = export(pairs["checkpoint"], fmt, out, pairs.get("task"))
+    print(f"wrote {path}")
+    return 0
