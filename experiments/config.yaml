@@ -107,6 +107,7 @@ optim:
   gamma: 0.99
   polyak: 0.005        # target networks: theta' <- (1 - polyak) theta' + polyak theta
   utd_ratio: 1.0       # gradient updates per collected env step
+  n_steps: 1           # DDPG/TD3/SAC: n-step returns (1 = one-step TD targets; cut at episode and batch ends)
   reward_scale: 1.0    # the learner sees reward * reward_scale (logs show the true reward)
   max_grad_norm: null
   weight_decay: 0.0
@@ -124,6 +125,13 @@ network:
                              # plant draw, wind) instead of the observation; the actor does not
   action_limit: null   # actor output bound per action entry in (0, 1], e.g. [1, 0.2, 0.2, 0.2]:
                        # the policy commands at most that fraction of a channel's full scale
+  observation_norm: false    # actor and critics normalize their inputs by the running mean/std of
+                             # the collected observations (inside the networks: checkpoints, eval
+                             # and export carry the statistics)
+  observation_norm_clip: 10.0  # normalized inputs are clipped to +-this
+  critic_hidden_sizes: null  # the critics' hidden sizes (null: hidden_sizes), e.g. [512, 512]
+  critic_layer_norm: false   # a LayerNorm after every hidden layer of the critics (BRO/SimBa style);
+                             # no target networks: optim.polyak=1.0
 
 replay:
   size: 1000000

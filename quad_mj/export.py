@@ -23,6 +23,7 @@ from torch import nn
 from quad_mj.mixer import CHANNEL_NAMES
 from quad_mj.overrides import parse_overrides
 from quad_mj.rl.checkpoint import load_actor, run_airframe, run_task
+from quad_mj.rl.normalization import norms_of
 from quad_mj.tasks import Task
 
 FORMATS = ("onnx", "c")
@@ -30,19 +31,28 @@ _ACTIVATIONS = {nn.ReLU: "relu", nn.Tanh: "tanh", nn.ELU: "elu", nn.SiLU: "silu"
 
 
 class ExportedPolicy(nn.Module):
-    """The deterministic actor as plain layers: ``Linear``/activation pairs, the output rows that
-    are the action (the mean half for a stochastic actor), and the tanh squashing."""
+    """The deterministic actor as plain layers: the observation normalization if the run used
+    one (``network.observation_norm``: ``clamp((obs - loc) / scale, -clip, clip)``),
+    ``Linear``/activation pairs, the output rows that are the action (the mean half for a
+    stochastic actor), and the tanh squashing."""
 
-    def __init__(self, layers: list[nn.Linear], activation: type, action_dim: int, low, high):
+    def __init__(self, layers: list[nn.Linear], activation: type, action_dim: int, low, high, norm=None):
         super().__init__()
         self.layers = nn.ModuleList(layers)
         self.activation = activation()
         self.action_dim = action_dim
         self.register_buffer("low", torch.as_tensor(low, dtype=torch.float32))
         self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
+        self.normalizes = norm is not None
+        if norm is not None:
+            loc, scale, self.clip = norm
+            self.register_buffer("obs_loc", torch.as_tensor(loc, dtype=torch.float32).clone())
+            self.register_buffer("obs_scale", torch.as_tensor(scale, dtype=torch.float32).clone())
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         x = observation
+        if self.normalizes:
+            x = ((x - self.obs_loc) / self.obs_scale).clamp(-self.clip, self.clip)
         for layer in self.layers[:-1]:
             x = self.activation(layer(x))
         x = self.layers[-1](x)[..., :self.action_dim]
@@ -59,7 +69,10 @@ def exported_policy(actor, action_dim: int) -> ExportedPolicy:
     layers = [nn.Linear(m.in_features, m.out_features) for m in linears]
     for new, old in zip(layers, linears):
         new.load_state_dict(old.state_dict())
-    return ExportedPolicy(layers, activations.pop(), action_dim, *bounds).eval()
+    norm = norms_of(actor).get("observation")
+    if norm is not None:
+        norm = (norm.stat("loc").detach(), norm.stat("scale").detach(), norm.clip)
+    return ExportedPolicy(layers, activations.pop(), action_dim, *bounds, norm=norm).eval()
 
 
 def _action_bounds(actor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -137,6 +150,10 @@ def to_c(policy: ExportedPolicy, task: Task, airframe, source: str) -> str:
             w, b = w[:action_dim], b[:action_dim]
         parts += [_c_array(f"W{i}", w), _c_array(f"B{i}", b)]
     parts += [_c_array("LOW", policy.low.numpy()), _c_array("HIGH", policy.high.numpy()), ""]
+    if policy.normalizes:
+        parts += ["/* network.observation_norm: x = clamp((obs - OBS_LOC) / OBS_SCALE, -OBS_CLIP, OBS_CLIP). */",
+                  _c_array("OBS_LOC", policy.obs_loc.numpy()), _c_array("OBS_SCALE", policy.obs_scale.numpy()),
+                  f"#define OBS_CLIP {_c_float(policy.clip)}", ""]
     activation = {"relu": "return x > 0.0f ? x : 0.0f;", "tanh": "return tanhf(x);",
                   "elu": "return x > 0.0f ? x : expf(x) - 1.0f;", "silu": "return x / (1.0f + expf(-x));"}[act]
     parts += [f"static float activation(float x) {{ {activation} }}", "",
@@ -150,6 +167,13 @@ def to_c(policy: ExportedPolicy, task: Task, airframe, source: str) -> str:
               "void quad_mj_policy(const float obs[QUAD_MJ_OBS_DIM], float action[QUAD_MJ_ACTION_DIM]) {",
               f"  float a[{width}], b[{width}];"]
     src = "obs"
+    if policy.normalizes:
+        parts += ["  float x[QUAD_MJ_OBS_DIM];",
+                  "  for (int i = 0; i < QUAD_MJ_OBS_DIM; i++) {",
+                  "    float v = (obs[i] - OBS_LOC[i]) / OBS_SCALE[i];",
+                  "    x[i] = v < -OBS_CLIP ? -OBS_CLIP : (v > OBS_CLIP ? OBS_CLIP : v);",
+                  "  }"]
+        src = "x"
     for i, layer in enumerate(layers):
         out = layer.out_features if i < len(layers) - 1 else action_dim
         dst = "a" if i % 2 == 0 else "b"

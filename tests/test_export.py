@@ -25,7 +25,9 @@ TINY = ["env.num_envs=4", "env.horizon=0.25", "collector.frames_per_batch=64", "
         "train.max_minutes=null", "train.stop_on_success=false", "train.episodes=8", "train.quiet=true"]
 RUNS = {"ppo": ["algo=ppo", "task=goal3d", "env.rotor_speed_observation=true", "network.action_limit=[1,0.2,0.2,0.2]",
                 "algo.steps_per_env=16", "algo.epochs=1", "algo.minibatch_size=64"],
-        "td3": ["algo=td3", "task=pitch", "env.error_integral=0.5", "env.action_history=2"]}
+        "td3": ["algo=td3", "task=pitch", "env.error_integral=0.5", "env.action_history=2"],
+        # the statistics are exported too; clip 2 so that the clamp is exercised
+        "sac_norm": ["algo=sac", "task=goal3d", "network.observation_norm=true", "network.observation_norm_clip=2"]}
 
 
 @pytest.fixture(scope="module", params=list(RUNS))
@@ -96,5 +98,9 @@ def test_exported_module_is_the_deterministic_actor(run):
     actor, saved = load_actor(run)
     obs, task = observations(run, 64)
     import torch
-    got = exported_policy(actor, task.action_dim)(torch.as_tensor(obs)).detach().numpy()
+    exported = exported_policy(actor, task.action_dim)
+    got = exported(torch.as_tensor(obs)).detach().numpy()
     np.testing.assert_allclose(got, numpy_policy(actor)(obs), atol=1e-6)
+    assert exported.normalizes == saved["config"]["network"]["observation_norm"]
+    if exported.normalizes:                  # trained statistics, not the identity
+        assert (exported.obs_scale - 1).abs().max() > 1e-3 and exported.obs_loc.abs().max() > 1e-3

@@ -98,6 +98,119 @@ def test_off_policy_update_matches_today(algo, extra, learner):
     assert lrn.num_updates == 4
 
 
+def options_batch(n, obs, act, seed=0, n_steps=1):
+    """A replay batch with the privileged state (asymmetric critics) and, for n-step
+    targets, the steps to the bootstrap observation."""
+    batch = replay_batch(n, obs, act, seed)
+    g = torch.Generator().manual_seed(seed + 1000)
+    batch["state"] = torch.randn(n, PRIVILEGED_DIM, generator=g) * 2 + 0.5
+    batch["next", "state"] = torch.randn(n, PRIVILEGED_DIM, generator=g) * 2 + 0.5
+    if n_steps > 1:
+        batch["steps_to_next_obs"] = torch.randint(1, n_steps + 1, (n, 1), generator=g)
+    return batch
+
+
+OPTION_CASES = [   # the named off-policy options of issue 14, alone and together
+    ["network.observation_norm=true"],
+    ["network.critic_layer_norm=true", "network.critic_hidden_sizes=[96,96,96]"],
+    ["network.asymmetric_critic=true"],
+    ["optim.n_steps=3"],
+    ["optim.polyak=1.0", "network.critic_layer_norm=true"],       # no target networks
+    ["network.observation_norm=true", "network.asymmetric_critic=true", "optim.n_steps=5",
+     "network.critic_layer_norm=true"],
+]
+
+
+@pytest.mark.parametrize("learner", ["native", "torchrl"])
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "sac"])
+@pytest.mark.parametrize("extra", OPTION_CASES, ids=lambda e: "+".join(x.split("=")[0].split(".")[-1] for x in e))
+def test_off_policy_options_match_torchrl(algo, extra, learner):
+    """Each option, on the native path, updates as TorchRL's loss module does on the same batch
+    (TD3 with an asymmetric critic: test_td3_asymmetric_critic_reads_the_state)."""
+    from quad_mj.rl.normalization import update_observation_norms
+    if algo == "td3" and "network.asymmetric_critic=true" in extra:
+        pytest.skip("TorchRL's TD3Loss cannot feed its critics the state")
+    cfg, today, fast = twins(algo, PITCH, extra)
+    n_steps = int(cfg.optim.n_steps)
+    lrn = OffPolicyLearner(fast, cfg, learner=learner)
+    assert lrn.native == (learner == "native")
+    if cfg.network.observation_norm:          # statistics far from (0, 1), as after collection
+        stats = options_batch(4096, PITCH["obs"], PITCH["act"], seed=99)
+        stats["observation"] = stats["observation"] * 5 - 3
+        assert update_observation_norms(today, stats)
+        sync(today, fast)
+    start = copy.deepcopy(today.loss.state_dict())
+    for i in range(4):
+        sync(today, fast)
+        batch = options_batch(256, PITCH["obs"], PITCH["act"], seed=i, n_steps=n_steps)
+        torch.manual_seed(100 + i)
+        expected = off_policy_update(today, batch.clone(), cfg, i)
+        torch.manual_seed(100 + i)
+        lrn.update(batch.clone())
+        assert max_diff(today, fast) < 1e-5, (algo, extra, i, max_diff(today, fast))
+        for k, v in lrn.stats().items():
+            if not (algo == "td3" and k == "loss_actor" and i % 2):
+                assert abs(v - expected[k]) <= 1e-5 * max(1.0, abs(expected[k])), (k, v, expected[k])
+    assert changed(start, fast) > 1e-4
+
+
+def test_td3_asymmetric_critic_reads_the_state():
+    """TD3 with the privileged state in its critics: the native losses equal the TD3 losses
+    written out on TorchRL's own modules (TorchRL's TD3Loss cannot be the reference: it passes
+    its critics only the actor's input keys, and the torchrl learner refuses the combination)."""
+    from torch.func import functional_call
+    extra = ["network.asymmetric_critic=true", "optim.n_steps=3", "network.observation_norm=true",
+             "algo.policy_noise=0.0"]
+    cfg, agent, _ = twins("td3", PITCH, extra)
+    with pytest.raises(ValueError, match="asymmetric_critic with algo=td3"):
+        OffPolicyLearner(agent, cfg, learner="torchrl")
+    lrn = OffPolicyLearner(agent, cfg)
+    assert lrn.native and lrn.critic_key == "state"
+    L = agent.loss
+    batch = options_batch(256, PITCH["obs"], PITCH["act"], seed=4, n_steps=3)
+
+    def actor(params, obs):
+        return functional_call(L.actor_network, dict(params.flatten_keys(".").items()),
+                               (TensorDict({"observation": obs}, obs.shape[:1]),))["action"]
+
+    def q(params, member, state, action):
+        p = {k: v[member] for k, v in params.flatten_keys(".").items()}
+        td = TensorDict({"state": state, "action": action}, state.shape[:1])
+        return functional_call(L.qvalue_network, p, (td,))["state_action_value"].squeeze(-1)
+
+    with torch.no_grad():
+        nobs, nstate = batch["next", "observation"], batch["next", "state"]
+        next_action = actor(L.target_actor_network_params, nobs)
+        next_q = torch.minimum(q(L.target_qvalue_network_params, 0, nstate, next_action),
+                               q(L.target_qvalue_network_params, 1, nstate, next_action))
+        gamma = cfg.optim.gamma ** batch["steps_to_next_obs"].squeeze(-1).float()
+        target = batch["next", "reward"].squeeze(-1) + gamma * (~batch["next", "terminated"].squeeze(-1)) * next_q
+        expected_critic = sum(((q(L.qvalue_network_params, m, batch["state"], batch["action"]) - target) ** 2).mean()
+                              for m in (0, 1))
+        expected_actor = -q(L.qvalue_network_params, 0, batch["state"],
+                            actor(L.actor_network_params, batch["observation"])).mean()
+    lrn.update(batch)
+    got = lrn.stats()
+    assert abs(got["loss_qvalue"] - float(expected_critic)) <= 1e-5 * abs(float(expected_critic))
+    assert abs(got["loss_actor"] - float(expected_actor)) <= 1e-5 * max(1.0, abs(float(expected_actor)))
+
+
+def test_options_change_what_the_update_computes():
+    """The options are not no-ops: each gives another critic loss than the plain TD3 on the
+    same batch and start."""
+    def critic_loss(extra):
+        cfg = load_config(["algo=td3", *PITCH["overrides"], *extra])
+        torch.manual_seed(0)
+        agent = make_agent("td3", PITCH["obs"], PITCH["act"], cfg)
+        lrn = OffPolicyLearner(agent, cfg)
+        torch.manual_seed(1)
+        lrn.update(options_batch(256, PITCH["obs"], PITCH["act"], seed=3, n_steps=3))
+        return lrn.stats()["loss_qvalue"]
+    plain = critic_loss([])
+    for extra in (["network.asymmetric_critic=true"], ["optim.n_steps=3"], ["network.critic_layer_norm=true"]):
+        assert abs(critic_loss(extra) - plain) > 1e-6 * abs(plain), extra
+
+
 def test_sample_and_update_draws_from_the_buffer():
     from torchrl.data import LazyTensorStorage, ReplayBuffer
     cfg, today, fast = twins("td3", PITCH)

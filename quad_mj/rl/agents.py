@@ -23,6 +23,7 @@ from torchrl.objectives import ClipPPOLoss, DDPGLoss, SACLoss, SoftUpdate, TD3Lo
 from torchrl.objectives.value import GAE
 
 from quad_mj.envs.core import PRIVILEGED_DIM
+from quad_mj.rl.normalization import NormalizedMLP, ObservationNorm
 
 ALGOS = ("ddpg", "td3", "sac", "ppo")
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "silu": nn.SiLU}
@@ -42,12 +43,32 @@ class Agent:
     advantage: GAE | None = None
 
 
-def _mlp(in_features: int, out_features: int, cfg) -> MLP:
+def _mlp(in_features: int, out_features: int, cfg, hidden_sizes=None, layer_norm: bool = False) -> MLP:
     act = cfg.network.activation
     if act not in ACTIVATIONS:
         raise ValueError(f"network.activation must be one of {sorted(ACTIVATIONS)}, got {act!r}")
-    return MLP(in_features=in_features, out_features=out_features,
-               num_cells=list(cfg.network.hidden_sizes), activation_class=ACTIVATIONS[act])
+    cells = list(cfg.network.hidden_sizes if hidden_sizes is None else hidden_sizes)
+    if not cells or not all(isinstance(c, int) and c > 0 for c in cells):
+        raise ValueError(f"config: network.hidden_sizes / critic_hidden_sizes must be a list of positive "
+                         f"integers, got {cells!r}")
+    norm = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": c} for c in cells]} if layer_norm else {}
+    return MLP(in_features=in_features, out_features=out_features, num_cells=cells,
+               activation_class=ACTIVATIONS[act], **norm)
+
+
+def _normalized(key: str, size: int, mlp: nn.Module, cfg) -> nn.Module:
+    """``mlp`` behind an :class:`ObservationNorm` of input ``key`` when
+    ``network.observation_norm`` is on (off by default), else ``mlp`` itself."""
+    if not cfg.network.get("observation_norm", False):
+        return mlp
+    return NormalizedMLP(ObservationNorm(key, size, clip=float(cfg.network.get("observation_norm_clip", 10.0))), mlp)
+
+
+def _critic_mlp(in_features: int, cfg) -> MLP:
+    """The critic's trunk: ``network.critic_hidden_sizes`` (null: the actor's sizes) and, with
+    ``network.critic_layer_norm``, a LayerNorm after every hidden layer (BRO / SimBa style)."""
+    return _mlp(in_features, 1, cfg, hidden_sizes=cfg.network.get("critic_hidden_sizes"),
+                layer_norm=bool(cfg.network.get("critic_layer_norm", False)))
 
 
 def _action_spec(action_dim: int) -> Bounded:
@@ -78,13 +99,15 @@ def _actor_spec(limit: torch.Tensor) -> Bounded:
 
 
 def make_deterministic_actor(obs_dim: int, action_dim: int, cfg) -> TensorDictSequential:
-    net = TensorDictModule(_mlp(obs_dim, action_dim, cfg), in_keys=["observation"], out_keys=["param"])
+    net = TensorDictModule(_normalized("observation", obs_dim, _mlp(obs_dim, action_dim, cfg), cfg),
+                           in_keys=["observation"], out_keys=["param"])
     return TensorDictSequential(net, TanhModule(in_keys=["param"], out_keys=["action"],
                                                 spec=_actor_spec(action_limit(action_dim, cfg))))
 
 
 def make_stochastic_actor(obs_dim: int, action_dim: int, cfg) -> ProbabilisticActor:
-    net = nn.Sequential(_mlp(obs_dim, 2 * action_dim, cfg), NormalParamExtractor())
+    net = nn.Sequential(_normalized("observation", obs_dim, _mlp(obs_dim, 2 * action_dim, cfg), cfg),
+                        NormalParamExtractor())
     module = TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"])
     limit = action_limit(action_dim, cfg)
     return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=_actor_spec(limit),
@@ -105,12 +128,12 @@ def critic_input(obs_dim: int, cfg) -> tuple[str, int]:
 
 def make_qvalue(obs_dim: int, action_dim: int, cfg) -> ValueOperator:
     key, size = critic_input(obs_dim, cfg)
-    return ValueOperator(_mlp(size + action_dim, 1, cfg), in_keys=[key, "action"])
+    return ValueOperator(_normalized(key, size, _critic_mlp(size + action_dim, cfg), cfg), in_keys=[key, "action"])
 
 
 def make_value(obs_dim: int, cfg) -> ValueOperator:
     key, size = critic_input(obs_dim, cfg)
-    return ValueOperator(_mlp(size, 1, cfg), in_keys=[key])
+    return ValueOperator(_normalized(key, size, _critic_mlp(size, cfg), cfg), in_keys=[key])
 
 
 def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:

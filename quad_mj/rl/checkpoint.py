@@ -35,8 +35,10 @@ BEST_POLICY = "best_policy.pt"
 MUST_MATCH = ("algo.name", "task", "network.hidden_sizes", "network.activation",
               "env.rotor_speed_observation", "env.action_repeat", "network.action_limit",
               "env.position_error_clip", "env.action_history", "env.error_integral", "network.asymmetric_critic",
-              "env.airframe")
-DEFAULTS = {"env.action_repeat": 1, "network.action_limit": None, "env.position_error_clip": None,
+              "env.airframe", "network.observation_norm", "network.critic_hidden_sizes", "network.critic_layer_norm",
+              "optim.n_steps")
+DEFAULTS = {"network.observation_norm": False, "network.critic_hidden_sizes": None,
+            "network.critic_layer_norm": False, "optim.n_steps": 1, "env.action_repeat": 1, "network.action_limit": None, "env.position_error_clip": None,
             "env.action_history": 0, "env.error_integral": 0.0, "network.asymmetric_critic": False,
             "env.airframe": "table1"}
 """Values of keys that configs written before the key existed imply."""

@@ -124,6 +124,15 @@ def validate(cfg: DictConfig) -> None:
     if cfg.collector.frames_per_batch % cfg.env.num_envs:
         raise ValueError(f"config: collector.frames_per_batch ({cfg.collector.frames_per_batch}) must be a "
                          f"multiple of env.num_envs ({cfg.env.num_envs})")
+    n_steps = cfg.optim.get("n_steps", 1)
+    if not isinstance(n_steps, int) or isinstance(n_steps, bool) or n_steps < 1:
+        raise ValueError(f"config: optim.n_steps must be an integer >= 1 (1 = one-step targets), got {n_steps!r}")
+    if n_steps > 1 and cfg.algo.name == "ppo":
+        raise ValueError("config: optim.n_steps is for ddpg, td3 and sac (PPO's returns are GAE: algo.gae_lambda); "
+                         "set optim.n_steps=1")
+    clip = cfg.network.get("observation_norm_clip", 10.0)
+    if not (isinstance(clip, (int, float)) and clip > 0):
+        raise ValueError(f"config: network.observation_norm_clip must be a positive number, got {clip!r}")
 
 
 CRITERIA = ("final_error", "held_goals", "table2")

@@ -37,9 +37,11 @@ from quad_mj.rl.collectors import make_collector
 from quad_mj.rl.config import episode_budget, load_config, run_dir_of, train_task
 from quad_mj.rl.curriculum import curriculum_of
 from quad_mj.rl.evaluate import evaluate_agent, evaluation_score
+from quad_mj.rl.normalization import update_observation_norms
+from quad_mj.rl.nstep import n_step_transitions
 from quad_mj.rl.runlog import RunLog
 from quad_mj.rl.train_env import TrainEnvFactory
-from quad_mj.rl.updates import OffPolicyLearner, PPOLearner
+from quad_mj.rl.updates import OffPolicyLearner, PPOLearner, n_steps_of
 
 
 # ---- the loop --------------------------------------------------------------------------------
@@ -152,6 +154,8 @@ def train(cfg: DictConfig) -> dict:
         copied = warm_start(agent, cfg.init_from, task, cfg)
         say(f"quad-mj train: warm start from {cfg.init_from} ({len(copied)} tensors)")
     learner = OffPolicyLearner(agent, cfg, start_update=counters["updates"]) if off_policy else PPOLearner(agent, cfg)
+    n_steps = n_steps_of(cfg)
+    normalizes = bool(cfg.network.get("observation_norm", False))
     log = RunLog(run_dir, cfg, counters["env_steps"] if resume else None)
 
     curriculum_of(cfg)                  # a bad train.curriculum fails here, before any worker starts
@@ -190,7 +194,7 @@ def train(cfg: DictConfig) -> dict:
 
             data["next", "reward"] = data["next", "reward"] * cfg.optim.reward_scale
             if off_policy:
-                buffer.extend(data.reshape(-1))
+                buffer.extend(n_step_transitions(data, n_steps, cfg.optim.gamma).reshape(-1))
                 if len(buffer) >= learn_from:
                     n_updates, fractional = updates_due(cfg, n_frames, fractional)
                     learner.sample_and_update(buffer, n_updates)
@@ -200,6 +204,8 @@ def train(cfg: DictConfig) -> dict:
             else:
                 learner.update(data)
                 counters["updates"] += 1
+            if normalizes:                # after the update: the batch was collected and learnt with the same statistics
+                update_observation_norms(agent, data)
             elapsed = time.time() - start
             counters["wall_time"] = wall0 + elapsed
             if progress is not None:

@@ -61,6 +61,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from quad_mj.rl.normalization import ObservationNorm, normalize
+
 __all__ = ["OffPolicyLearner", "PPOLearner", "UnsupportedLoss", "learner_options"]
 
 _FUNCTIONAL_ACTIVATIONS = {nn.ReLU: torch.relu, nn.Tanh: torch.tanh, nn.ELU: F.elu, nn.SiLU: F.silu}
@@ -171,10 +173,12 @@ class _TargetLerp:
 # ---- the networks of a loss module, as tensors ------------------------------------------------
 
 class _MLP:
-    """An MLP of a TorchRL module as its (weight, bias) tensors, the very tensors of the loss
-    module's ``*_params`` (so the optimizers' in-place steps are seen). ``stacked``: the
-    parameters carry a leading ensemble dimension (twin critics); ``forward`` then evaluates
-    all members at once with batched matmuls."""
+    """An MLP of a TorchRL module as its tensors, the very tensors of the loss module's
+    ``*_params`` (so the optimizers' in-place steps are seen): (weight, bias) per Linear, the
+    LayerNorms after hidden layers (``network.critic_layer_norm``) and an
+    :class:`~quad_mj.rl.normalization.ObservationNorm` in front (``network.observation_norm``).
+    ``stacked``: the parameters carry a leading ensemble dimension (twin critics); ``forward``
+    then evaluates all members at once with batched matmuls."""
 
     def __init__(self, module: nn.Module, params, detach: bool = False):
         from torchrl.modules import MLP
@@ -183,15 +187,32 @@ class _MLP:
             raise UnsupportedLoss(f"expected one torchrl MLP in {type(module).__name__}, found {len(found)}")
         prefix, mlp = found[0]
         flat = params.flatten_keys(".")
+
+        def get(name):
+            t = flat.get(f"{prefix}.{name}" if prefix else name)
+            return None if t is None else (t.detach() if detach else t)
+
+        self.norm = None
+        norms = [(name, m) for name, m in module.named_modules() if isinstance(m, ObservationNorm)]
+        if len(norms) > 1:
+            raise UnsupportedLoss("more than one ObservationNorm in a network")
+        if norms:
+            name, m = norms[0]
+            loc, scale = flat.get(f"{name}.{m.key}_loc"), flat.get(f"{name}.{m.key}_scale")
+            if loc is None or scale is None:
+                raise UnsupportedLoss("ObservationNorm statistics not among the loss module's parameters")
+            self.norm = (loc.detach(), scale.detach(), m.clip)
         children = list(mlp.children())
-        self.layers, self.act = [], None
+        self.layers, self.layer_norms, self.act = [], {}, None
         for i, child in enumerate(children):
             if isinstance(child, nn.Linear):
-                w = flat.get(f"{prefix}.{i}.weight" if prefix else f"{i}.weight")
-                b = flat.get(f"{prefix}.{i}.bias" if prefix else f"{i}.bias")
+                w, b = get(f"{i}.weight"), get(f"{i}.bias")
                 if b is None:
                     raise UnsupportedLoss("MLP layers without bias")
-                self.layers.append((w.detach() if detach else w, b.detach() if detach else b))
+                self.layers.append((w, b))
+            elif isinstance(child, nn.LayerNorm) and self.layers and len(child.normalized_shape) == 1 \
+                    and child.elementwise_affine and child.bias is not None:
+                self.layer_norms[len(self.layers) - 1] = (get(f"{i}.weight"), get(f"{i}.bias"), child.eps)
             elif _FUNCTIONAL_ACTIVATIONS.get(type(child)) is not None \
                     and self.act in (None, _FUNCTIONAL_ACTIVATIONS[type(child)]):
                 if i == len(children) - 1:
@@ -206,8 +227,12 @@ class _MLP:
 
     def member(self, i: int, detach: bool = False) -> "_MLP":
         """Ensemble member ``i`` of a stacked MLP (views of the same storage)."""
+        def pick(t):
+            return t[i].detach() if detach else t[i]
         out = object.__new__(_MLP)
-        out.layers = [(w[i].detach(), b[i].detach()) if detach else (w[i], b[i]) for w, b in self.layers]
+        out.layers = [(pick(w), pick(b)) for w, b in self.layers]
+        out.layer_norms = {j: (pick(w), pick(b), eps) for j, (w, b, eps) in self.layer_norms.items()}
+        out.norm = None if self.norm is None else (self.norm[0][i], self.norm[1][i], self.norm[2])
         out.act, out.stacked = self.act, False
         return out
 
@@ -215,15 +240,26 @@ class _MLP:
         last = len(self.layers) - 1
         if self.stacked:            # x: [B, in] (shared by all members) or [K, B, in]
             k = self.layers[0][0].shape[0]
+            if self.norm is not None:
+                loc, scale, clip = self.norm
+                x = normalize(x, loc.unsqueeze(-2), scale.unsqueeze(-2), clip)
             if x.dim() == 2:
                 x = x.expand(k, *x.shape)
             for i, (w, b) in enumerate(self.layers):
                 x = torch.baddbmm(b.unsqueeze(-2), x, w.transpose(-1, -2))
+                if i in self.layer_norms:
+                    g, beta, eps = self.layer_norms[i]
+                    x = F.layer_norm(x, x.shape[-1:], eps=eps) * g.unsqueeze(-2) + beta.unsqueeze(-2)
                 if i < last:
                     x = self.act(x)
             return x
+        if self.norm is not None:
+            x = normalize(x, *self.norm)
         for i, (w, b) in enumerate(self.layers):
             x = F.linear(x, w, b)
+            if i in self.layer_norms:
+                g, beta, eps = self.layer_norms[i]
+                x = F.layer_norm(x, x.shape[-1:], g, beta, eps)
             if i < last:
                 x = self.act(x)
         return x
@@ -334,6 +370,14 @@ class _StochasticActor:
         return neg_log_jacobian + self._normal_log_prob(preimage, loc, scale).sum(-1)
 
 
+def n_steps_of(cfg) -> int:
+    """``optim.n_steps`` (1: TD(0) targets), checked."""
+    n = cfg.optim.get("n_steps", 1)
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ValueError(f"config: optim.n_steps must be an integer >= 1 (1 = one-step targets), got {n!r}")
+    return n
+
+
 def _td0(reward: Tensor, terminated: Tensor, next_value: Tensor, gamma: Tensor) -> Tensor:
     """``torchrl.objectives.value.functional.td0_return_estimate``, term for term."""
     return reward + gamma * (~terminated).int() * next_value
@@ -371,6 +415,16 @@ class OffPolicyLearner:
         self.l2 = float(cfg.optim.get("actor_preactivation_l2", 0.0) or 0.0) if self.algo != "sac" else 0.0
         self.num_updates = int(start_update)
         self._last: dict[str, Tensor] = {}
+        self.n_steps = n_steps_of(cfg)
+        critic = agent.loss.value_network if self.algo == "ddpg" else agent.loss.qvalue_network
+        self.critic_key = critic.in_keys[0]           # "observation", or "state" (asymmetric critic)
+        if list(critic.in_keys) != [self.critic_key, "action"] or self.critic_key not in ("observation", "state"):
+            raise ValueError(f"OffPolicyLearner: critic inputs {list(critic.in_keys)}: expected [observation|state, action]")
+        self.keys = list(OFF_POLICY_KEYS)
+        if self.critic_key != "observation":
+            self.keys += [self.critic_key, ("next", self.critic_key)]
+        if self.n_steps > 1:
+            self.keys.append("steps_to_next_obs")
 
         opt = agent.optimizers
         self._optimizers = list(opt.values())
@@ -388,14 +442,18 @@ class OffPolicyLearner:
                 if self.opts.learner == "native":
                     raise
                 _fallback_warning(err)
+        if not self.native and self.algo == "td3" and self.critic_key != "observation":
+            raise ValueError("network.asymmetric_critic with algo=td3 needs the native learner (optim.learner=auto "
+                             "or native): TorchRL's TD3Loss feeds its critics only the keys its actor reads, so "
+                             "the critics would never see the privileged state")
         self._losses = _compiled(self._native_losses if self.native else self._torchrl_losses, self.opts.compile)
 
     # -- native losses --
     def _build_native(self) -> None:
         L = self.loss_module
         critic = L.value_network if self.algo == "ddpg" else L.qvalue_network
-        if list(critic.in_keys) != ["observation", "action"] or list(L.actor_network.in_keys) != ["observation"]:
-            raise UnsupportedLoss(f"critic inputs {list(critic.in_keys)} (an asymmetric critic)")
+        if list(L.actor_network.in_keys) != ["observation"]:
+            raise UnsupportedLoss(f"actor inputs {list(L.actor_network.in_keys)}")
         if getattr(L, "_value_estimator", None) is None or type(L.value_estimator).__name__ != "TD0Estimator":
             raise UnsupportedLoss("value estimator other than TD(0)")
         if L.value_estimator.average_rewards or L.loss_function != "l2" or L.reduction != "mean":
@@ -430,19 +488,23 @@ class OffPolicyLearner:
             if net.stacked != (self.algo != "ddpg"):
                 raise UnsupportedLoss("critic parameters not stacked as expected")
 
-    def _native_losses(self, obs, act, rew, nobs, term, done, update_actor: bool) -> dict[str, Tensor]:
+    def _native_losses(self, obs, act, rew, nobs, term, done, cobs, ncobs, steps,
+                       update_actor: bool) -> dict[str, Tensor]:
+        """``cobs``/``ncobs``: what the critics see now and next (the observation, or the
+        privileged state); ``steps``: the n of each n-step transition (None: one step)."""
+        gamma = self.gamma if steps is None else self.gamma ** steps
         if self.algo == "sac":
-            return self._sac_losses(obs, act, rew, nobs, term)
+            return self._sac_losses(obs, act, rew, nobs, term, cobs, ncobs, gamma)
         out = {}
         with torch.no_grad():
             if self.algo == "td3":      # TD3Loss.value_loss: the smoothing noise, then the target
                 noise = (torch.randn_like(act) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
                 next_action = (self.actor_target(nobs)[1] + noise).clamp(self.min_action, self.max_action)
-                next_value = self.q_target(torch.cat([nobs, next_action], -1)).squeeze(-1).min(0)[0].unsqueeze(-1)
+                next_value = self.q_target(torch.cat([ncobs, next_action], -1)).squeeze(-1).min(0)[0].unsqueeze(-1)
             else:
-                next_value = self.q_target(torch.cat([nobs, self.actor_target(nobs)[1]], -1))
-            target = _td0(rew, term, next_value, self.gamma).squeeze(-1)
-        pred = self.q(torch.cat([obs, act], -1)).squeeze(-1)
+                next_value = self.q_target(torch.cat([ncobs, self.actor_target(nobs)[1]], -1))
+            target = _td0(rew, term, next_value, gamma).squeeze(-1)
+        pred = self.q(torch.cat([cobs, act], -1)).squeeze(-1)
         if self.algo == "td3":
             out["loss_qvalue"] = F.mse_loss(pred, target.expand_as(pred), reduction="none").sum(0).mean()
         else:
@@ -450,36 +512,40 @@ class OffPolicyLearner:
         if update_actor:
             param, action = self.actor(obs)
             critic = self.q1_detached if self.algo == "td3" else self.q_detached
-            loss_actor = (-critic(torch.cat([obs, action], -1)).squeeze(-1)).mean()
+            loss_actor = (-critic(torch.cat([cobs, action], -1)).squeeze(-1)).mean()
             if self.l2:
                 loss_actor = loss_actor + self.l2 * param.pow(2).mean()
             out["loss_actor"] = loss_actor
         return out
 
-    def _sac_losses(self, obs, act, rew, nobs, term) -> dict[str, Tensor]:
+    def _sac_losses(self, obs, act, rew, nobs, term, cobs, ncobs, gamma) -> dict[str, Tensor]:
         with torch.no_grad():
             alpha = self.log_alpha.exp()
             # SACLoss._compute_target_v2 (first random draw)
             next_action, next_log_prob = self.actor.rsample_and_log_prob(nobs)
-            next_q = self.q_target(torch.cat([nobs, next_action], -1))
+            next_q = self.q_target(torch.cat([ncobs, next_action], -1))
             next_value = (next_q - alpha * next_log_prob.unsqueeze(-1)).min(0)[0]
-            target = _td0(rew, term, next_value, self.gamma).squeeze(-1)
-        pred = self.q(torch.cat([obs, act], -1)).squeeze(-1)
+            target = _td0(rew, term, next_value, gamma).squeeze(-1)
+        pred = self.q(torch.cat([cobs, act], -1)).squeeze(-1)
         loss_qvalue = F.mse_loss(pred, target.expand_as(pred), reduction="none").sum(0).mean()
         # SACLoss.actor_loss (second random draw)
         action, log_prob = self.actor.rsample_and_log_prob(obs)
-        min_q = self.q_detached(torch.cat([obs, action], -1)).min(0)[0].squeeze(-1)
+        min_q = self.q_detached(torch.cat([cobs, action], -1)).min(0)[0].squeeze(-1)
         loss_actor = (alpha * log_prob - min_q).mean()
         loss_alpha = (-self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
         return {"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_alpha": loss_alpha}
 
     # -- TorchRL losses --
-    def _torchrl_losses(self, obs, act, rew, nobs, term, done, update_actor: bool) -> dict[str, Tensor]:
+    def _torchrl_losses(self, obs, act, rew, nobs, term, done, cobs, ncobs, steps,
+                        update_actor: bool) -> dict[str, Tensor]:
         from tensordict import TensorDict
-        td = TensorDict({"observation": obs, "action": act,
-                         "next": TensorDict({"observation": nobs, "reward": rew, "terminated": term,
-                                             "done": done}, batch_size=obs.shape[:1])},
-                        batch_size=obs.shape[:1])
+        nxt = {"observation": nobs, "reward": rew, "terminated": term, "done": done}
+        root = {"observation": obs, "action": act}
+        if self.critic_key != "observation":
+            root[self.critic_key], nxt[self.critic_key] = cobs, ncobs
+        if steps is not None:
+            root["steps_to_next_obs"] = steps
+        td = TensorDict({**root, "next": TensorDict(nxt, batch_size=obs.shape[:1])}, batch_size=obs.shape[:1])
         losses = self.loss_module(td)
         out = {k: losses[k] for k in losses.keys() if isinstance(k, str) and k.startswith("loss")}
         if self.algo != "sac" and update_actor and self.l2:
@@ -488,9 +554,14 @@ class OffPolicyLearner:
         return out
 
     # -- one update --
-    def _step(self, obs, act, nobs, rew, term, done) -> None:
+    def _step(self, obs, act, nobs, rew, term, done, *extra) -> None:
+        """One update; ``extra``: the critic's input now and next (asymmetric critic), then the
+        n-step counts (``optim.n_steps`` > 1), as :attr:`keys` lists them."""
+        extra = list(extra)
+        cobs, ncobs = (extra.pop(0), extra.pop(0)) if self.critic_key != "observation" else (obs, nobs)
+        steps = extra.pop(0) if self.n_steps > 1 else None
         update_actor = self.algo != "td3" or self.num_updates % self.policy_delay == 0
-        losses = self._losses(obs, act, rew, nobs, term, done, update_actor)
+        losses = self._losses(obs, act, rew, nobs, term, done, cobs, ncobs, steps, update_actor)
         opt, clip = self.agent.optimizers, self.max_grad_norm
         for o in self._optimizers:
             o.zero_grad(set_to_none=True)
@@ -517,7 +588,7 @@ class OffPolicyLearner:
 
     def update(self, batch) -> None:
         """One gradient update on ``batch`` (a TensorDict of ``optim.batch_size`` transitions)."""
-        self._step(*(batch.get(k) for k in OFF_POLICY_KEYS))
+        self._step(*(batch.get(k) for k in self.keys))
 
     def sample_and_update(self, buffer, n_updates: int) -> None:
         """``n_updates`` updates, each on ``optim.batch_size`` transitions drawn uniformly with
@@ -528,7 +599,7 @@ class OffPolicyLearner:
             for _ in range(n_updates):
                 self.update(buffer.sample())
             return
-        tensors = _sample_tensors(buffer, n_updates * self.batch_size, OFF_POLICY_KEYS)
+        tensors = _sample_tensors(buffer, n_updates * self.batch_size, self.keys)
         chunks = [t.split(self.batch_size) for t in tensors]
         for i in range(n_updates):
             self._step(*(c[i] for c in chunks))
