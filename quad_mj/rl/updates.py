@@ -451,7 +451,6 @@ class OffPolicyLearner:
     # -- native losses --
     def _build_native(self) -> None:
         L = self.loss_module
-        critic = L.value_network if self.algo == "ddpg" else L.qvalue_network
         if list(L.actor_network.in_keys) != ["observation"]:
             raise UnsupportedLoss(f"actor inputs {list(L.actor_network.in_keys)}")
         if getattr(L, "_value_estimator", None) is None or type(L.value_estimator).__name__ != "TD0Estimator":
