@@ -1,20 +1,63 @@
 # @package _global_
 # What reaches the same evaluation quality in the least wall time on 2 CPU cores
-# (docs/training.md: what differs from `paper` and why). Shared by all algorithms.
+# (docs/training.md: what differs from `paper` and why). One recipe for the stage, shared by all
+# four algorithms; per_algo holds what only one algorithm reads.
+# Retuned on seeds 10-14 (train.max_minutes=3, one run at a time, another training campaign
+# and a test suite on the other core: load average 1-3.8 on the 2 cores). The numbers below
+# are time to the stage criterion (wall s of training); "old" is this profile before the
+# retune (action_repeat 1, crash_penalty -1000, utd 1/16, reward_scale 0.01, eval every 100).
+# Old: PPO seeds 10/11/12 18/39/76 s; DDPG seeds 0/1 47/38 s; TD3 seeds 0/1 113 s / unsolved
+# (every evaluation crashed for 3 min); SAC seeds 0/1 172/178 s.
+# This profile: PPO 2.8-6.0 s (seeds 10-14); DDPG 8-26 s, TD3 12-37 s, SAC 20-41 s (seeds 10-14).
 collector:
   frames_per_batch: 256
-  init_random_frames: 32768
+  # 16384 decisions of uniform random actions (each held 50 ms) before learning. 8192 gave the
+  # same medians (DDPG 13 s, TD3 26 s, SAC 29 s on seeds 10-12 vs 17/26/29 s) with a slower
+  # outlier (DDPG seed 10: 54 s), so the measured 16384 stays.
+  init_random_frames: 16384
 optim:
   lr: 1.0e-3
   batch_size: 256
-  utd_ratio: 0.0625    # 16 updates per 256 frames
-  reward_scale: 0.01
+  # 64 updates per 256 decisions. Seeds 10-12, median s: utd 1/8 DDPG 32, TD3 28, SAC 28;
+  # 1/4 DDPG 17, TD3 26, SAC 29; 1/2 DDPG 18, TD3 23, SAC 35. No setting wins for all; 1/4
+  # is as fast as either within the load noise and in the middle.
+  utd_ratio: 0.25
+  # A decision's reward is the sum of its 10 control periods: 0.01 per period, as before.
+  reward_scale: 0.001
 network:
   hidden_sizes: [64, 64]
 env:
+  # 32 drones. 64 (seeds 10-12): DDPG 36/24/21 s (32: 17/8/25), TD3 13/21/23 (12/28/26),
+  # SAC 22/20/19 (21/29/41): no consistent gain, so the smaller batch stays.
   num_envs: 32
-  crash_penalty: -1000.0   # the named reward variant `crash_penalty` (docs/tasks.md)
+  # A decision every 10 control periods, 50 ms (docs/tasks.md, "Action repeat"; the mixer, lag,
+  # reward and ends still run every 5 ms). At 1 the policy has 2000 decisions per episode and an
+  # evaluation of 5 rollouts took 2.8 s (10: 0.3 s); PPO met the criterion at 18/39/76 s on
+  # seeds 10-12, at 10 at 4.2/3.1/2.8 s. TD3 seed 10 (with crash_penalty -1000): 19 s,
+  # SAC 25 s.
+  action_repeat: 10
+  # The named reward variant crash_penalty (docs/tasks.md), sized for 50 ms decisions (as
+  # fast3d): with -1000 and action_repeat 10, DDPG seed 10 learnt to leave the bounds (all 100
+  # evaluations crashed, -1000 is about 100 decisions at 1 m from the goal, which is the start
+  # of every episode). With -10000 DDPG met the criterion on seeds 10-14 in 8-26 s; PPO
+  # seeds 10-12 2.9/3.0/3.0 s (with -1000: 4.2/3.1/2.8 s).
+  crash_penalty: -10000.0
 train:
-  episodes: 2000
+  # The wall clock (max_minutes) is the budget: 2000 episodes stopped DDPG seed 10 after 97 s,
+  # crashing episodes being short.
+  episodes: 1000000
   max_minutes: 10
   stop_on_success: true
+eval:
+  # The criterion is only seen at an evaluation; with 10 s episodes of 200 decisions and 32
+  # drones, 20 episodes are about 4k-6k decisions; an evaluation (5 rollouts, record included,
+  # with its checkpoint) costs about 0.2-0.3 s of training wall time. 40 (seeds 10-12, training
+  # bit-identical, in-process collector) detected the same solution 0-101 episodes later
+  # (DDPG seed 12: 606 episodes instead of 505) for half the evaluations.
+  every_episodes: 20
+per_algo:
+  ppo:
+    # 64 decisions per drone per iteration (2048 per batch, about 10 episodes' worth at 50 ms
+    # decisions, instead of 256: 8192): with it PPO met the criterion in 2.8-6.0 s on seeds
+    # 10-14 (epochs 10, minibatch 256 unchanged).
+    algo: {steps_per_env: 64}
