@@ -22,6 +22,7 @@ timed block of each in turn, the median of ``repeats`` blocks), never an absolut
 
 from __future__ import annotations
 
+import logging
 import os
 import platform
 import statistics
@@ -37,6 +38,7 @@ import torch
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from mujoco import rollout
+from torchrl._utils import logger as torchrl_logger
 
 from quad_mj import suite
 from quad_mj.overrides import parse_overrides
@@ -225,12 +227,18 @@ def training_section(seconds: float, min_s: float, repeats: int) -> list[dict]:
         base_rate = interleaved({"base": base}, {"base": 128}, min_s, repeats)["base"]
         base.close()
         rate = summary["env_steps"] / max(summary["wall_time"], 1e-9)
-        rows.append({"section": "training", "what": f"{algo} {task} profile={profile}", "N": cfg.env.num_envs,
-                     "threads": torch.get_num_threads(), "rate": rate, "unit": "decisions/s",
-                     "baseline": "mujoco.rollout N=128 nstep=10, 2 threads", "baseline_rate": base_rate,
-                     "ratio": rate / base_rate, "note": f"{summary['env_steps']:,} decisions, "
-                                                        f"{summary['updates']:,} updates in {summary['wall_time']:.0f} s"})
-        _print(rows[-1])
+        eval_s = summary.get("eval_wall_time", 0.0)
+        learning_rate = summary["env_steps"] / max(summary["wall_time"] - eval_s, 1e-9)
+        for what, r, note in (
+                (f"{algo} {task} profile={profile}", rate,
+                 f"{summary['env_steps']:,} decisions, {summary['updates']:,} updates in {summary['wall_time']:.0f} s"),
+                (f"{algo} {task} profile={profile}, evaluations excluded", learning_rate,
+                 f"the same run less its {eval_s:.1f} s of in-training evaluations and their checkpoints")):
+            rows.append({"section": "training", "what": what, "N": cfg.env.num_envs,
+                         "threads": torch.get_num_threads(), "rate": r, "unit": "decisions/s",
+                         "baseline": "mujoco.rollout N=128 nstep=10, 2 threads", "baseline_rate": base_rate,
+                         "ratio": r / base_rate, "note": note})
+            _print(rows[-1])
     return rows
 
 
@@ -267,6 +275,7 @@ def main(args: list[str]) -> int:
         raise ValueError(f"unknown bench section(s) {bad}; known: {', '.join(SECTIONS)}")
     min_s, repeats = float(pairs.get("min_s", 0.5)), int(pairs.get("repeats", 5))
     torch.set_num_threads(1)
+    torchrl_logger.setLevel(logging.WARNING)     # the buffers' INFO lines are not results
     rows: list[dict] = []
     print("quad-mj bench (ratios to baselines measured round-robin in this run)")
     if "env" in sections:

@@ -27,7 +27,7 @@ from quad_mj.control import CascadedController
 from quad_mj.metrics import PAPER_SAC_STAGE2, aggregate, table2_metrics
 from quad_mj.rollouts import episodes as split_episodes
 from quad_mj.rollouts import fly_batch, sample_starts
-from quad_mj.sim2real import ROBUST_SUITE
+from quad_mj.sim2real import NOMINAL, ROBUST_SUITE
 from quad_mj.tasks import InitialStateSampler, Task, get_task
 from quad_mj.viz.recording import safe_record_flight
 
@@ -66,7 +66,7 @@ def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, s
     starts, goals = sample_starts(task, episodes, seed)
     if reset_policy is not None:
         reset_policy()
-    rec = fly_batch(policy, task, starts, goals, task.horizon, airframe, motor_model)
+    rec = fly_batch(policy, task, starts, goals, task.horizon, airframe, motor_model, seed=seed)
     dwell = max(1, int(round(dwell_time / task.control_period)))
     flights = []
     for ep in split_episodes(rec):
@@ -224,13 +224,14 @@ SUITES = ("nominal", "robust")
 
 
 def suite_task(task: Task, suite: str = "nominal") -> Task:
-    """The task of an evaluation suite: ``nominal`` (the task as it is) or ``robust`` (the
-    held-out robustness suite: goal3d flights under :data:`quad_mj.sim2real.ROBUST_SUITE`,
-    whatever the task's own sim-to-real conditions; the policy's action scaling is kept)."""
+    """The task of an evaluation suite: ``nominal`` (the paper's exact plant, noise-free: any
+    sim-to-real conditions a run trained under are off) or ``robust`` (the held-out robustness
+    suite: goal3d flights under :data:`quad_mj.sim2real.ROBUST_SUITE`, whatever the task's own
+    sim-to-real conditions). Both keep the policy's observation and action scaling."""
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; known: {', '.join(SUITES)}")
     if suite == "nominal":
-        return task
+        return task if not task.sim2real.active else task.with_options(sim2real=NOMINAL)
     return task.with_options(sim2real=ROBUST_SUITE)
 
 

@@ -39,7 +39,7 @@ def _start_dict(start) -> dict:
 
 
 def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, seconds: float,
-              airframe: Airframe | None = None, motor_model: str = "rpm") -> dict:
+              airframe: Airframe | None = None, motor_model: str = "rpm", seed: int = 0) -> dict:
     """Fly N drones at once through the env core; returns arrays with a leading time axis.
 
     ``starts``: N entries, each a position (3,) or a dict with any of ``position``, ``euler``,
@@ -49,7 +49,9 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
     The drones are a :class:`~quad_mj.envs.core.QuadTaskCore` of the task with the success
     ending switched off and the horizon set to ``seconds``, so the physics, observation, reward
     and out-of-bounds ends are the env's own; each policy decision is one core step of
-    ``task.action_repeat`` periods, recorded period by period.
+    ``task.action_repeat`` periods, recorded period by period. ``seed`` seeds the core: under
+    sim-to-real conditions, the plant, wind and sensor draws of each drone (the same draws for the
+    same seed, so a suite flies a fixed set).
 
     Returns a dict: ``time`` (K+1,), ``position``, ``euler``, ``velocity``, ``body_velocity``,
     ``body_rates`` (K+1, N, 3), ``quaternion`` (K+1, N, 4), ``rotor_rpm``, ``rpm_command``
@@ -69,7 +71,7 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
         raise ValueError(f"seconds must be at least one control period ({CONTROL_PERIOD} s)")
     repeat = task.action_repeat      # the policy decides every `repeat` periods; the record is per Ts
     core = QuadTaskCore(task.with_options(dwell_time=math.inf, horizon=steps * CONTROL_PERIOD), n,
-                        airframe=airframe, motor_model=motor_model)
+                        airframe=airframe, motor_model=motor_model, seed=seed)
     core.reset()
     for i, s in enumerate(starts):
         core.sim.reset([i], **s)

@@ -102,13 +102,15 @@ class PlantRandomization:
 SIM2REAL_PLANT = PlantRandomization(mass=(0.8, 1.2), inertia=(0.8, 1.2), arm_length=(0.95, 1.05),
                                     ct=(0.9, 1.1), cq=(0.8, 1.2), motor_time_constant=(0.6, 1.3),
                                     motor_time_constant_down=(1.0, 2.0), rpm_min=(0.9, 1.1),
-                                    rpm_max=(0.95, 1.05), com_offset=(-0.003, 0.003),
-                                    rotor_mismatch=(0.97, 1.03))
+                                    rpm_max=(0.95, 1.05), com_offset=(-0.001, 0.001),
+                                    rotor_mismatch=(0.99, 1.01))
 """The documented ranges (docs/sim2real.md): +-20 % mass and inertia as Molchanov et al. and L2F
-randomize, +-10 % thrust coefficient with +-3 % between rotors, a motor lag from 0.6 to 1.3 x
+randomize, +-10 % thrust coefficient with +-1 % between rotors, a motor lag from 0.6 to 1.3 x
 the nominal 76 ms, slowing down up to twice as slowly (measured Crazyflie motors: 0.05-0.09 s up,
-0.07-0.3 s down), and a 3 mm centre-of-mass offset (a 1 cm offset of this 1 kg airframe needs
-0.1 N m of roll torque, twice the goal3d task's full scale)."""
+0.07-0.3 s down), and a 1 mm centre-of-mass offset per axis. The last two are sized by the
+task's torque scale (0.05 N m roll and pitch, the paper's): 1 mm of offset takes 0.010 N m and 1 %
+of rotor mismatch up to 0.005 N m of it; 3 mm and 3 % (the first preset) took 0.029 and 0.016 N m,
+more than a policy limited to a fraction of that scale can hold (docs/sim2real.md)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -245,3 +245,37 @@ def test_sim2real_from_config():
     with pytest.raises(ValueError, match="motor_noise"):
         from_config({"motor_noise": -0.1})
     assert dataclasses.replace(SIM2REAL).active and not NOMINAL.active
+
+
+# ---- the evaluation suites --------------------------------------------------------------------
+
+def test_nominal_suite_turns_off_the_training_conditions_and_robust_suite_sets_its_own():
+    from quad_mj.evaluation import suite_task
+    from quad_mj.sim2real import ROBUST_SUITE
+    trained = get_task("goal3d").with_options(sim2real=SIM2REAL, alpha_thrust=0.5)
+    nominal = suite_task(trained, "nominal")
+    assert nominal.sim2real == NOMINAL and not nominal.sim2real.active
+    assert nominal.alpha_thrust == 0.5 and nominal.observation_dim == trained.observation_dim
+    robust = suite_task(get_task("goal3d"), "robust")
+    assert robust.sim2real == ROBUST_SUITE and robust.sim2real.plant.active
+    with pytest.raises(ValueError, match="unknown suite 'windy'; known: nominal, robust"):
+        suite_task(trained, "windy")
+
+
+def test_robust_suite_writes_each_flights_draw_and_a_breakdown(tmp_path):
+    import json
+
+    from quad_mj.rl.evaluate import main as eval_main
+    assert eval_main(["policy=pid", "suite=robust", "episodes=6", f"out={tmp_path}", "record=false"]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    draws = [m["perturbation"] for m in metrics["episodes"]]
+    assert len(draws) == 6
+    masses = np.array([d["mass"] for d in draws])
+    assert ((masses >= 0.8) & (masses <= 1.2)).all() and masses.std() > 0.01   # drawn per flight, in range
+    assert all(d["wind_N"] <= 0.3 + 1e-9 for d in draws)
+    for name in ("mass", "ct", "motor_time_constant", "wind_N", "pushed"):
+        assert sum(b["flights"] for b in metrics["breakdown"][name].values()) == 6, name
+    # the same held-out draws on a second run (a fixed seed no training uses)
+    assert eval_main(["policy=pid", "suite=robust", "episodes=6", f"out={tmp_path / 'again'}", "record=false"]) == 0
+    again = json.loads((tmp_path / "again" / "metrics.json").read_text())
+    assert [m["perturbation"] for m in again["episodes"]] == draws

@@ -39,6 +39,7 @@ def test_each_algorithm_trains_end_to_end(tmp_path, algo):
     cfg = tiny(tmp_path / algo, f"algo={algo}", "task=pitch", "train.episodes=24", *extra)
     summary = train(cfg)
     assert summary["episodes"] >= 24 and summary["updates"] > 0
+    assert 0 < summary["eval_wall_time"] < summary["wall_time"]     # evaluations timed apart from learning
     assert summary["last_losses"] and all(math.isfinite(v) for v in summary["last_losses"].values())
     run = Path(summary["run_dir"])
     for name in ("config.yaml", "checkpoint.pt", "best_policy.pt", "train.csv", "eval.csv", "summary.json"):
@@ -337,6 +338,24 @@ def test_profile_per_algo_blocks_and_command_line_precedence(tmp_path):
     profile.write_text(profile.read_text() + "  a2c:\n    optim: {lr: 1.0}\n")
     with pytest.raises(ValueError, match="per_algo has blocks for unknown algorithms"):
         load_config(["algo=ppo", "profile=fast"], exp)
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "sac", "ppo"])
+def test_shipped_stage_profiles_hold_each_stages_criterion_for_every_algorithm(algo):
+    """One command line per matrix cell: profile fast/fast_pitch/fast3d carry the stage's
+    criterion and stop at it; an algorithm's own settings resolve from the profile's blocks."""
+    from quad_mj.rl.config import criterion_of
+    hover = load_config([f"algo={algo}", "task=hover", "profile=fast"])
+    pitch = load_config([f"algo={algo}", "task=pitch", "profile=fast_pitch"])
+    goal3d = load_config([f"algo={algo}", "task=goal3d", "profile=fast3d"])
+    assert [criterion_of(c) for c in (hover, pitch, goal3d)] == ["final_error", "table2", "held_goals"]
+    assert all(c.train.stop_on_success for c in (hover, pitch, goal3d))
+    assert goal3d.train.success_rate == 0.9 and goal3d.eval.rollouts == 100
+    assert {c.env.action_repeat for c in (hover, pitch, goal3d)} == {10}
+    if algo == "ppo":
+        assert goal3d.collector.backend == "async" and hover.algo.steps_per_env == 64
+    else:
+        assert goal3d.env.num_envs == 32 and goal3d.network.asymmetric_critic and goal3d.optim.n_steps == 3
 
 
 def test_stage_criterion_counts_final_errors_or_held_goals():

@@ -63,3 +63,19 @@ train:
 eval:
   rollouts: 100        # 100 goals of eval.seed (12345): 1.4 CPU-s per evaluation, less early (crashed flights end)
   every_episodes: 500  # every 9-18 s of training at 128 drones (2000: every 25-55 s, finding the solve up to a minute late)
+per_algo:
+  # The off-policy methods on Stage 3 (the open problem, docs/results.md): 32 drones in this
+  # process (their updates, not the env, bound the run), the curriculum over 1M decisions (about
+  # what they collect in 10 minutes), a critic that sees the privileged state, inputs normalized
+  # inside the networks, 3-step returns and wider LayerNorm critics (each a named option,
+  # docs/training.md, with the ablation that measured it).
+  ddpg: &offpolicy3d
+    env: {num_envs: 32}
+    collector: {backend: inprocess}
+    train: {curriculum: {goal_scale_from: 0.1, env_steps: 1000000}}
+    eval: {every_episodes: 200}
+    network: {asymmetric_critic: true, observation_norm: true, critic_hidden_sizes: [256, 256],
+              critic_layer_norm: true}
+    optim: {n_steps: 3}
+  td3: *offpolicy3d
+  sac: *offpolicy3d

@@ -27,5 +27,13 @@ env:
   action_repeat: 10
 train:
   episodes: 1000000
-  max_minutes: 30
-  stop_on_success: false
+  max_minutes: 10      # the matrix budget of Stage 2 (docs/results.md)
+  stop_on_success: true
+  # The Stage 2 criterion in training: at each evaluation the Table II flight from (0, 0, 0)
+  # (one 20 s flight, 400 decisions) must beat the paper's three numbers.
+  criterion: table2
+eval:
+  every_episodes: 50
+per_algo:
+  ppo:
+    algo: {steps_per_env: 64}   # as in `fast`: 2048 decisions per iteration at 50 ms decisions

@@ -145,7 +145,8 @@ def train(cfg: DictConfig) -> dict:
     buffer = ReplayBuffer(storage=LazyTensorStorage(int(cfg.replay.size)),
                           batch_size=int(cfg.optim.batch_size)) if off_policy else None
     counters = {"env_steps": 0, "episodes": 0, "updates": 0, "wall_time": 0.0,
-                "next_eval": int(cfg.eval.every_episodes), "best_eval": None, "solved_at": None}
+                "next_eval": int(cfg.eval.every_episodes), "best_eval": None, "solved_at": None,
+                "eval_wall_time": 0.0}
     if resume:
         counters.update(restore(run_dir, agent, buffer, cfg))
         say(f"quad-mj train: resumed {run_dir} at {counters['episodes']} episodes, "
@@ -218,10 +219,12 @@ def train(cfg: DictConfig) -> dict:
                 next_loss_log = counters["updates"] + 100
 
             while counters["episodes"] >= counters["next_eval"]:
+                eval_start = time.time()
                 result = evaluate_and_keep_best(agent, task, cfg, run_dir, counters, log)
                 last_eval = result["eval_return_mean"]
                 save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
                 last_checkpoint = time.time()
+                counters["eval_wall_time"] = counters.get("eval_wall_time", 0.0) + last_checkpoint - eval_start
                 report(eval_line(counters, result))
             if time.time() - last_checkpoint >= checkpoint_every:     # on the clock, between evaluations
                 save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
@@ -251,6 +254,7 @@ def train(cfg: DictConfig) -> dict:
     log.close()
     summary = {"run_dir": str(run_dir), "stop_reason": stop_reason, "last_losses": learner.stats(),
                **{k: counters[k] for k in ("env_steps", "episodes", "updates", "wall_time", "best_eval", "solved_at")},
+               "eval_wall_time": round(counters.get("eval_wall_time", 0.0), 3),   # evaluations and their checkpoints
                "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(f"quad-mj train: {stop_reason}; {counters['episodes']} episodes, {counters['env_steps']} env steps, "
