@@ -120,7 +120,7 @@ def main(argv=None) -> dict:
               f"(3rd pole {c.extra_pole_z.real:.3f})")
     if args.sweep:
         results["pitch_pole_sweep"] = pitch_pole_sweep()
-        print(f"\n## Pitch pole sweep: failures / 40 starts (seed 1), mean 0.10 m reach time\n")
+        print("\n## Pitch pole sweep: failures / 40 starts (seed 1), mean 0.10 m reach time\n")
         print("| poles | nominal: failures | nominal: reach (s) | +50 % inertia: failures | "
               "+50 % inertia: reach (s) |")
         print("|---|---:|---:|---:|---:|")

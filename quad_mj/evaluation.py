@@ -109,7 +109,7 @@ def perturbation(conditions: Mapping) -> dict:
 
 
 BREAKDOWN_BINS = {"mass": (0.9, 1.1), "ct": (0.95, 1.05), "motor_time_constant": (0.8, 1.1),
-                  "wind_N": (0.15, 0.35), "com_offset_m": (0.0015, 0.003)}
+                  "wind_N": (0.1, 0.2), "com_offset_m": (0.0007, 0.0012)}
 """Per perturbation, the two edges that split the flights into low / middle / high."""
 
 

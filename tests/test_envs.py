@@ -8,7 +8,6 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
-from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 import quad_mj
@@ -244,7 +243,7 @@ def test_a_diverging_drone_ends_only_its_own_episode():
 def test_user_defined_task_without_editing_the_package():
     far = dataclasses.replace(get_task("pitch"), name="pitch_far", goal=FixedGoal((2.0, 0.0, 1.0)))
     env = quad_mj.make_torchrl_env(far, 2, seed=0)
-    td = env.reset()
+    env.reset()
     core_goal = env.core.goal
     np.testing.assert_array_equal(core_goal, [[2.0, 0.0, 1.0]] * 2)
     dm = suite.load("quadcopter", far, task_kwargs={"random": 0})

@@ -1,61 +1,49 @@
-"""Slow learning tests: train the fast recipes to their stage criterion (run with -m slow).
+"""Slow learning tests: each cell of the algorithm x stage matrix that the shipped profiles claim
+(docs/results.md), one seed, trained with the cell's own command line and checked on held-out
+seeds by the matrix's cell check (benchmarks/matrix_cell.py):
 
     pytest -m slow tests/test_learning.py
 
-Each takes several minutes (Stage 3: half an hour) on 2 CPU cores; they are not part of the
-default run.
+* Stage 1 (hover, profile fast): all 5 rollouts of seed 777 end within 0.05 m, no crash;
+* Stage 2 (pitch, profile fast_pitch): the Table II flight from (0, 0, 0) beats the paper's
+  final error, time to 0.10 m and 3D RMSE;
+* Stage 3 (goal3d, profile fast3d): >= 90 % of 100 goals of seed 777 held, no crash.
+
+On a quiet 2-core machine a Stage 1 cell takes seconds to a minute, Stage 2 one to three
+minutes, Stage 3 (PPO) one to two; each is capped by its profile's train.max_minutes.
 """
+
+import importlib.util
+import sys
+from pathlib import Path
 
 import pytest
 
 from quad_mj.rl.config import load_config
 from quad_mj.rl.train import train
 
-
-@pytest.mark.slow
-@pytest.mark.parametrize("algo", ["td3", "sac"])
-def test_fast_profile_solves_stage1(tmp_path, algo):
-    """Stage 1 criterion: every eval rollout ends within 0.05 m of the goal, no crash."""
-    cfg = load_config([f"algo={algo}", "task=hover", "profile=fast", "seed=0", f"out={tmp_path}",
-                       "train.max_minutes=15", "train.progress=false", "eval.record=false"])
-    summary = train(cfg)
-    assert summary["solved_at"] is not None, summary
+ROOT = Path(__file__).resolve().parents[1]
+PROFILES = {"hover": "fast", "pitch": "fast_pitch", "goal3d": "fast3d"}
+CLAIMED = ([("hover", algo) for algo in ("ddpg", "td3", "sac", "ppo")]
+           + [("pitch", algo) for algo in ("ddpg", "td3", "ppo")]
+           + [("goal3d", "ppo")])
+"""The cells that meet their criterion on at least 4 of 5 seeds in docs/results.md."""
 
 
-STAGE2_ALGO = "td3"
-STAGE3_ALGO = "ppo"
-
-
-@pytest.mark.slow
-def test_fast_pitch_recipe_beats_table2(tmp_path):
-    """Stage 2 criterion: the best policy's Table II flight from (0, 0, 0) ends closer than
-    0.054 m, reaches 0.10 m before 13.305 s and has a 3D RMSE below 0.562 m (the paper's SAC)."""
-    from quad_mj.evaluation import beats_table2, nominal_pitch_flight
-    from quad_mj.rl.checkpoint import load_policy, run_task
-
-    cfg = load_config([f"algo={STAGE2_ALGO}", "task=pitch", "profile=fast_pitch", "seed=0",
-                       f"out={tmp_path}", "train.max_minutes=10", "train.progress=false",
-                       "eval.record=false"])
-    summary = train(cfg)
-    task = run_task(tmp_path)
-    metrics = nominal_pitch_flight(load_policy(tmp_path, task), task)
-    verdict = beats_table2(metrics)
-    assert verdict["all"], (verdict, {k: metrics[k] for k in ("final_error", "t_reach_0_10", "rmse_3d")},
-                            summary)
+def cell_check():
+    spec = importlib.util.spec_from_file_location("matrix_cell", ROOT / "benchmarks" / "matrix_cell.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["matrix_cell"] = module
+    spec.loader.exec_module(module)
+    return module.check
 
 
 @pytest.mark.slow
-def test_fast3d_recipe_reaches_and_holds_random_goals(tmp_path):
-    """Stage 3 criterion: >= 90 % of 100 random goals (seed 1000, not a training seed) reached
-    and held within 0.10 m over the last second of a 10 s flight, and no crash."""
-    from quad_mj.evaluation import goal_reaching
-    from quad_mj.rl.checkpoint import load_policy, run_task
-
-    cfg = load_config([f"algo={STAGE3_ALGO}", "task=goal3d", "profile=fast3d", "seed=0",
-                       f"out={tmp_path}", "train.max_minutes=30", "train.progress=false",
-                       "eval.record=false"])
-    train(cfg)
-    task = run_task(tmp_path)
-    result = goal_reaching(load_policy(tmp_path, task), task, 100, seed=1000)
-    assert result["crash_rate"] == 0.0 and result["success_rate"] >= 0.9, \
-        {k: v for k, v in result.items() if k != "flights"}
+@pytest.mark.parametrize("task, algo", CLAIMED, ids=[f"{t}-{a}" for t, a in CLAIMED])
+def test_claimed_cell_meets_its_stage_criterion_on_held_out_seeds(tmp_path, task, algo):
+    run = tmp_path / f"{algo}_s0"
+    summary = train(load_config([f"algo={algo}", f"task={task}", f"profile={PROFILES[task]}", "seed=0",
+                                 f"out={run}", "train.quiet=true", "eval.record=false"]))
+    verdict = cell_check()(run)
+    assert summary["solved_at"] is not None, summary             # met in training ...
+    assert verdict["met"], verdict                                # ... and on the held-out check

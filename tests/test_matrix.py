@@ -7,7 +7,6 @@ import json
 import sys
 from pathlib import Path
 
-import pytest
 
 from quad_mj.rl.config import load_config
 from quad_mj.rl.train import train

@@ -1,7 +1,6 @@
 """Training with TorchRL: every algorithm end to end, checkpoints, resume, SIGKILL, warm start."""
 
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -13,9 +12,9 @@ import pytest
 import torch
 
 from quad_mj.rl import checkpoint as ckpt
-from quad_mj.rl.agents import make_agent
+from quad_mj.rl.agents import make_agent, numpy_policy
 from quad_mj.rl.checkpoint import restore, save_checkpoint, warm_start
-from quad_mj.rl.config import load_config
+from quad_mj.rl.config import load_config, train_task
 from quad_mj.envs.core import GoalCurriculum, QuadTaskCore
 from quad_mj.rl.train import train
 from quad_mj.rl.updates import OffPolicyLearner
@@ -137,6 +136,31 @@ def test_warm_start_maps_action_channels(tmp_path):
     assert torch.all(dst[q_in][..., 17] == 0)
     summary = train(pitch)
     assert summary["episodes"] >= 8
+
+
+@pytest.mark.parametrize("algo", ["ppo", "td3"])
+def test_warm_start_into_a_run_that_observes_more_acts_as_the_source(tmp_path, algo):
+    """init_from a run without the error integral: the new entries' input weights start at zero,
+    so the warm-started actor (and critic) give the source's outputs on any observation."""
+    from quad_mj.rl.checkpoint import load_actor, observation_columns
+    extra = ["algo.steps_per_env=50", "algo.epochs=2", "algo.minibatch_size=64"] if algo == "ppo" else []
+    train(tiny(tmp_path / "src", f"algo={algo}", "task=goal3d", "train.episodes=8", *extra))
+    cfg = tiny(tmp_path / "dst", f"algo={algo}", "task=goal3d", "train.episodes=8", "env.error_integral=0.5",
+               f"init_from={tmp_path / 'src'}", *extra)
+    src_task, dst_task = ckpt.run_task(tmp_path / "src"), train_task(cfg)
+    assert dst_task.observation_dim == src_task.observation_dim + 3
+    agent = make_agent(algo, dst_task.observation_dim, dst_task.action_dim, cfg)
+    warm_start(agent, tmp_path / "src", dst_task, cfg)
+    src_actor, _ = load_actor(tmp_path / "src")
+    obs = torch.randn(64, src_task.observation_dim)
+    with_integral = torch.cat([obs, torch.randn(64, 3)], dim=1)      # any integral: no effect yet
+    src_cols, dst_cols = observation_columns(src_task, dst_task)
+    assert src_cols == dst_cols == list(range(src_task.observation_dim))   # the integral comes last
+    np.testing.assert_allclose(numpy_policy(agent.actor)(with_integral.numpy()),
+                               numpy_policy(src_actor)(obs.numpy()), atol=1e-6)
+    with pytest.raises(ValueError, match="does not observe \\['error_integral'\\]"):
+        observation_columns(dst_task, src_task)
+    assert train(cfg)["episodes"] >= 8
 
 
 def test_sigterm_stops_cleanly_with_a_final_checkpoint(tmp_path):
@@ -371,10 +395,12 @@ def test_stage_criterion_counts_final_errors_or_held_goals():
     assert stage_criterion(stage3, np.ones(100), many, np.zeros(100, bool))
     many[10] = False
     assert not stage_criterion(stage3, np.zeros(100), many, np.zeros(100, bool))
-    better = {"eval_success_rate": 0.95, "eval_crash_rate": 0.0, "eval_return_mean": -5.0}
-    worse = {"eval_success_rate": 0.90, "eval_crash_rate": 0.0, "eval_return_mean": 9.0}
+    better = {"eval_success_rate": 0.95, "eval_crash_rate": 0.0, "eval_return_mean": -5.0, "eval_final_error_mean": 0.2}
+    worse = {"eval_success_rate": 0.90, "eval_crash_rate": 0.0, "eval_return_mean": 9.0, "eval_final_error_mean": 0.1}
     assert evaluation_score(better, stage3) > evaluation_score(worse, stage3)
     assert evaluation_score(better, stage1) < evaluation_score(worse, stage1)
+    closer = dict(better, eval_final_error_mean=0.006, eval_return_mean=-6.0)   # as many held, held closer
+    assert evaluation_score(closer, stage3) > evaluation_score(better, stage3)
 
 
 def test_a_crazyflie_run_trains_evaluates_and_exports_on_its_airframe(tmp_path):

@@ -46,7 +46,7 @@ train:
   # The wall clock (max_minutes) is the budget: 2000 episodes stopped DDPG seed 10 after 97 s,
   # crashing episodes being short.
   episodes: 1000000
-  max_minutes: 10
+  max_minutes: 3      # the matrix budget of Stage 1 (docs/results.md); every seed 0-4 met the criterion within 31 s
   stop_on_success: true
 eval:
   # The criterion is only seen at an evaluation; with 10 s episodes of 200 decisions and 32

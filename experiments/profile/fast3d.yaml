@@ -53,6 +53,13 @@ optim:
 network:
   hidden_sizes: [128, 128]
   action_limit: [1.0, 0.2, 0.2, 0.2]
+  # The value function sees the privileged state (true kinematics, rotor speeds, previous action;
+  # docs/sim2real.md). Time to the criterion is about the same: seeds 10 / 11 met it after 0.60M /
+  # 0.61M decisions (without: 0.70M / 0.69M), the matrix seeds 0-4 in a median 65 s (without: 59 s,
+  # both at load 2-2.7). Trained on past the criterion (train.stop_on_success=false), it holds its
+  # goals 1.3-3.0 cm off (seeds 0, 10, 11, 100 held-out goals; docs/results.md); the same without it
+  # was not measured on a comparable load.
+  asymmetric_critic: true
 train:
   episodes: 1000000
   max_minutes: 20      # a cap: the criterion is met after 1-2 minutes of a free machine, 3-5 of a busy one

@@ -231,7 +231,10 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
     mapped channel by channel: the actor's output rows (loc and scale halves for a stochastic
     actor) and the critic's action input columns. A channel the source did not have starts at
     zero weight (its action starts at 0 = hover thrust / zero torque, and the critic ignores it
-    until trained). Optimizer states and SAC's temperature start fresh.
+    until trained). A run that observes more than its source (``env.error_integral``,
+    ``env.action_history``, ``env.rotor_speed_observation`` added) starts with zero weights on the
+    new entries, so it flies as the source did until it learns to use them
+    (:func:`observation_columns`). Optimizer states and SAC's temperature start fresh.
     """
     saved = safe_torch_load(Path(source_dir) / CHECKPOINT)
     src_cfg = saved["config"]
@@ -241,9 +244,13 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
     src_channels = tuple(get_task(src_cfg["task"]).channels)
     dst_channels = tuple(task.channels)
     obs_dim = task.observation_dim
+    columns = None
     if saved["obs_dim"] != obs_dim:
-        raise ValueError(f"init_from: observation sizes differ ({saved['obs_dim']} vs {obs_dim}); "
-                         "use the same env.rotor_speed_observation setting")
+        columns = observation_columns(train_task(OmegaConf.create(src_cfg)), task)
+        if src_channels != dst_channels:
+            raise ValueError("init_from: a warm start either adds observation entries or maps action channels, "
+                             f"not both (source {src_cfg['task']}, observation {saved['obs_dim']} values; this run "
+                             f"{task.name}, {obs_dim})")
     src_state = saved["loss"]
     dst_state = agent.loss.state_dict()
     copied = []
@@ -253,11 +260,47 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
         src = src_state[key]
         if src.shape == dst.shape:
             dst_state[key] = src.clone()
+        elif columns is not None:
+            dst_state[key] = _map_observation(src, dst.clone(), columns, saved["obs_dim"], obs_dim, key)
         else:
             dst_state[key] = _map_channels(src, dst.clone(), src_channels, dst_channels, obs_dim)
         copied.append(key)
     agent.loss.load_state_dict(dst_state)
     return copied
+
+
+def observation_columns(source: Task, target: Task) -> tuple[list[int], list[int]]:
+    """(source columns, target columns) of every observation entry both tasks observe, for a
+    warm start into a run that observes more (an action history, an error integral, rotor speeds).
+    The target must observe everything the source did."""
+    def spans(t: Task) -> dict[str, range]:
+        out, at = {}, 0
+        for name, size in t.observation_layout:
+            out[name] = range(at, at + size)
+            at += size
+        return out
+    src, dst = spans(source), spans(target)
+    dropped = [name for name in src if name not in dst or len(src[name]) != len(dst[name])]
+    if dropped:
+        raise ValueError(f"init_from: this run does not observe {dropped} as the source run did; a warm start "
+                         "can only add observation entries (source layout "
+                         f"{[n for n, _ in source.observation_layout]}, this run's {[n for n, _ in target.observation_layout]})")
+    return ([c for name in src for c in src[name]], [c for name in src for c in dst[name]])
+
+
+def _map_observation(src, dst, columns, src_obs_dim, dst_obs_dim, key):
+    """A first layer fed by the observation: the shared entries' columns copied, the new entries'
+    columns zero (the warm-started network starts as the source's and learns to use them); any
+    columns after the observation (a Q critic's action input) copied as they are."""
+    if src.ndim < 2 or src.shape[:-1] != dst.shape[:-1] \
+            or dst.shape[-1] - src.shape[-1] != dst_obs_dim - src_obs_dim:
+        raise ValueError(f"init_from: cannot map {key} {tuple(src.shape)} -> {tuple(dst.shape)}: the networks "
+                         "differ in more than their observation input")
+    src_cols, dst_cols = columns
+    dst.zero_()
+    dst[..., dst_cols] = src[..., src_cols]           # (stacked critics: a leading ensemble axis)
+    dst[..., dst_obs_dim:] = src[..., src_obs_dim:]
+    return dst
 
 
 def _map_channels(src, dst, src_channels, dst_channels, obs_dim):

@@ -77,11 +77,12 @@ def stage_criterion(cfg: DictConfig, final_errors: np.ndarray, success: np.ndarr
 
 def evaluation_score(result: dict, cfg: DictConfig) -> tuple:
     """How evaluations rank for the best policy: by held goals (less crashes) first when the
-    criterion counts them; for the Table II criterion by how many of its numbers are beaten;
-    then by mean return."""
+    criterion counts them, then by how close the goals are held (the mean final error); for the
+    Table II criterion by how many of its numbers are beaten; then by mean return."""
     name = criterion_of(cfg)
     if name == "held_goals":
-        return (result["eval_success_rate"] - result["eval_crash_rate"], result["eval_return_mean"])
+        return (result["eval_success_rate"] - result["eval_crash_rate"], -result["eval_final_error_mean"],
+                result["eval_return_mean"])
     if name == "table2" and "table2_final_error" in result:
         beaten = beats_table2({k: result[f"table2_{k}"] for k in TABLE2_TARGETS} | {"crashed": False})
         return (sum(beaten[k] for k in TABLE2_TARGETS), result["eval_return_mean"])

@@ -100,6 +100,8 @@ def evaluate_and_keep_best(agent, task, cfg, run_dir: Path, counters: dict, log:
     score, best = list(evaluation_score(result, cfg)), counters["best_eval"]
     if isinstance(best, (int, float)):            # a checkpoint written before scores were tuples
         best = [best] if math.isfinite(best) else None
+    if best is not None and len(best) != len(score):   # ... or ranked by other terms: rank afresh
+        best = None
     if best is None or score > best or first_solve:
         counters["best_eval"] = score if best is None else max(score, best)
         if first_solve:
@@ -225,6 +227,7 @@ def train(cfg: DictConfig) -> dict:
                 save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
                 last_checkpoint = time.time()
                 counters["eval_wall_time"] = counters.get("eval_wall_time", 0.0) + last_checkpoint - eval_start
+                counters["wall_time"] = wall0 + time.time() - start
                 report(eval_line(counters, result))
             if time.time() - last_checkpoint >= checkpoint_every:     # on the clock, between evaluations
                 save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
