@@ -215,7 +215,7 @@ def ppo_candidates(args, warmup: dict):
 def check() -> None:
     """One update of the fast path from the same parameters, batch and seed as today's:
     the largest parameter difference (also for TD3's critic-only step and for PPO's first
-    minibatch step). Mirrors /tmp/test_updates.py."""
+    minibatch step); tests/test_updates.py holds the same comparison."""
     from quad_mj.rl.agents import make_agent
     from quad_mj.rl.config import load_config
     from quad_mj.rl.updates import OffPolicyLearner, PPOLearner

@@ -12,8 +12,8 @@ import sys
 from quad_mj.overrides import parse_overrides  # noqa: F401  (re-exported for scripts)
 
 COMMANDS = {
-    "demo": ("quad_mj.demo", "main", "a short demo flight of the baseline controller"),
-    "bench": ("quad_mj.bench", "main", "env steps/s of every front end against raw MuJoCo"),
+    "demo": ("quad_mj.demo", "main", "the main job: train PPO on Stage 3, evaluate it, .rrd records and figures"),
+    "bench": ("quad_mj.bench", "main", "env, learner and training speed, each as a ratio to its baseline"),
     "eval": ("quad_mj.rl.evaluate", "main", "evaluate a policy (pid or checkpoint=RUN_DIR), Table II metrics"),
     "train": ("quad_mj.rl.train", "main", "train ddpg|td3|sac|ppo with TorchRL"),
     "sweep": ("quad_mj.rl.sweep", "main", "Hydra multirun of train over seeds/algos/tasks into sweeps/NAME"),

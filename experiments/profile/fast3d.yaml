@@ -19,7 +19,7 @@
 #   10 epochs, lr 1e-3, collected by one worker process while the trainer learns (async);
 # * the Stage 3 criterion checked in training (100 goals of the eval seed, >= 90 % held, no
 #   crash), stopping at the first evaluation that meets it.
-# Tuning (Dec 2026, seeds 10-12 only, 2-core machine shared with other jobs; /tmp/stage3/runs.md):
+# Tuning (Dec 2026, seeds 10-12 only, 2-core machine shared with other jobs):
 # time to the criterion went from > 480 s (seed 10, not met; in-process, lr 3e-4, the recipe
 # before) to 63-92 s (seeds 10-12, 0.69-0.71M decisions, held-out 96-100 %).
 env:
