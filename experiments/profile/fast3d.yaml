@@ -71,7 +71,8 @@ eval:
   rollouts: 100        # 100 goals of eval.seed (12345): 1.4 CPU-s per evaluation, less early (crashed flights end)
   every_episodes: 500  # every 9-18 s of training at 128 drones (2000: every 25-55 s, finding the solve up to a minute late)
 per_algo:
-  # The off-policy methods on Stage 3 (the open problem, docs/results.md): 32 drones in this
+  # The off-policy methods on Stage 3 (docs/results.md: DDPG met the criterion with this block on
+  # seeds 0-4 in 378-654 s; TD3 and SAC seed 0 did not in 20 minutes): 32 drones in this
   # process (their updates, not the env, bound the run), the curriculum over 1M decisions (about
   # what they collect in 10 minutes), a critic that sees the privileged state, inputs normalized
   # inside the networks, 3-step returns and wider LayerNorm critics (each a named option,
