@@ -281,6 +281,7 @@ class BatchSimulator:
         self._time = None if self.num_drones == 1 else self.batch.bind("time")
         self._xfrc = self.batch.bind("xfrc_applied")
         self._history = self.batch.bind("history") if self.model.nhistory else None
+        self._history_scratch: mujoco.MjData | None = None
         self._plant: dict[str, np.ndarray] | None = None
         self._body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, BODY_NAME)
         self._records: dict[int, dict] = {}
@@ -311,7 +312,7 @@ class BatchSimulator:
         self._ctrl[idx] = self._act[idx]
         self._rpm_command[idx] = rpm
         if self._history is not None:        # the delayed commands before t = 0: the reset's
-            for j, i in enumerate(idx):
+            for i in idx:
                 self._history[i] = self._ctrl_history(self._ctrl[i])
         if self._disturbed:
             self.set_disturbance(0.0, 0.0, idx)
@@ -319,7 +320,9 @@ class BatchSimulator:
     def _ctrl_history(self, ctrl: np.ndarray) -> np.ndarray:
         """MuJoCo's actuator history buffer of a drone reset at t = 0 whose command was ``ctrl``
         all along (the delayed actuators then see it until a new command has come through)."""
-        data = mujoco.MjData(self.model)
+        if self._history_scratch is None:    # one scratch MjData, not one per reset
+            self._history_scratch = mujoco.MjData(self.model)
+        data = self._history_scratch
         for a in range(self.model.nu):
             n = int(self.model.actuator_history[a, 0]) if self.model.actuator_history.ndim == 2 else 0
             if n > 0:
@@ -344,7 +347,7 @@ class BatchSimulator:
             f["actuator_dynprm"][i, :, 0] = v["tm"]
             f["actuator_dynprm"][i, :, 1] = v["tm_down"]
             f["actuator_ctrlrange"][i] = v["rpm_range"] if self.motor_model == "rpm" else \
-                np.outer(v["ct"], 0) + v["ct"][:, None] * v["rpm_range"][None] ** 2
+                v["ct"][:, None] * v["rpm_range"][None] ** 2
         self.batch.set_const(np.asarray(ids).reshape(-1))
 
     def set_disturbance(self, force_world=0.0, torque_body=0.0, ids=None) -> None:

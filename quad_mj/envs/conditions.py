@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from quad_mj.airframe import Airframe
+from quad_mj.model import CONTROL_PERIOD
 from quad_mj.physics import BatchSimulator
 from quad_mj.sim2real import PlantRandomization, Sim2Real, plant_draw_fields
 
@@ -107,12 +108,12 @@ class FlightConditions:
             return
         w = self.c.wind
         if w.gust > 0:
-            a = np.exp(-periods * 0.005 / w.gust_time_constant)
+            a = np.exp(-periods * CONTROL_PERIOD / w.gust_time_constant)
             self.gust = self.gust * a + w.gust * np.sqrt(1.0 - a * a) * self.noise_rng.standard_normal(self.gust.shape)
         force = self.wind_constant + self.gust
         if w.push_force > 0:
             starting = self.decision == self.push_at
-            self.push_left[starting] = max(1, int(round(w.push_duration / (periods * 0.005))))
+            self.push_left[starting] = max(1, int(round(w.push_duration / (periods * CONTROL_PERIOD))))
             pushing = self.push_left > 0
             force = force + np.where(pushing[:, None], self.push, 0.0)
             self.push_left[pushing] -= 1

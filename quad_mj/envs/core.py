@@ -66,13 +66,17 @@ def row_generators(seed: int | None, rows: range) -> list[np.random.Generator]:
         np.random.SeedSequence(root.entropy, spawn_key=(k,)))) for k in rows]
 
 
+def end_rotor_rpm(rotor_rpm: np.ndarray, last_period: np.ndarray) -> np.ndarray:
+    """(N, 4) each drone's rotor speeds at its counted end period, from a decision's (N, k, 4)
+    record (or (N, 1, 4) when only the decision's last state was kept)."""
+    return rotor_rpm[:, -1] if rotor_rpm.shape[1] == 1 else rotor_rpm[np.arange(len(last_period)), last_period]
+
+
 def booked_observation(task: Task, book: DecisionBook, rotor_rpm: np.ndarray, previous_action: np.ndarray,
                        hover_rpm: float) -> np.ndarray:
     """The observation (:func:`quad_mj.tasks.observation`) of each drone's counted end period."""
     kin = book.kinematics
-    rotor = None
-    if task.rotor_speed_observation:
-        rotor = rotor_rpm[:, -1] if rotor_rpm.shape[1] == 1 else rotor_rpm[np.arange(len(kin)), book.last_period]
+    rotor = end_rotor_rpm(rotor_rpm, book.last_period) if task.rotor_speed_observation else None
     return observation(kin[:, 0:3], kin[:, 3:6], kin[:, 6:9], kin[:, 9:12], previous_action, rotor, hover_rpm,
                        task.position_error_clip)
 
@@ -241,10 +245,8 @@ class QuadTaskCore:
 
     def booked_observation(self) -> np.ndarray:
         """The observation that ends the last decision, as the sensors show it."""
-        rotor = None
-        if self.task.rotor_speed_observation:
-            r, last = self.periods.rotor_rpm, self.book.last_period
-            rotor = r[:, -1] if r.shape[1] == 1 else r[np.arange(self.num_envs), last]
+        rotor = end_rotor_rpm(self.periods.rotor_rpm, self.book.last_period) \
+            if self.task.rotor_speed_observation else None
         return self._observation(self._measured, rotor)
 
     def privileged_state(self) -> np.ndarray:
