@@ -41,6 +41,7 @@ import time
 
 import torch
 
+from quad_mj.envs.core import PRIVILEGED_DIM
 from quad_mj.rl.reference import (HandBuffer, HandPPO, HandSAC, HandTD3, collector_like, hand_ppo_inputs,
                                   ppo_data)
 from quad_mj.rl.reference import torchrl_off_policy_update as off_policy_update
@@ -183,7 +184,7 @@ def ppo_candidates(args, warmup: dict):
     hand_in = hand_ppo_inputs(data, action_limit(act, cfg))
 
     def hand_of(compiled):
-        h = HandPPO(obs, act, cfg)
+        h = HandPPO(obs, act, cfg, PRIVILEGED_DIM if "state" in data.keys() else None)
         step = torch.compile(h.minibatch) if compiled else h.minibatch
         return lambda: h.update(*hand_in, step=step)
     cands["hand"] = hand_of(False)

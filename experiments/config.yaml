@@ -141,6 +141,7 @@ eval:
   rollouts: 5          # ... five noise-free rollouts
   seed: 12345
   record: true         # write the first eval rollout of each evaluation as an .rrd
+  threads: null        # MuJoCo threads of the in-training evaluation (null: one per core)
 
 logger:
   tensorboard: true

@@ -17,7 +17,8 @@ timed block of each in turn, the median of ``repeats`` blocks), never an absolut
   hand-written PyTorch update of the same networks and batch (:mod:`quad_mj.rl.reference`).
 * ``training``: whole training runs of the Stage 2 (TD3 ``fast_pitch``) and Stage 3 (PPO
   ``fast3d``) recipes for ``training_s`` seconds each: decisions/s against ``mujoco.rollout``
-  (N = 128, nstep = 10, 2 threads) measured in the same run.
+  (N = 128, nstep = 10, 2 threads) measured in the same run, before and after each training
+  run (the mean of the two: a 2-core machine's speed drifts over minutes).
 """
 
 from __future__ import annotations
@@ -203,9 +204,9 @@ def single_section(min_s: float, repeats: int) -> list[dict]:
 
 
 def learner_section(min_s: float, repeats: int) -> list[dict]:
-    from quad_mj.rl.reference import learner_rows
+    from quad_mj.rl.reference import collector_policy_rows, learner_rows
     rows = []
-    for row in learner_rows(min_s, repeats):
+    for row in learner_rows(min_s, repeats) + collector_policy_rows(min_s, repeats):
         rows.append({"section": "learner", **row})
         _print(rows[-1])
     return rows
@@ -217,15 +218,22 @@ def training_section(seconds: float, min_s: float, repeats: int) -> list[dict]:
 
     model = build_model()
     rows = []
+
+    def baseline_rate() -> float:
+        base = RolloutBaseline(model, 128, 10, 2)
+        rate = interleaved({"base": base}, {"base": 128}, min_s, repeats)["base"]
+        base.close()
+        return rate
+
     for algo, task, profile in (("td3", "pitch", "fast_pitch"), ("ppo", "goal3d", "fast3d")):
+        before = baseline_rate()      # the machine's speed drifts: the baseline before and after the run
         with tempfile.TemporaryDirectory() as tmp:
             cfg = load_config([f"algo={algo}", f"task={task}", f"profile={profile}", "seed=0", f"out={tmp}/run",
                                f"train.max_minutes={seconds / 60}", "train.progress=false", "eval.record=false",
                                "train.stop_on_success=false", "logger.tensorboard=false", "train.quiet=true"])
             summary = train(cfg)
-        base = RolloutBaseline(model, 128, 10, 2)
-        base_rate = interleaved({"base": base}, {"base": 128}, min_s, repeats)["base"]
-        base.close()
+        after = baseline_rate()
+        base_rate = (before + after) / 2
         rate = summary["env_steps"] / max(summary["wall_time"], 1e-9)
         eval_s = summary.get("eval_wall_time", 0.0)
         learning_rate = summary["env_steps"] / max(summary["wall_time"] - eval_s, 1e-9)
@@ -237,7 +245,8 @@ def training_section(seconds: float, min_s: float, repeats: int) -> list[dict]:
             rows.append({"section": "training", "what": what, "N": cfg.env.num_envs,
                          "threads": torch.get_num_threads(), "rate": r, "unit": "decisions/s",
                          "baseline": "mujoco.rollout N=128 nstep=10, 2 threads", "baseline_rate": base_rate,
-                         "ratio": r / base_rate, "note": note})
+                         "ratio": r / base_rate,
+                         "note": f"{note}; baseline {before:,.0f} before the run, {after:,.0f} after it, the mean used"})
             _print(rows[-1])
     return rows
 

@@ -49,7 +49,8 @@ def evaluation_task(task: str | Task, horizon: float | None = None, start=None) 
 
 def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, start=None,
         horizon: float | None = None, airframe: Airframe | None = None,
-        motor_model: str = "rpm", reset_policy: Callable[[], None] | None = None) -> list[dict]:
+        motor_model: str = "rpm", reset_policy: Callable[[], None] | None = None,
+        nthread: int | None = None) -> list[dict]:
     """Fly ``episodes`` noise-free episodes at once; returns one flight dict per episode.
 
     Starts and goals are the env's first episodes for ``seed`` (the task's samplers, row k's
@@ -66,7 +67,7 @@ def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, s
     starts, goals = sample_starts(task, episodes, seed)
     if reset_policy is not None:
         reset_policy()
-    rec = fly_batch(policy, task, starts, goals, task.horizon, airframe, motor_model, seed=seed)
+    rec = fly_batch(policy, task, starts, goals, task.horizon, airframe, motor_model, seed=seed, nthread=nthread)
     dwell = max(1, int(round(dwell_time / task.control_period)))
     flights = []
     for ep in split_episodes(rec):

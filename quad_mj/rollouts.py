@@ -39,7 +39,8 @@ def _start_dict(start) -> dict:
 
 
 def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, seconds: float,
-              airframe: Airframe | None = None, motor_model: str = "rpm", seed: int = 0) -> dict:
+              airframe: Airframe | None = None, motor_model: str = "rpm", seed: int = 0,
+              nthread: int | None = None) -> dict:
     """Fly N drones at once through the env core; returns arrays with a leading time axis.
 
     ``starts``: N entries, each a position (3,) or a dict with any of ``position``, ``euler``,
@@ -51,7 +52,8 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
     and out-of-bounds ends are the env's own; each policy decision is one core step of
     ``task.action_repeat`` periods, recorded period by period. ``seed`` seeds the core: under
     sim-to-real conditions, the plant, wind and sensor draws of each drone (the same draws for the
-    same seed, so a suite flies a fixed set).
+    same seed, so a suite flies a fixed set). ``nthread``: MuJoCo's threads for the batch (the
+    core's default when None); the drones are independent, so the flights do not depend on it.
 
     Returns a dict: ``time`` (K+1,), ``position``, ``euler``, ``velocity``, ``body_velocity``,
     ``body_rates`` (K+1, N, 3), ``quaternion`` (K+1, N, 4), ``rotor_rpm``, ``rpm_command``
@@ -71,7 +73,7 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
         raise ValueError(f"seconds must be at least one control period ({CONTROL_PERIOD} s)")
     repeat = task.action_repeat      # the policy decides every `repeat` periods; the record is per Ts
     core = QuadTaskCore(task.with_options(dwell_time=math.inf, horizon=steps * CONTROL_PERIOD), n,
-                        airframe=airframe, motor_model=motor_model, seed=seed)
+                        airframe=airframe, motor_model=motor_model, seed=seed, nthread=nthread)
     core.reset()
     for i, s in enumerate(starts):
         core.sim.reset([i], **s)
@@ -84,7 +86,7 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
             ("quaternion", 4), ("rotor_rpm", 4), ("rpm_command", 4))}
     actions, fulls = np.zeros((steps, n, k_dim)), np.zeros((steps, n, 4))
     rewards = np.zeros((steps, n))
-    terms: dict[str, np.ndarray] = {}
+    terms = {name: np.zeros((steps, n)) for name in PERIOD_TERMS}
 
     def record(rows: slice, state: QuadState, rpm_command: np.ndarray) -> None:
         """``state``'s arrays are (N, m, ...): m periods of every drone, into rows of (time, N, ...)."""
@@ -113,8 +115,7 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
         fulls[t0:t0 + m] = core.previous_action
         rewards[t0:t0 + m] = np.where(alive[:, None], book.period_reward, 0.0).T
         for t, name in enumerate(PERIOD_TERMS):
-            terms.setdefault(name, np.zeros((steps, n)))[t0:t0 + m] = \
-                np.where(alive[:, None], book.period_terms[..., t], 0.0).T
+            terms[name][t0:t0 + m] = np.where(alive[:, None], book.period_terms[..., t], 0.0).T
         crashed = book.period_terminated & alive[:, None]
         ended = crashed.any(1)
         if ended.any():

@@ -429,3 +429,68 @@ def test_table2_criterion_flies_the_nominal_pitch_flight(tmp_path):
     assert "table2_rmse_3d" in rows[0] and rows[1].split(",")[-1] != ""     # the flight was flown and logged
     with pytest.raises(ValueError, match="train.criterion must be one of"):
         tiny(tmp_path, "train.criterion=fastest")
+
+
+@pytest.mark.parametrize("algo,limit", [("ppo", "[1.0,0.2,0.2,0.2]"), ("sac", "null")])
+def test_the_collectors_tanh_normal_sampler_draws_what_the_actor_draws(algo, limit):
+    """The collector's fused sampler (agents.TanhNormalSampler) against TorchRL's
+    ProbabilisticActor on the same random stream: loc, scale, action and log-probability equal
+    bit for bit, at the actor's bounds and at full range; the deterministic numpy policy equals
+    the actor under ExplorationType.DETERMINISTIC; the sampler shares the actor's parameters."""
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from quad_mj.rl.agents import TanhNormalSampler
+
+    cfg = load_config([f"algo={algo}", "task=goal3d", f"network.action_limit={limit}"])
+    agent = make_agent(algo, 12, 4, cfg)
+    assert isinstance(agent.collector_policy.module, TanhNormalSampler)
+    with torch.no_grad():                 # a wide spread of actions, saturated tanh included
+        for p in agent.actor.parameters():
+            p.mul_(3.0)
+    obs = torch.randn(500, 12) * 4
+    torch.manual_seed(7)
+    want = agent.actor(TensorDict(observation=obs, batch_size=[500]))
+    torch.manual_seed(7)
+    got = agent.collector_policy(TensorDict(observation=obs, batch_size=[500]))
+    for key in ("loc", "scale", "action", "action_log_prob"):
+        assert torch.equal(got[key], want[key]), key
+    assert want["action"].abs().max() > 0.99 * float(agent.actor.spec["action"].space.high.max())
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        mean_action = agent.actor(TensorDict(observation=obs, batch_size=[500]))["action"].numpy()
+    np.testing.assert_array_equal(numpy_policy(agent.actor)(obs.numpy()), mean_action.astype(np.float64))
+    with torch.no_grad():                 # an optimizer step on the actor moves the sampler too
+        next(agent.actor.parameters()).add_(1.0)
+    torch.manual_seed(7)
+    moved = agent.collector_policy(TensorDict(observation=obs, batch_size=[500]))
+    torch.manual_seed(7)
+    assert torch.equal(moved["action"], agent.actor(TensorDict(observation=obs, batch_size=[500]))["action"])
+    assert not torch.equal(moved["action"], got["action"])
+
+
+def test_a_narrowed_actor_narrows_td3s_target_smoothing_and_sacs_entropy_target():
+    """With network.action_limit, TD3's smoothed target actions (6) are clamped to the actor's
+    bounds, optionally with the noise in units of each entry's range; SAC's automatic entropy
+    target moves by sum(log limit), so a narrowed channel is explored as widely, relative to
+    its range, as a full one. Without a limit both are the papers' (-dim(A), the env's bounds)."""
+    from quad_mj.rl.agents import sac_target_entropy
+
+    limit = "network.action_limit=[1.0,0.2,0.2,0.5]"
+    td3 = make_agent("td3", 12, 4, load_config(["algo=td3", "task=goal3d", limit]))
+    assert torch.allclose(td3.loss.max_action, torch.tensor([1.0, 0.2, 0.2, 0.5]))
+    assert torch.allclose(td3.loss.min_action, -torch.tensor([1.0, 0.2, 0.2, 0.5]))
+    plain = make_agent("td3", 12, 4, load_config(["algo=td3", "task=goal3d"]))
+    assert torch.equal(plain.loss.max_action, torch.ones(4))
+
+    cfg = load_config(["algo=td3", "task=goal3d", limit, "algo.policy_noise_relative=true"])
+    learner = OffPolicyLearner(make_agent("td3", 12, 4, cfg), cfg)
+    assert torch.allclose(learner.noise_scale, torch.tensor([1.0, 0.2, 0.2, 0.5]))
+    assert OffPolicyLearner(plain, load_config(["algo=td3", "task=goal3d"])).noise_scale == 1.0
+    with pytest.raises(ValueError, match="policy_noise_relative=true needs the native learner"):
+        OffPolicyLearner(make_agent("td3", 12, 4, cfg), cfg, learner="torchrl")
+
+    sac_cfg = load_config(["algo=sac", "task=goal3d", limit])
+    want = -4 + math.log(0.2) * 2 + math.log(0.5)
+    assert sac_target_entropy(4, sac_cfg) == pytest.approx(want, abs=1e-6)
+    assert float(make_agent("sac", 12, 4, sac_cfg).loss.target_entropy) == pytest.approx(want, abs=1e-6)
+    assert sac_target_entropy(4, load_config(["algo=sac", "task=goal3d"])) == -4.0
+    assert sac_target_entropy(4, load_config(["algo=sac", "task=goal3d", limit, "algo.target_entropy=-2"])) == -2.0

@@ -72,7 +72,8 @@ eval:
   every_episodes: 500  # every 9-18 s of training at 128 drones (2000: every 25-55 s, finding the solve up to a minute late)
 per_algo:
   # The off-policy methods on Stage 3 (docs/results.md: DDPG met the criterion with this block on
-  # seeds 0-4 in 378-654 s; TD3 and SAC seed 0 did not in 20 minutes): 32 drones in this
+  # seeds 0-4 in 378-654 s; TD3 on 1 of seeds 0-4 and SAC not on seed 0 in 20 minutes, holding
+  # 70-95 % of the held-out goals with 0-4 % crashed): 32 drones in this
   # process (their updates, not the env, bound the run), the curriculum over 1M decisions (about
   # what they collect in 10 minutes), a critic that sees the privileged state, inputs normalized
   # inside the networks, 3-step returns and wider LayerNorm critics (each a named option,
@@ -85,5 +86,15 @@ per_algo:
     network: {asymmetric_critic: true, observation_norm: true, critic_hidden_sizes: [256, 256],
               critic_layer_norm: true}
     optim: {n_steps: 3}
-  td3: *offpolicy3d
+  td3:                 # the same block, and TD3's target smoothing noise in units of each entry's
+                       # range of the actor (seed 0: every evaluation crashed for 697 s with it in units
+                       # of [-1, 1]; with it, 95 % of the held-out goals held, 1 % crashed at 20 min)
+    env: {num_envs: 32}
+    collector: {backend: inprocess}
+    train: {curriculum: {goal_scale_from: 0.1, env_steps: 1000000}}
+    eval: {every_episodes: 200}
+    network: {asymmetric_critic: true, observation_norm: true, critic_hidden_sizes: [256, 256],
+              critic_layer_norm: true}
+    optim: {n_steps: 3}
+    algo: {policy_noise_relative: true}
   sac: *offpolicy3d

@@ -8,17 +8,21 @@ updates and exploration modules are TorchRL's own.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import torch
 from tensordict import TensorDict
 from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential
+import torch.nn.functional as F
 from torch import nn
+from torch.distributions.utils import _standard_normal
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import (MLP, AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule,
                              ProbabilisticActor, TanhModule, TanhNormal, ValueOperator)
 from torchrl.modules.distributions import NormalParamExtractor
+from torchrl.modules.distributions.continuous import SafeTanhTransform
 from torchrl.objectives import ClipPPOLoss, DDPGLoss, SACLoss, SoftUpdate, TD3Loss
 from torchrl.objectives.value import GAE
 
@@ -117,6 +121,78 @@ def make_stochastic_actor(obs_dim: int, action_dim: int, cfg) -> ProbabilisticAc
                               return_log_prob=True)
 
 
+class TanhNormalSampler(nn.Module):
+    """The stochastic actor's draw in one module, for the collectors: the actor's own ``net``
+    (MLP -> NormalParamExtractor; the same parameters) and then the steps of TorchRL's
+    ``TanhNormal.rsample_and_log_prob``: ``Normal.rsample``, the safe tanh (clamped to
+    ``1 - resolution``), the affine map onto ``[low, high]``, and the log-density less the
+    log-Jacobians of both, as plain tensor operations, with no distribution or transform object
+    and no TensorDict dispatch per call.
+
+    From the same random stream it writes the very numbers (``loc``, ``scale``, ``action``,
+    ``action_log_prob``) that the :class:`ProbabilisticActor` writes (tests/test_training.py)
+    at a fraction of its cost per call. It always samples: it is a collector's policy;
+    :meth:`deterministic` gives ``TanhNormal.deterministic_sample`` (the map of the mean).
+    """
+
+    def __init__(self, net: nn.Module, low: torch.Tensor, high: torch.Tensor):
+        super().__init__()
+        self.net = net
+        low, high = low.to(torch.float32), high.to(torch.float32)
+        self.register_buffer("center", (high + low) / 2, persistent=False)      # TanhNormal's affine part
+        self.register_buffer("half_range", (high - low) / 2, persistent=False)
+        self.register_buffer("log_half_range", ((high - low) / 2).abs().log(), persistent=False)
+
+    def squash(self, x: torch.Tensor) -> torch.Tensor:
+        """SafeTanhTransform, then the affine transform."""
+        lim = 1.0 - torch.finfo(x.dtype).resolution
+        return self.center + self.half_range * x.tanh().clamp(-lim, lim)
+
+    def forward(self, observation: torch.Tensor):
+        loc, scale = self.net(observation)
+        preimage = loc + _standard_normal(loc.shape, dtype=loc.dtype, device=loc.device) * scale  # Normal.rsample
+        action = self.squash(preimage)
+        log_normal = -((preimage - loc) ** 2) / (2 * scale ** 2) - scale.log() - math.log(math.sqrt(2 * math.pi))
+        log_jacobian = 2.0 * (math.log(2.0) - preimage - F.softplus(-2.0 * preimage)) \
+            + self.log_half_range.expand(preimage.shape)
+        return loc, scale, action, log_normal.sum(-1) - log_jacobian.sum(-1)
+
+    def deterministic(self, observation: torch.Tensor) -> torch.Tensor:
+        """``TanhNormal.deterministic_sample``: the transform of the mean."""
+        return self.squash(self.net(observation)[0])
+
+
+def tanh_normal_sampler(actor: TensorDictModule) -> TanhNormalSampler | None:
+    """The :class:`TanhNormalSampler` of a stochastic actor made by
+    :func:`make_stochastic_actor` (sharing its parameters), or None for any other actor."""
+    if not isinstance(actor, ProbabilisticActor):
+        return None
+    dist = actor.module[-1]
+    kwargs = dict(getattr(dist, "distribution_kwargs", {}))
+    if getattr(dist, "distribution_class", None) is not TanhNormal or set(kwargs) != {"low", "high"} \
+            or list(dist.in_keys) != ["loc", "scale"]:
+        return None
+    low, high = torch.as_tensor(kwargs["low"]), torch.as_tensor(kwargs["high"])
+    probe = TanhNormal(torch.zeros_like(low), torch.ones_like(low), low=low, high=high)
+    parts = getattr(probe.transforms[0], "parts", probe.transforms)
+    if probe.tanh_loc or probe._event_dims != 1 or not isinstance(parts[0], SafeTanhTransform):
+        return None                       # not the steps TanhNormalSampler repeats
+    head = actor.module[0]
+    if not isinstance(head, TensorDictModule) or list(head.in_keys) != ["observation"] \
+            or list(head.out_keys) != ["loc", "scale"]:
+        return None
+    return TanhNormalSampler(head.module, low, high)
+
+
+def fast_collector_policy(actor: ProbabilisticActor) -> TensorDictModule:
+    """The collector's policy of a stochastic actor: its :class:`TanhNormalSampler` as a
+    TensorDictModule with the actor's keys (the actor itself where there is none)."""
+    sampler = tanh_normal_sampler(actor)
+    if sampler is None:
+        return actor
+    return TensorDictModule(sampler, in_keys=["observation"], out_keys=["loc", "scale", "action", "action_log_prob"])
+
+
 def critic_input(obs_dim: int, cfg) -> tuple[str, int]:
     """(key, size) of what the critics see: the observation, or with
     ``network.asymmetric_critic`` the env's privileged ``state`` (true kinematics, rotor speeds,
@@ -136,6 +212,18 @@ def make_value(obs_dim: int, cfg) -> ValueOperator:
     return ValueOperator(_normalized(key, size, _critic_mlp(size, cfg), cfg), in_keys=[key])
 
 
+def sac_target_entropy(action_dim: int, cfg) -> float:
+    """SAC's entropy target: ``algo.target_entropy``, or ``auto``: -dim(A) (Haarnoja et al.)
+    for actions on [-1, 1], moved by sum(log limit) where ``network.action_limit`` narrows the
+    actor to [-limit, limit]. The entropy is measured in the actor's own action space, so
+    without the shift a channel narrowed to 0.2 would be held as wide, relative to its range,
+    as an unlimited one would be at 1/0.2 = 5 times its range: exploration across the whole
+    narrowed channel (docs/training.md)."""
+    if cfg.algo.target_entropy != "auto":
+        return float(cfg.algo.target_entropy)
+    return float(-action_dim + torch.log(action_limit(action_dim, cfg)).sum())
+
+
 def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
     """The algorithm's actor, loss, optimizers, target updater and exploration."""
     if algo not in ALGOS:
@@ -153,25 +241,28 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
                            entropy_coeff=a.entropy_coeff, critic_coeff=a.critic_coeff,
                            loss_critic_type="l2", normalize_advantage=True)
         advantage = GAE(gamma=gamma, lmbda=a.gae_lambda, value_network=critic, average_gae=False)
-        return Agent(algo, actor, actor, loss, {"all": adam(loss.parameters())}, advantage=advantage)
+        return Agent(algo, actor, fast_collector_policy(actor), loss, {"all": adam(loss.parameters())},
+                     advantage=advantage)
 
     if algo == "sac":
         actor = make_stochastic_actor(obs_dim, action_dim, cfg)
         qnet = make_qvalue(obs_dim, action_dim, cfg)
-        target_entropy = "auto" if a.target_entropy == "auto" else float(a.target_entropy)
+        target_entropy = sac_target_entropy(action_dim, cfg)
         loss = SACLoss(actor, qnet, num_qvalue_nets=2, loss_function="l2", alpha_init=a.alpha_init,
                        target_entropy=target_entropy, action_spec=spec, delay_qvalue=True)
         loss.make_value_estimator(gamma=gamma)
         optimizers = {"actor": adam(loss.actor_network_params.flatten_keys().values()),
                       "critic": adam(loss.qvalue_network_params.flatten_keys().values()),
                       "alpha": torch.optim.Adam([loss.log_alpha], lr=o.lr)}
-        return Agent(algo, actor, actor, loss, optimizers, SoftUpdate(loss, tau=o.polyak))
+        return Agent(algo, actor, fast_collector_policy(actor), loss, optimizers, SoftUpdate(loss, tau=o.polyak))
 
     actor = make_deterministic_actor(obs_dim, action_dim, cfg)
     actor_spec = _actor_spec(action_limit(action_dim, cfg))  # exploration stays within the actor's bound
     qnet = make_qvalue(obs_dim, action_dim, cfg)
     if algo == "td3":
-        loss = TD3Loss(actor, qnet, action_spec=spec, num_qvalue_nets=2, policy_noise=a.policy_noise,
+        # the target smoothing noise (6) is clamped to the actor's bounds, not the env's: with
+        # network.action_limit the smoothed next actions must stay actions the actor can take
+        loss = TD3Loss(actor, qnet, action_spec=actor_spec, num_qvalue_nets=2, policy_noise=a.policy_noise,
                        noise_clip=a.noise_clip, loss_function="l2")
         critic_params = loss.qvalue_network_params
     else:
@@ -193,10 +284,25 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
 
 
 def numpy_policy(actor: TensorDictModule):
-    """``actor`` as a deterministic numpy policy, (N, obs_dim) float32 -> (N, k) float64."""
+    """``actor`` as a deterministic numpy policy, (N, obs_dim) float32 -> (N, k) float64.
+    A stochastic actor's deterministic action (the transform of the tanh-normal's mean) is
+    computed by its :class:`TanhNormalSampler`: the same numbers, without the log-probability
+    and the TensorDict dispatch that the actor computes alongside. A deterministic actor (DDPG,
+    TD3: MLP -> TanhModule, the exploration noise is not part of it) is called as it is."""
+    sampler = tanh_normal_sampler(actor)
+    if sampler is not None:
+        def fast(obs: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                return sampler.deterministic(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
+        return fast
+    switch = isinstance(actor, ProbabilisticActor)
+
     def policy(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        with torch.no_grad():
             td = TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)},
                             batch_size=[obs.shape[0]])
-            return actor(td)["action"].numpy().astype(np.float64)
+            if not switch:
+                return actor(td)["action"].numpy().astype(np.float64)
+            with set_exploration_type(ExplorationType.DETERMINISTIC):
+                return actor(td)["action"].numpy().astype(np.float64)
     return policy

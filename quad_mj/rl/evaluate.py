@@ -9,6 +9,7 @@ this module turns a checkpoint into a policy and hands it over.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -31,12 +32,26 @@ ROBUST_SEED = 20251215
 """The robustness suite's seed: no training run or in-training evaluation draws it."""
 
 
-def evaluate_agent(agent: Agent, task: Task, cfg: DictConfig, run_dir: Path | None, episodes: int) -> dict:
+def eval_threads(cfg: DictConfig) -> int:
+    """MuJoCo's threads for the in-training evaluation: ``eval.threads``, or (null) one per core.
+    An evaluation stops the learner, and a collector worker has usually finished its batch by
+    then, so the evaluation can take every core (docs/training.md measures it)."""
+    threads = cfg.eval.get("threads")
+    threads = (os.cpu_count() or 1) if threads is None else int(threads)
+    if threads < 1:
+        raise ValueError(f"config: eval.threads must be >= 1 (or null: one per core), got {threads}")
+    return threads
+
+
+def evaluate_agent(agent: Agent, task: Task, cfg: DictConfig, run_dir: Path | None, episodes: int,
+                   nthread: int | None = None) -> dict:
     """The paper's periodic evaluation (Sec. VII): ``eval.rollouts`` noise-free rollouts from
-    the ``eval.seed`` starts; the first is recorded under RUN_DIR/flights/."""
+    the ``eval.seed`` starts; the first is recorded under RUN_DIR/flights/. ``nthread``: MuJoCo's
+    threads (default :func:`eval_threads`)."""
     rng_state = torch.get_rng_state()  # evaluation must not shift the training RNG streams
     flights = fly(numpy_policy(agent.actor), task, cfg.eval.rollouts, seed=cfg.eval.seed,
-                  airframe=airframe_of(cfg), motor_model=cfg.env.motor_model)
+                  airframe=airframe_of(cfg), motor_model=cfg.env.motor_model,
+                  nthread=eval_threads(cfg) if nthread is None else nthread)
     torch.set_rng_state(rng_state)
     returns = np.array([f["reward"].sum() for f in flights])
     final_errors = np.array([np.linalg.norm(f["position"][-1] - f["goal"]) for f in flights])

@@ -20,6 +20,7 @@ import torch.nn.functional as F
 from tensordict import TensorDict
 from torch import nn
 
+from quad_mj.envs.core import PRIVILEGED_DIM
 from quad_mj.rl.agents import make_agent
 from quad_mj.rl.config import load_config
 
@@ -50,8 +51,12 @@ def collector_like(n: int, obs: int, act: int, gen: torch.Generator):
 
 def ppo_data(agent, drones: int, steps: int, obs: int, gen: torch.Generator):
     """A collected PPO batch ``[drones, steps]``: the policy's actions and log-probs on random
-    observations, with the collector's other entries."""
+    observations, with the collector's other entries (and the privileged ``state`` when the
+    agent's critic reads it: ``network.asymmetric_critic``)."""
     flat = collector_like(drones * steps, obs, 1, gen).exclude("action", "param")
+    if "state" in agent.loss.critic_network.in_keys:
+        flat["state"] = torch.randn(drones * steps, PRIVILEGED_DIM, generator=gen)
+        flat["next", "state"] = torch.randn(drones * steps, PRIVILEGED_DIM, generator=gen)
     with torch.no_grad():
         out = agent.collector_policy(TensorDict(observation=flat["observation"], batch_size=flat.batch_size))
     flat.update(out.select("action", "action_log_prob", "loc", "scale"))
@@ -260,31 +265,33 @@ class HandSAC:
 
 
 class HandPPO:
-    """CleanRL ppo_continuous_action.py: GAE loop over time, epochs x shuffled minibatches."""
+    """CleanRL ppo_continuous_action.py: GAE loop over time, epochs x shuffled minibatches.
+    ``critic_obs``: the critic's input size where it differs from the actor's (an asymmetric
+    critic); :func:`hand_ppo_inputs` then passes the critic's inputs last."""
 
-    def __init__(self, obs, act, cfg):
+    def __init__(self, obs, act, cfg, critic_obs: int | None = None):
         h = list(cfg.network.hidden_sizes)
-        self.actor, self.critic = mlp(obs, 2 * act, h), mlp(obs, 1, h)
+        self.actor, self.critic = mlp(obs, 2 * act, h), mlp(critic_obs or obs, 1, h)
         self.opt = torch.optim.Adam(list(self.actor.parameters()) + list(self.critic.parameters()), lr=cfg.optim.lr)
         a = cfg.algo
         self.gamma, self.lam, self.clip, self.vf = cfg.optim.gamma, a.gae_lambda, a.clip_epsilon, a.critic_coeff
         self.epochs, self.mb = a.epochs, a.minibatch_size
 
-    def minibatch(self, o, u, old_lp, adv, ret):
+    def minibatch(self, o, u, old_lp, adv, ret, c=None):
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
         loc, s = self.actor(o).chunk(2, -1)
         lp = torch.distributions.Normal(loc, F.softplus(s) + 1e-4).log_prob(u).sum(-1)
         ratio = (lp - old_lp).exp()
         pg_loss = torch.max(-adv * ratio, -adv * ratio.clamp(1 - self.clip, 1 + self.clip)).mean()
-        v_loss = self.vf * (self.critic(o).squeeze(-1) - ret).pow(2).mean()
+        v_loss = self.vf * (self.critic(o if c is None else c).squeeze(-1) - ret).pow(2).mean()
         self.opt.zero_grad()
         (pg_loss + v_loss).backward()
         self.opt.step()
 
-    def update(self, o, u, old_lp, r, o2, term, done, step=None):
+    def update(self, o, u, old_lp, r, o2, term, done, c=None, c2=None, step=None):
         step = step or self.minibatch
         with torch.no_grad():
-            v, v2 = self.critic(o).squeeze(-1), self.critic(o2).squeeze(-1)
+            v, v2 = self.critic(o if c is None else c).squeeze(-1), self.critic(o2 if c2 is None else c2).squeeze(-1)
             adv, last = torch.zeros_like(r), torch.zeros_like(r[:, 0])
             for t in reversed(range(r.shape[1])):
                 delta = r[:, t] + self.gamma * v2[:, t] * (1 - term[:, t]) - v[:, t]
@@ -292,7 +299,7 @@ class HandPPO:
                 adv[:, t] = last
             ret = adv + v
         n = r.numel()
-        flat = [x.reshape(n, *x.shape[2:]) for x in (o, u, old_lp, adv, ret)]
+        flat = [x.reshape(n, *x.shape[2:]) for x in (o, u, old_lp, adv, ret) + (() if c is None else (c,))]
         for _ in range(self.epochs):
             for idx in torch.randperm(n).split(self.mb):
                 step(*(x[idx] for x in flat))
@@ -302,8 +309,9 @@ def hand_ppo_inputs(data, action_limit):
     """The hand-written PPO's view of a batch: pre-tanh actions, float flags."""
     u = torch.atanh((data["action"] / action_limit).clamp(-0.999999, 0.999999))
     n = data["next"]
+    critic = (data["state"], n["state"]) if "state" in data.keys() else ()
     return (data["observation"], u, data["action_log_prob"], n["reward"].squeeze(-1), n["observation"],
-            n["terminated"].squeeze(-1).float(), n["done"].squeeze(-1).float())
+            n["terminated"].squeeze(-1).float(), n["done"].squeeze(-1).float(), *critic)
 
 
 
@@ -340,7 +348,8 @@ def learner_rows(min_s: float = 0.5, repeats: int = 5, algos=("ddpg", "td3", "sa
         if algo == "ppo":
             agent, plain = (make_agent(algo, obs, act, cfg) for _ in range(2))
             data = ppo_data(agent, int(cfg.env.num_envs), int(cfg.algo.steps_per_env), obs, gen)
-            learner, hand = PPOLearner(agent, cfg), HandPPO(obs, act, cfg)
+            critic_obs = PRIVILEGED_DIM if "state" in data.keys() else None
+            learner, hand = PPOLearner(agent, cfg), HandPPO(obs, act, cfg, critic_obs)
             hand_in = hand_ppo_inputs(data, float(cfg.network.action_limit[-1]) if cfg.network.get("action_limit") else 1.0)
             fns = {"hand": lambda: hand.update(*hand_in), "learner": lambda: learner.update(data.clone()),
                    "torchrl": lambda: torchrl_ppo_update(plain, data.clone(), cfg)}
@@ -379,3 +388,39 @@ def learner_rows(min_s: float = 0.5, repeats: int = 5, algos=("ddpg", "td3", "sa
                          "baseline": "hand-written PyTorch update", "baseline_rate": r["hand"],
                          "ratio": r[name] / r["hand"]})
     return rows
+
+
+def collector_policy_rows(min_s: float = 0.5, repeats: int = 5, drones: int = 128) -> list[dict]:
+    """Policy calls/s of the collectors' stochastic policy (PPO ``fast3d``: the fused
+    :class:`~quad_mj.rl.agents.TanhNormalSampler`) and of the evaluation's deterministic numpy
+    policy, each against TorchRL's ``ProbabilisticActor`` doing the same, round-robin here."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from quad_mj.rl.agents import numpy_policy
+    cfg = load_config(["algo=ppo", "task=goal3d", "profile=fast3d"])
+    agent = make_agent("ppo", 20, 4, cfg)
+    obs = torch.randn(drones, 20, generator=torch.Generator().manual_seed(0))
+    obs_np = obs.numpy()
+    fast_eval = numpy_policy(agent.actor)
+
+    def actor_eval():
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            agent.actor(TensorDict(observation=obs, batch_size=[drones]))["action"].numpy()
+
+    fns = {"sample": lambda: agent.collector_policy(TensorDict(observation=obs, batch_size=[drones])),
+           "sample_actor": lambda: agent.actor(TensorDict(observation=obs, batch_size=[drones])),
+           "eval": lambda: fast_eval(obs_np), "eval_actor": actor_eval}
+    with torch.no_grad():
+        for fn in fns.values():
+            fn()
+        rates = {name: [] for name in fns}
+        for _ in range(repeats):
+            for name, fn in fns.items():
+                rates[name].append(_rate(fn, 1, min_s))
+    r = {name: statistics.median(v) for name, v in rates.items()}
+    return [{"what": "ppo collector policy (TanhNormalSampler)", "N": drones, "threads": torch.get_num_threads(),
+             "rate": r["sample"], "unit": "calls/s", "baseline": "TorchRL ProbabilisticActor, sampling",
+             "baseline_rate": r["sample_actor"], "ratio": r["sample"] / r["sample_actor"]},
+            {"what": "ppo evaluation policy (numpy_policy)", "N": drones, "threads": torch.get_num_threads(),
+             "rate": r["eval"], "unit": "calls/s", "baseline": "TorchRL ProbabilisticActor, deterministic",
+             "baseline_rate": r["eval_actor"], "ratio": r["eval"] / r["eval_actor"]}]

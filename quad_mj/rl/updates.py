@@ -442,6 +442,12 @@ class OffPolicyLearner:
                 if self.opts.learner == "native":
                     raise
                 _fallback_warning(err)
+        self.noise_scale = 1.0
+        if self.algo == "td3" and cfg.algo.get("policy_noise_relative", False):
+            if not self.native:
+                raise ValueError("algo.policy_noise_relative=true needs the native learner (optim.learner=auto or "
+                                 "native): TorchRL's TD3Loss takes one noise scale for every action entry")
+            self.noise_scale = (self.max_action - self.min_action) / 2      # the actor's half-range per entry
         if not self.native and self.algo == "td3" and self.critic_key != "observation":
             raise ValueError("network.asymmetric_critic with algo=td3 needs the native learner (optim.learner=auto "
                              "or native): TorchRL's TD3Loss feeds its critics only the keys its actor reads, so "
@@ -498,6 +504,7 @@ class OffPolicyLearner:
         with torch.no_grad():
             if self.algo == "td3":      # TD3Loss.value_loss: the smoothing noise, then the target
                 noise = (torch.randn_like(act) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
+                noise = noise * self.noise_scale      # algo.policy_noise_relative: in units of the actor's range
                 next_action = (self.actor_target(nobs)[1] + noise).clamp(self.min_action, self.max_action)
                 next_value = self.q_target(torch.cat([ncobs, next_action], -1)).squeeze(-1).min(0)[0].unsqueeze(-1)
             else:
