@@ -89,12 +89,6 @@ per_algo:
   td3:                 # the same block, and TD3's target smoothing noise in units of each entry's
                        # range of the actor (seed 0: every evaluation crashed for 697 s with it in units
                        # of [-1, 1]; with it, 95 % of the held-out goals held, 1 % crashed at 20 min)
-    env: {num_envs: 32}
-    collector: {backend: inprocess}
-    train: {curriculum: {goal_scale_from: 0.1, env_steps: 1000000}}
-    eval: {every_episodes: 200}
-    network: {asymmetric_critic: true, observation_norm: true, critic_hidden_sizes: [256, 256],
-              critic_layer_norm: true}
-    optim: {n_steps: 3}
+    <<: *offpolicy3d
     algo: {policy_noise_relative: true}
   sac: *offpolicy3d

@@ -12,9 +12,9 @@ import math
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from tensordict import TensorDict
 from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential
-import torch.nn.functional as F
 from torch import nn
 from torch.distributions.utils import _standard_normal
 from torchrl.data import Bounded
@@ -121,6 +121,11 @@ def make_stochastic_actor(obs_dim: int, action_dim: int, cfg) -> ProbabilisticAc
                               return_log_prob=True)
 
 
+def normal_log_prob(value: torch.Tensor, loc: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    """``torch.distributions.Normal.log_prob``, term for term (so the numbers are the same)."""
+    return -((value - loc) ** 2) / (2 * scale ** 2) - scale.log() - math.log(math.sqrt(2 * math.pi))
+
+
 class TanhNormalSampler(nn.Module):
     """The stochastic actor's draw in one module, for the collectors: the actor's own ``net``
     (MLP -> NormalParamExtractor; the same parameters) and then the steps of TorchRL's
@@ -152,7 +157,7 @@ class TanhNormalSampler(nn.Module):
         loc, scale = self.net(observation)
         preimage = loc + _standard_normal(loc.shape, dtype=loc.dtype, device=loc.device) * scale  # Normal.rsample
         action = self.squash(preimage)
-        log_normal = -((preimage - loc) ** 2) / (2 * scale ** 2) - scale.log() - math.log(math.sqrt(2 * math.pi))
+        log_normal = normal_log_prob(preimage, loc, scale)
         log_jacobian = 2.0 * (math.log(2.0) - preimage - F.softplus(-2.0 * preimage)) \
             + self.log_half_range.expand(preimage.shape)
         return loc, scale, action, log_normal.sum(-1) - log_jacobian.sum(-1)
@@ -287,22 +292,17 @@ def numpy_policy(actor: TensorDictModule):
     """``actor`` as a deterministic numpy policy, (N, obs_dim) float32 -> (N, k) float64.
     A stochastic actor's deterministic action (the transform of the tanh-normal's mean) is
     computed by its :class:`TanhNormalSampler`: the same numbers, without the log-probability
-    and the TensorDict dispatch that the actor computes alongside. A deterministic actor (DDPG,
-    TD3: MLP -> TanhModule, the exploration noise is not part of it) is called as it is."""
+    and the TensorDict dispatch that the actor computes alongside."""
     sampler = tanh_normal_sampler(actor)
     if sampler is not None:
         def fast(obs: np.ndarray) -> np.ndarray:
             with torch.no_grad():
                 return sampler.deterministic(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
         return fast
-    switch = isinstance(actor, ProbabilisticActor)
 
     def policy(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             td = TensorDict({"observation": torch.as_tensor(obs, dtype=torch.float32)},
                             batch_size=[obs.shape[0]])
-            if not switch:
-                return actor(td)["action"].numpy().astype(np.float64)
-            with set_exploration_type(ExplorationType.DETERMINISTIC):
-                return actor(td)["action"].numpy().astype(np.float64)
+            return actor(td)["action"].numpy().astype(np.float64)
     return policy

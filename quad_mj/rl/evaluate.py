@@ -43,15 +43,14 @@ def eval_threads(cfg: DictConfig) -> int:
     return threads
 
 
-def evaluate_agent(agent: Agent, task: Task, cfg: DictConfig, run_dir: Path | None, episodes: int,
-                   nthread: int | None = None) -> dict:
+def evaluate_agent(agent: Agent, task: Task, cfg: DictConfig, run_dir: Path | None, episodes: int) -> dict:
     """The paper's periodic evaluation (Sec. VII): ``eval.rollouts`` noise-free rollouts from
-    the ``eval.seed`` starts; the first is recorded under RUN_DIR/flights/. ``nthread``: MuJoCo's
-    threads (default :func:`eval_threads`)."""
+    the ``eval.seed`` starts, on :func:`eval_threads` MuJoCo threads; the first is recorded under
+    RUN_DIR/flights/."""
     rng_state = torch.get_rng_state()  # evaluation must not shift the training RNG streams
     flights = fly(numpy_policy(agent.actor), task, cfg.eval.rollouts, seed=cfg.eval.seed,
                   airframe=airframe_of(cfg), motor_model=cfg.env.motor_model,
-                  nthread=eval_threads(cfg) if nthread is None else nthread)
+                  nthread=eval_threads(cfg))
     torch.set_rng_state(rng_state)
     returns = np.array([f["reward"].sum() for f in flights])
     final_errors = np.array([np.linalg.norm(f["position"][-1] - f["goal"]) for f in flights])

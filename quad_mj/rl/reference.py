@@ -19,9 +19,10 @@ import torch
 import torch.nn.functional as F
 from tensordict import TensorDict
 from torch import nn
+from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from quad_mj.envs.core import PRIVILEGED_DIM
-from quad_mj.rl.agents import make_agent
+from quad_mj.rl.agents import make_agent, numpy_policy
 from quad_mj.rl.config import load_config
 
 # ---- data -------------------------------------------------------------------------------------
@@ -394,9 +395,6 @@ def collector_policy_rows(min_s: float = 0.5, repeats: int = 5, drones: int = 12
     """Policy calls/s of the collectors' stochastic policy (PPO ``fast3d``: the fused
     :class:`~quad_mj.rl.agents.TanhNormalSampler`) and of the evaluation's deterministic numpy
     policy, each against TorchRL's ``ProbabilisticActor`` doing the same, round-robin here."""
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-    from quad_mj.rl.agents import numpy_policy
     cfg = load_config(["algo=ppo", "task=goal3d", "profile=fast3d"])
     agent = make_agent("ppo", 20, 4, cfg)
     obs = torch.randn(drones, 20, generator=torch.Generator().manual_seed(0))

@@ -54,13 +54,13 @@ to the slower kernel, with the same results).
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Callable
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from quad_mj.rl.agents import normal_log_prob
 from quad_mj.rl.normalization import ObservationNorm, normalize
 
 __all__ = ["OffPolicyLearner", "PPOLearner", "UnsupportedLoss", "learner_options"]
@@ -336,11 +336,6 @@ class _StochasticActor:
         loc, scale = self.params(obs)
         return self.dist_class(loc=loc, scale=scale, **self.dist_kwargs)
 
-    @staticmethod
-    def _normal_log_prob(value, loc, scale):      # torch.distributions.Normal.log_prob
-        var = scale ** 2
-        return -((value - loc) ** 2) / (2 * var) - scale.log() - math.log(math.sqrt(2 * math.pi))
-
     def rsample_and_log_prob(self, obs: Tensor) -> tuple[Tensor, Tensor]:
         """A reparameterised action and its log-probability (SAC: ``compute_rsample_log_prob``)."""
         if self.transform is None:
@@ -351,7 +346,7 @@ class _StochasticActor:
         eps = _standard_normal(loc.shape, dtype=loc.dtype, device=loc.device)     # Normal.rsample
         preimage = loc + eps * scale
         sample = self.transform(preimage)
-        log_prob = self._normal_log_prob(preimage, loc, scale).sum(-1) \
+        log_prob = normal_log_prob(preimage, loc, scale).sum(-1) \
             - self.transform.log_abs_det_jacobian(preimage, sample).sum(-1)
         return sample, log_prob
 
@@ -367,7 +362,7 @@ class _StochasticActor:
 
     def log_prob(self, obs: Tensor, preimage: Tensor, neg_log_jacobian: Tensor) -> Tensor:
         loc, scale = self.params(obs)
-        return neg_log_jacobian + self._normal_log_prob(preimage, loc, scale).sum(-1)
+        return neg_log_jacobian + normal_log_prob(preimage, loc, scale).sum(-1)
 
 
 def n_steps_of(cfg) -> int:
