@@ -59,6 +59,8 @@ env:
 train:
   episodes: 5000       # budget in training episodes: a number, or a map task -> number
   max_minutes: null    # wall-clock cap (stops cleanly, with a checkpoint)
+  threads: null        # torch threads: null = one per core the collector's workers leave free (1 in
+                       # process: small networks run no faster on two), all = one per core, or a number
   stop_on_success: false   # stop at the first evaluation that meets the stage criterion
   success_final_error: 0.05  # stage criterion: every eval rollout ends within this [m], no crash ...
   success_rate: null   # ... or, when set, this fraction of the eval rollouts held the goal ball

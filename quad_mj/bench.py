@@ -45,6 +45,9 @@ from quad_mj import suite
 from quad_mj.overrides import parse_overrides
 from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
 from quad_mj.model import build_model, to_xml
+from quad_mj.rl.config import load_config
+from quad_mj.rl.reference import collector_policy_rows, learner_rows
+from quad_mj.rl.train import train
 
 SECTIONS = ("env", "single", "learner", "training")
 
@@ -204,7 +207,6 @@ def single_section(min_s: float, repeats: int) -> list[dict]:
 
 
 def learner_section(min_s: float, repeats: int) -> list[dict]:
-    from quad_mj.rl.reference import collector_policy_rows, learner_rows
     rows = []
     for row in learner_rows(min_s, repeats) + collector_policy_rows(min_s, repeats):
         rows.append({"section": "learner", **row})
@@ -213,8 +215,6 @@ def learner_section(min_s: float, repeats: int) -> list[dict]:
 
 
 def training_section(seconds: float, min_s: float, repeats: int) -> list[dict]:
-    from quad_mj.rl.config import load_config
-    from quad_mj.rl.train import train
 
     model = build_model()
     rows = []

@@ -22,7 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from quad_mj.airframe import Airframe
-from quad_mj.kernels import LIB, pointer
+from quad_mj.kernels import LIB, Pointers
 
 CHANNEL_NAMES = ("thrust", "tau_x", "tau_y", "tau_z")
 
@@ -90,6 +90,7 @@ class Mixer:
             raise ValueError(f"Mixer.alpha_thrust must be in [0, 1], got {self.alpha_thrust!r}")
         object.__setattr__(self, "_args", self._kernel_args(channels))
         object.__setattr__(self, "_full_args", self._kernel_args((0, 1, 2, 3)))
+        object.__setattr__(self, "_pointers", Pointers())
 
     def _kernel_args(self, channels: tuple[int, ...]) -> _MixArgs:
         af = self.airframe
@@ -123,7 +124,8 @@ class Mixer:
         shape = action.shape[:-1] + (4,)
         full_action = np.empty(shape) if full_action is None else full_action
         rpm = np.empty(shape) if rpm is None else rpm
-        a.n, a.action, a.full_action, a.rpm = action.size // k, pointer(action), pointer(full_action), pointer(rpm)
+        address = self._pointers
+        a.n, a.action, a.full_action, a.rpm = action.size // k, address(action), address(full_action), address(rpm)
         bad = _mix(ctypes.byref(a))
         if bad >= 0:
             index = np.unravel_index(int(bad), action.shape)

@@ -413,7 +413,10 @@ class BatchSimulator:
             self._xfrc[:, self._body] = world_wrench(self._qpos[:, 3:7], self.force_world, self.torque_body)
         periods = int(periods)
         rec, out = self._buffers(periods)
-        out.start_time[:] = self.time
+        if self._time is None:
+            out.start_time[0] = self.batch.data.time     # one drone: no (1,) array built per call
+        else:
+            out.start_time[:] = self._time.reshape(self.num_drones)
         self.batch.rollout(periods * self.n_substeps, record=tuple(rec), out=rec)
         if self.n_substeps > 1:
             sub = slice(self.n_substeps - 1, None, self.n_substeps)

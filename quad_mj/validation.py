@@ -10,6 +10,7 @@ import numpy as np
 from quad_mj import reference_ode
 from quad_mj.airframe import Airframe
 from quad_mj.physics import CONTROL_PERIOD, Simulator, rotation_matrix
+from quad_mj.reference_ode import _rotation_ib
 
 
 def small_sequence(af: Airframe, seconds: float = 2.0) -> np.ndarray:
@@ -43,7 +44,6 @@ def run_mujoco(commands: np.ndarray, af: Airframe, **sim_kwargs) -> dict[str, np
 
 def attitude_error(euler_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
     """Angle of R_a^T R_b [rad], R_a from Z-Y-X Euler angles, R_b from quaternions."""
-    from quad_mj.reference_ode import _rotation_ib
     ra = np.array([_rotation_ib(*e) for e in euler_a])
     rb = rotation_matrix(quat_b)
     cos = (np.einsum("nij,nij->n", ra, rb) - 1.0) / 2.0

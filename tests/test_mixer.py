@@ -138,3 +138,21 @@ def test_mixer_config_errors():
         Mixer(tau_scale=(0.0, -0.001, 0.0))
     with pytest.raises(ValueError, match="alpha_thrust"):
         Mixer(alpha_thrust=1.5)
+
+
+def test_output_buffers_reused_and_swapped():
+    """The mixer caches its buffers' addresses: each call must still write where it is told."""
+    mixer = Mixer(tau_scale=(0.05, 0.05, 0.01))
+    rng = np.random.default_rng(3)
+    buffers = [(np.zeros((5, 4)), np.zeros((5, 4))) for _ in range(12)]   # more than the cache holds
+    for turn in range(3):
+        for full, rpm in buffers + buffers[:2]:
+            action = rng.uniform(-1, 1, (5, 4))
+            expected_full, expected_rpm = mixer.command(action)
+            mixer.command(action, full, rpm)
+            np.testing.assert_array_equal(full, expected_full)
+            np.testing.assert_array_equal(rpm, expected_rpm)
+    for _ in range(20):     # fresh arrays, freed after each call, whose ids may repeat
+        action, full, rpm = rng.uniform(-1, 1, (2, 4)), np.zeros((2, 4)), np.zeros((2, 4))
+        mixer.command(action, full, rpm)
+        np.testing.assert_array_equal(rpm, mixer.command(action)[1])

@@ -16,7 +16,7 @@ from quad_mj.rl.agents import make_agent, numpy_policy
 from quad_mj.rl.checkpoint import restore, save_checkpoint, warm_start
 from quad_mj.rl.config import load_config, train_task
 from quad_mj.envs.core import GoalCurriculum, QuadTaskCore
-from quad_mj.rl.train import train
+from quad_mj.rl.train import set_threads, train
 from quad_mj.rl.updates import OffPolicyLearner
 from quad_mj.rl.train_env import make_train_env
 from quad_mj.tasks import get_task
@@ -494,3 +494,23 @@ def test_a_narrowed_actor_narrows_td3s_target_smoothing_and_sacs_entropy_target(
     assert float(make_agent("sac", 12, 4, sac_cfg).loss.target_entropy) == pytest.approx(want, abs=1e-6)
     assert sac_target_entropy(4, load_config(["algo=sac", "task=goal3d"])) == -4.0
     assert sac_target_entropy(4, load_config(["algo=sac", "task=goal3d", limit, "algo.target_entropy=-2"])) == -2.0
+
+
+def test_torch_threads_from_the_config(monkeypatch):
+    monkeypatch.delenv("QUAD_MJ_TORCH_THREADS", raising=False)
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    before = torch.get_num_threads()
+    try:
+        assert set_threads(load_config(["algo=td3", "train.threads=all"])) == 3 == torch.get_num_threads()
+        assert set_threads(load_config(["algo=td3"])) == 1                       # in process: one
+        assert set_threads(load_config(["algo=ppo", "collector.backend=async"])) == 2  # the worker has one
+        assert set_threads(load_config(["algo=td3", "train.threads=2"])) == 2
+        monkeypatch.setenv("QUAD_MJ_TORCH_THREADS", "1")
+        assert set_threads(load_config(["algo=td3", "train.threads=all"])) == 1
+        monkeypatch.delenv("QUAD_MJ_TORCH_THREADS")
+        with pytest.raises(ValueError, match="train.threads must be a number, all or null"):
+            set_threads(load_config(["algo=td3", "train.threads=most"]))
+        with pytest.raises(ValueError, match="train.threads must be >= 1"):
+            set_threads(load_config(["algo=td3", "train.threads=0"]))
+    finally:
+        torch.set_num_threads(before)

@@ -77,11 +77,12 @@ per_algo:
   # process (their updates, not the env, bound the run), the curriculum over 1M decisions (about
   # what they collect in 10 minutes), a critic that sees the privileged state, inputs normalized
   # inside the networks, 3-step returns and wider LayerNorm critics (each a named option,
-  # docs/training.md, with the ablation that measured it).
+  # docs/training.md, with the ablation that measured it); torch on every core (train.threads:
+  # all; TD3's updates run 1.28x faster on two threads than on one, benchmarks/bench_offpolicy3d.py).
   ddpg: &offpolicy3d
     env: {num_envs: 32}
     collector: {backend: inprocess}
-    train: {curriculum: {goal_scale_from: 0.1, env_steps: 1000000}}
+    train: {curriculum: {goal_scale_from: 0.1, env_steps: 1000000}, threads: all}
     eval: {every_episodes: 200}
     network: {asymmetric_critic: true, observation_norm: true, critic_hidden_sizes: [256, 256],
               critic_layer_norm: true}

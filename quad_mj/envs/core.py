@@ -122,6 +122,7 @@ class QuadTaskCore:
         self.steps_in_goal = np.zeros(n, dtype=np.int64)
         self.kernel = PeriodKernel(self.task, n)
         self._rpm = np.zeros((n, 4))
+        self._action = np.zeros((n, self.action_dim))
         self.periods: Periods | None = None
         self.book: DecisionBook | None = None
         self.record_periods = False
@@ -218,15 +219,17 @@ class QuadTaskCore:
         """One decision: Action2RPM, then the action held for ``task.action_repeat`` control
         periods (or ``periods``), flown in one call and booked in one kernel call; returns the
         kernel's book (its buffers: the next decision overwrites them)."""
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (self.num_envs, self.action_dim):
+        shape = np.shape(action)
+        if shape != (self.num_envs, self.action_dim):
             raise ValueError(f"action must have shape ({self.num_envs}, {self.action_dim}) for "
-                             f"task {self.task.name!r} (channels {self.task.channels}), got {action.shape}")
-        if self.action_history is not None:                  # the actions before the previous one
-            self.action_history[:, 1:] = self.action_history[:, :-1]
-            self.action_history[:, 0] = self.previous_action
-        _, rpm = self.mixer.command(action, self.previous_action, self._rpm)   # the full action is
-        self.sim.command_clamped(self.conditions.command(rpm))                 # the next observation's
+                             f"task {self.task.name!r} (channels {self.task.channels}), got {shape}")
+        np.copyto(self._action, action)     # one float64 buffer: the mixer keeps its address
+        before = None if self.action_history is None else self.previous_action.copy()
+        _, rpm = self.mixer.command(self._action, self.previous_action, self._rpm)   # the full action
+        if before is not None:              # the actions before the previous one (after the mixer's
+            self.action_history[:, 1:] = self.action_history[:, :-1]   # NaN check: a refused
+            self.action_history[:, 0] = before                         # action changes nothing)
+        self.sim.command_clamped(self.conditions.command(rpm))   # is the next observation's
         k = self.task.action_repeat if periods is None else int(periods)
         self.conditions.hold_wind(k)
         self.periods = self.sim.advance(k)

@@ -68,11 +68,11 @@ class QuadEnv(gym.Env):
         return obs[0], {"goal": self.core.goal[0].copy()}
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (self.task.action_dim,):
+        shape = np.shape(action)
+        if shape != (self.task.action_dim,):
             raise ValueError(f"action must have shape ({self.task.action_dim},) for task "
-                             f"{self.task.name!r}, got {action.shape}")
-        book = self.core.decide(action.reshape(1, -1))
+                             f"{self.task.name!r}, got {shape}")
+        book = self.core.decide(np.reshape(action, (1, -1)))
         reason = int(book.reason[0])
         info = dict(zip(self._info_keys, [reason, float(book.distance[0]), reason == EndReason.SUCCESS,
                                           *book.terms[0].tolist()]))

@@ -15,6 +15,7 @@ networks), so all of them normalize alike.
 from __future__ import annotations
 
 import torch
+from tensordict import TensorDictBase
 from torch import Tensor, nn
 
 STAT_NAMES = ("loc", "scale", "count", "mean", "m2")
@@ -85,7 +86,6 @@ def merge_moments(count: Tensor, mean: Tensor, m2: Tensor, batch: Tensor) -> tup
 
 def _param_sets(loss_module: nn.Module):
     """Every TensorDict of parameters a TorchRL loss module holds (``*_params``)."""
-    from tensordict import TensorDictBase
     for name in dir(loss_module):
         if name.endswith("_params") and not name.startswith("_"):
             value = getattr(loss_module, name, None)

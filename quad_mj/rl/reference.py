@@ -19,11 +19,13 @@ import torch
 import torch.nn.functional as F
 from tensordict import TensorDict
 from torch import nn
+from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from quad_mj.envs.core import PRIVILEGED_DIM
 from quad_mj.rl.agents import make_agent, numpy_policy
 from quad_mj.rl.config import load_config
+from quad_mj.rl.updates import OffPolicyLearner, PPOLearner
 
 # ---- data -------------------------------------------------------------------------------------
 
@@ -338,8 +340,6 @@ def _rate(fn, per_call: int, min_s: float) -> float:
 def learner_rows(min_s: float = 0.5, repeats: int = 5, algos=("ddpg", "td3", "sac", "ppo")) -> list[dict]:
     """Updates/s of the trainer's learner (and of TorchRL's objectives called as they are) over
     the hand-written update of the same networks and batch, measured round-robin in this process."""
-    from quad_mj.rl.updates import OffPolicyLearner, PPOLearner
-    from torchrl.data import LazyTensorStorage, ReplayBuffer
 
     rows = []
     gen = torch.Generator().manual_seed(0)

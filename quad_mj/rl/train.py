@@ -65,13 +65,18 @@ class _TerminateFlag:
 
 
 def set_threads(cfg: DictConfig) -> int:
-    """Torch's intra-op threads: ``train.threads``, or (null) one per core this process may use
-    that the collector's worker processes leave free (the env has a core of its own when the
-    collection runs in a worker). ``QUAD_MJ_TORCH_THREADS`` overrides both."""
+    """Torch's intra-op threads: ``train.threads`` (a number, or ``all``: one per core this
+    process may use), or (null) one per core that the collector's worker processes leave free
+    (the env has a core of its own when the collection runs in a worker; in process, one).
+    ``QUAD_MJ_TORCH_THREADS`` overrides both."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     threads = cfg.train.get("threads")
     if os.environ.get("QUAD_MJ_TORCH_THREADS"):
         threads = int(os.environ["QUAD_MJ_TORCH_THREADS"])
+    elif threads == "all":
+        threads = cores
+    elif isinstance(threads, str):
+        raise ValueError(f"config: train.threads must be a number, all or null, got {threads!r}")
     elif threads is None:
         backend = str(cfg.collector.get("backend", "inprocess"))
         workers = 0 if backend == "inprocess" else (1 if backend == "async" else int(cfg.collector.get("workers", 2)))

@@ -54,11 +54,21 @@ to the slower kernel, with the same results).
 from __future__ import annotations
 
 import dataclasses
+import types
+import warnings
 from typing import Callable
 
 import torch
 import torch.nn.functional as F
+from tensordict import TensorDict
+from tensordict.nn import NormalParamExtractor
 from torch import Tensor, nn
+from torch.distributions.utils import _standard_normal
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.data.replay_buffers.samplers import RandomSampler
+from torchrl.modules import MLP, TanhModule
+from torchrl.modules.distributions import TanhNormal
+from torchrl.objectives.sac import compute_rsample_log_prob
 
 from quad_mj.rl.agents import normal_log_prob
 from quad_mj.rl.normalization import ObservationNorm, normalize
@@ -108,7 +118,6 @@ def learner_options(cfg, **overrides) -> LearnerOptions:
 
 
 def _fallback_warning(err: Exception) -> None:
-    import warnings
     warnings.warn(f"quad_mj.rl.updates: the native loss does not cover this loss module ({err}); "
                   "updates call the TorchRL loss module (optim.learner=torchrl)", stacklevel=3)
 
@@ -118,7 +127,6 @@ def _own_code(fn: Callable) -> Callable:
     recompile limit, 8) per code object: without this, every learner in a process would share
     the compiled graphs and guards of ``_native_losses``, and a few learners would exhaust the
     limit and silently run eagerly."""
-    import types
     func = fn.__func__
     code = func.__code__.replace(co_name=f"{func.__name__}_{id(fn.__self__):x}")
     own = types.FunctionType(code, func.__globals__, code.co_name, func.__defaults__, func.__closure__)
@@ -181,7 +189,6 @@ class _MLP:
     then evaluates all members at once with batched matmuls."""
 
     def __init__(self, module: nn.Module, params, detach: bool = False):
-        from torchrl.modules import MLP
         found = [(name, m) for name, m in module.named_modules() if isinstance(m, MLP)]
         if len(found) != 1:
             raise UnsupportedLoss(f"expected one torchrl MLP in {type(module).__name__}, found {len(found)}")
@@ -267,7 +274,6 @@ class _MLP:
 
 def _tanh_bounds(actor: nn.Module, params):
     """(low, high, clamp) of the TanhModule of a deterministic actor, from the loss's params."""
-    from torchrl.modules import TanhModule
     found = [(name, m) for name, m in actor.named_modules() if isinstance(m, TanhModule)]
     if len(found) != 1 or len(found[0][1].out_keys) != 1:
         raise UnsupportedLoss("deterministic actor without exactly one TanhModule")
@@ -305,7 +311,6 @@ class _StochasticActor:
     other distribution is built and used as TorchRL does."""
 
     def __init__(self, actor: nn.Module, params):
-        from tensordict.nn import NormalParamExtractor
         self.mlp = _MLP(actor, params)
         extractors = [m for m in actor.modules() if isinstance(m, NormalParamExtractor)]
         dists = [m for m in actor.modules() if hasattr(m, "distribution_class")]
@@ -319,7 +324,6 @@ class _StochasticActor:
         self.transform = self._tanh_normal_transform()
 
     def _tanh_normal_transform(self):
-        from torchrl.modules.distributions import TanhNormal
         if self.dist_class is not TanhNormal or set(self.dist_kwargs) - {"low", "high"}:
             return None
         low = torch.as_tensor(self.dist_kwargs.get("low", -1.0))
@@ -339,9 +343,7 @@ class _StochasticActor:
     def rsample_and_log_prob(self, obs: Tensor) -> tuple[Tensor, Tensor]:
         """A reparameterised action and its log-probability (SAC: ``compute_rsample_log_prob``)."""
         if self.transform is None:
-            from torchrl.objectives.sac import compute_rsample_log_prob
             return compute_rsample_log_prob(self.dist(obs))
-        from torch.distributions.utils import _standard_normal
         loc, scale = self.params(obs)
         eps = _standard_normal(loc.shape, dtype=loc.dtype, device=loc.device)     # Normal.rsample
         preimage = loc + eps * scale
@@ -539,7 +541,6 @@ class OffPolicyLearner:
     # -- TorchRL losses --
     def _torchrl_losses(self, obs, act, rew, nobs, term, done, cobs, ncobs, steps,
                         update_actor: bool) -> dict[str, Tensor]:
-        from tensordict import TensorDict
         nxt = {"observation": nobs, "reward": rew, "terminated": term, "done": done}
         root = {"observation": obs, "action": act}
         if self.critic_key != "observation":
@@ -616,8 +617,6 @@ def _sample_tensors(buffer, n: int, keys) -> list[Tensor]:
     A plain ``ReplayBuffer(LazyTensorStorage)`` with its default sampler is read straight from
     its storage (one ``randint``, one gather per key, as ``RandomSampler`` + ``storage.get``
     would, for the keys asked for only); any other buffer through ``buffer.sample(n)``."""
-    from torchrl.data import LazyTensorStorage, ReplayBuffer
-    from torchrl.data.replay_buffers.samplers import RandomSampler
     storage = buffer.storage
     plain = (type(buffer) is ReplayBuffer and type(storage) is LazyTensorStorage
              and type(buffer.sampler) is RandomSampler and (buffer._transform is None or len(buffer._transform) == 0)

@@ -29,6 +29,8 @@ from typing import Sequence
 
 import numpy as np
 
+from quad_mj.overrides import parse_overrides
+
 TRAIN_COLUMNS = ("episodes", "env_steps", "wall_time", "train_return")
 EVAL_COLUMNS = ("episodes", "env_steps", "wall_time", "eval_return_mean", "eval_return_std",
                 "eval_final_error_mean", "eval_success_rate", "eval_crash_rate")
@@ -299,7 +301,6 @@ USAGE = ("usage: quad-mj plot RUN_DIR... [out=FILE.png] [labels=a,b] [smooth=N] 
 
 
 def main(args: list[str]) -> int:
-    from quad_mj.overrides import parse_overrides
 
     pairs, rest = parse_overrides(list(args))
     if any(a in ("-h", "--help") for a in rest):

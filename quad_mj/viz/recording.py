@@ -55,6 +55,11 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from quad_mj.airframe import Airframe
+from quad_mj.control import CascadedController
+from quad_mj.envs.core import QuadTaskCore
+from quad_mj.metrics import table2_metrics
+from quad_mj.physics import euler_zyx, quat_from_euler_zyx
+from quad_mj.tasks import EndReason, get_task
 
 TS = 0.005
 """The sample period of a flight, Ts [s]."""
@@ -147,7 +152,6 @@ def normalize_flight(flight: Mapping) -> dict:
         out["reward_terms"][str(name)] = _array(terms, name, None, n, step=True)
 
     # Attitude: the quaternion is the truth; fill whichever of quaternion / euler is missing.
-    from quad_mj.physics import euler_zyx, quat_from_euler_zyx
 
     if out["quaternion"] is None:
         out["quaternion"] = (quat_from_euler_zyx(out["euler"]) if out["euler"] is not None
@@ -372,7 +376,6 @@ def _channel_names(task_name: str, k: int, flight: Mapping) -> list[str]:
         return list(flight["action_names"])
     if task_name:
         try:
-            from quad_mj.tasks import get_task
 
             channels = get_task(task_name).channels
             if len(channels) == k:
@@ -442,7 +445,6 @@ def record_flight(path, flight: dict, *, task_name: str = "", title: str = "",
     }
     metrics = None
     try:
-        from quad_mj.metrics import table2_metrics
 
         metrics = table2_metrics(t, p, g, crashed=bool(meta.get("crashed", False)))
     except (ImportError, ValueError):
@@ -594,13 +596,9 @@ def collect_flight(task="pitch", policy: Callable | None = None, *, seed: int | 
     the module docstring plus ``velocity``, ``success``, ``crashed``, ``end_reason`` and
     ``seed``.
     """
-    from quad_mj.envs.core import QuadTaskCore
-    from quad_mj.physics import euler_zyx
-    from quad_mj.tasks import EndReason
 
     core = QuadTaskCore(task, 1, airframe=airframe, seed=seed, **core_kwargs)
     if policy is None:
-        from quad_mj.control import CascadedController
 
         policy = CascadedController(core.task, core.airframe)
     horizon = core.task.horizon if seconds is None else float(seconds)

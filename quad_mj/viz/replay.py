@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from quad_mj.metrics import format_table, table2_metrics
+from quad_mj.overrides import parse_overrides
 from quad_mj.viz.recording import APPLICATION_ID, AXES, FORMAT_VERSION
 
 SERIES = "/series"
@@ -338,7 +340,6 @@ def plot_states(flight: dict, out) -> Path | None:
 
 def flight_metrics(flight: dict) -> dict:
     """Table II metrics of a flight (read back or in memory), via quad_mj.metrics."""
-    from quad_mj.metrics import table2_metrics
 
     return table2_metrics(flight["time"], flight["position"], flight["goal"],
                           crashed=bool(flight.get("crashed", False)))
@@ -410,7 +411,6 @@ def open_in_viewer(path) -> int:
 
 
 def _print_report(report: dict) -> None:
-    from quad_mj.metrics import format_table
 
     print(f"{report['file']}: task {report['task'] or '?'}, {report['num_samples']} samples "
           f"({report['duration']:.3f} s), success {report['success']}, crashed {report['crashed']}")
@@ -423,7 +423,6 @@ USAGE = "usage: quad-mj replay FILE.rrd [--report DIR]"
 
 def main(args: list[str]) -> int:
     """``quad-mj replay FILE.rrd [--report DIR]`` (also ``report=DIR``)."""
-    from quad_mj.overrides import parse_overrides
 
     pairs, rest = parse_overrides(list(args))
     report_dir = pairs.pop("report", None)

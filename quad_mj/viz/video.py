@@ -33,9 +33,12 @@ import tempfile
 from pathlib import Path
 from typing import Mapping
 
+import mujoco
 import numpy as np
 
 from quad_mj.airframe import Airframe
+from quad_mj.model import add_scene, build_spec
+from quad_mj.viz.recording import normalize_flight, record_flight
 
 log = logging.getLogger(__name__)
 
@@ -113,9 +116,7 @@ def build_scene(airframe: Airframe, position: np.ndarray, goal: np.ndarray, *, g
     :func:`quad_mj.model.add_scene`'s, the dm_control domain's too; here its floor sits below the
     lowest point of the flight and its goal marker at the flight's goal.
     """
-    import mujoco
 
-    from quad_mj.model import add_scene, build_spec
 
     spec = build_spec(airframe)
     lo = min(0.0, float(position[:, 2].min()) - 0.3)
@@ -145,7 +146,6 @@ def frame_indices(time: np.ndarray, fps: float) -> np.ndarray:
 
 
 def _worker(job_path: str) -> int:
-    import mujoco
 
     job = json.loads(Path(job_path).read_text())
     data = np.load(job["arrays"])
@@ -195,7 +195,6 @@ def _run_worker(flight: Mapping, out: Path, mode: str, *, airframe, fps, width, 
     backend, note = gl_backend()
     if backend is None:
         return False, note
-    from quad_mj.viz.recording import normalize_flight
 
     f = normalize_flight(flight)
     airframe = airframe or Airframe()
@@ -273,7 +272,6 @@ def render_video(flight: Mapping, out, *, airframe: Airframe | None = None, task
                            camera=camera, timeout=timeout)
     if frames is None:
         return None
-    from quad_mj.viz.recording import record_flight
 
     return record_flight(out, dict(flight), task_name=task_name, title=title, airframe=airframe,
                          video=frames)
