@@ -215,7 +215,6 @@ def learner_section(min_s: float, repeats: int) -> list[dict]:
 
 
 def training_section(seconds: float, min_s: float, repeats: int) -> list[dict]:
-
     model = build_model()
     rows = []
 

@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PROFILES = {"hover": "fast", "pitch": "fast_pitch", "goal3d": "fast3d"}
 CLAIMED = ([("hover", algo) for algo in ("ddpg", "td3", "sac", "ppo")]
            + [("pitch", algo) for algo in ("ddpg", "td3", "sac", "ppo")]
-           + [("goal3d", algo) for algo in ("ddpg", "ppo")])
+           + [("goal3d", algo) for algo in ("ddpg", "td3", "ppo")])
 """The cells that meet their criterion on at least 4 of 5 seeds in docs/results.md."""
 
 

@@ -46,3 +46,14 @@ def test_cells_are_checked_on_held_out_seeds_and_reported(tmp_path):
     assert "old" not in docs.read_text() and "0/1" in docs.read_text() and docs.read_text().endswith("rest\n")
     paths = report.heatmaps(cells, tmp_path / "img")
     assert all(p.stat().st_size > 10_000 for p in paths)
+    # --keep: a cell run elsewhere keeps its docs row; the heatmaps read its seeds and time from it
+    docs.write_text("<!-- matrix:start -->\n| Stage 1 (hover) | PPO | 4/5 (0, 1, 2, 4) ¹ | 120-240 s ¹ | 16k | "
+                    "0.035 / 0.044 m | 1.7 |\n| Stage 1 (hover) | TD3 | 5/5 (0, 1, 2, 3, 4) | 23 s | | | |\n"
+                    "<!-- matrix:end -->\n")
+    kept = report.kept_rows(docs)
+    assert kept[("hover", "ppo")][1] == {"met": 4, "seeds": 5, "time_median": 180.0, "time_label": "2.0-4.0"}
+    text = report.table(cells, kept)
+    assert "| PPO | 4/5 (0, 1, 2, 4) ¹ | 120-240 s ¹ |" in text     # kept as it was
+    assert "| TD3 | 0/1 (-) |" in text and "| TD3 | 5/5" not in text   # the run under OUT wins
+    assert "not run" in text                                            # DDPG: neither
+    assert all(p.stat().st_size > 10_000 for p in report.heatmaps(cells, tmp_path / "img2", kept))

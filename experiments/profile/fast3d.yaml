@@ -71,14 +71,15 @@ eval:
   rollouts: 100        # 100 goals of eval.seed (12345): 1.4 CPU-s per evaluation, less early (crashed flights end)
   every_episodes: 500  # every 9-18 s of training at 128 drones (2000: every 25-55 s, finding the solve up to a minute late)
 per_algo:
-  # The off-policy methods on Stage 3 (docs/results.md: DDPG met the criterion with this block on
-  # seeds 0-4 in 378-654 s; TD3 on 1 of seeds 0-4 and SAC not on seed 0 in 20 minutes, holding
-  # 70-95 % of the held-out goals with 0-4 % crashed): 32 drones in this
-  # process (their updates, not the env, bound the run), the curriculum over 1M decisions (about
-  # what they collect in 10 minutes), a critic that sees the privileged state, inputs normalized
-  # inside the networks, 3-step returns and wider LayerNorm critics (each a named option,
-  # docs/training.md, with the ablation that measured it); torch on every core (train.threads:
-  # all; TD3's updates run 1.28x faster on two threads than on one, benchmarks/bench_offpolicy3d.py).
+  # The off-policy methods on Stage 3 (docs/results.md: with this block DDPG met the criterion on
+  # seeds 0-4 in 378-654 s (Dec 15 host), TD3 on 4 of seeds 0-4 in 20 minutes (88-98 % of the
+  # held-out goals held), SAC on neither of seeds 0-1): 32 drones in this process (their updates,
+  # not the env, bound the run), the curriculum over 1M decisions (about what they collect in 10
+  # minutes), a critic that sees the privileged state, inputs normalized inside the networks,
+  # 3-step returns and wider LayerNorm critics (each a named option, docs/training.md; which of
+  # them DDPG needs was not measured one at a time), and torch on every core (train.threads: all;
+  # TD3's updates run 1.29x faster on two threads than on one, benchmarks/bench_offpolicy3d.py,
+  # and the run is the same to the bit).
   ddpg: &offpolicy3d
     env: {num_envs: 32}
     collector: {backend: inprocess}
@@ -89,7 +90,7 @@ per_algo:
     optim: {n_steps: 3}
   td3:                 # the same block, and TD3's target smoothing noise in units of each entry's
                        # range of the actor (seed 0: every evaluation crashed for 697 s with it in units
-                       # of [-1, 1]; with it, 95 % of the held-out goals held, 1 % crashed at 20 min)
+                       # of [-1, 1]; with it, 92 % of the held-out goals held, none crashed at 19 min)
     <<: *offpolicy3d
     algo: {policy_noise_relative: true}
   sac: *offpolicy3d

@@ -340,7 +340,6 @@ def _rate(fn, per_call: int, min_s: float) -> float:
 def learner_rows(min_s: float = 0.5, repeats: int = 5, algos=("ddpg", "td3", "sac", "ppo")) -> list[dict]:
     """Updates/s of the trainer's learner (and of TorchRL's objectives called as they are) over
     the hand-written update of the same networks and batch, measured round-robin in this process."""
-
     rows = []
     gen = torch.Generator().manual_seed(0)
     for algo in algos:

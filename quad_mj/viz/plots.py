@@ -301,7 +301,6 @@ USAGE = ("usage: quad-mj plot RUN_DIR... [out=FILE.png] [labels=a,b] [smooth=N] 
 
 
 def main(args: list[str]) -> int:
-
     pairs, rest = parse_overrides(list(args))
     if any(a in ("-h", "--help") for a in rest):
         print(USAGE)

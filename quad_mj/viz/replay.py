@@ -411,7 +411,6 @@ def open_in_viewer(path) -> int:
 
 
 def _print_report(report: dict) -> None:
-
     print(f"{report['file']}: task {report['task'] or '?'}, {report['num_samples']} samples "
           f"({report['duration']:.3f} s), success {report['success']}, crashed {report['crashed']}")
     print(format_table(report["metrics"], names=("value",)))

@@ -146,7 +146,6 @@ def frame_indices(time: np.ndarray, fps: float) -> np.ndarray:
 
 
 def _worker(job_path: str) -> int:
-
     job = json.loads(Path(job_path).read_text())
     data = np.load(job["arrays"])
     time, position, quat, goal = data["time"], data["position"], data["quaternion"], data["goal"]
