@@ -225,11 +225,13 @@ class QuadTaskCore:
                              f"task {self.task.name!r} (channels {self.task.channels}), got {shape}")
         np.copyto(self._action, action)     # one float64 buffer: the mixer keeps its address
         before = None if self.action_history is None else self.previous_action.copy()
-        _, rpm = self.mixer.command(self._action, self.previous_action, self._rpm)   # the full action
-        if before is not None:              # the actions before the previous one (after the mixer's
-            self.action_history[:, 1:] = self.action_history[:, :-1]   # NaN check: a refused
-            self.action_history[:, 0] = before                         # action changes nothing)
-        self.sim.command_clamped(self.conditions.command(rpm))   # is the next observation's
+        # The mixer writes the full action into previous_action (the next observation's), or
+        # refuses a NaN or inf action before writing anything; the history moves only after it.
+        _, rpm = self.mixer.command(self._action, self.previous_action, self._rpm)
+        if before is not None:              # the actions before the previous one
+            self.action_history[:, 1:] = self.action_history[:, :-1]
+            self.action_history[:, 0] = before
+        self.sim.command_clamped(self.conditions.command(rpm))
         k = self.task.action_repeat if periods is None else int(periods)
         self.conditions.hold_wind(k)
         self.periods = self.sim.advance(k)
