@@ -498,7 +498,7 @@ def test_a_narrowed_actor_narrows_td3s_target_smoothing_and_sacs_entropy_target(
 
 def test_torch_threads_from_the_config(monkeypatch):
     monkeypatch.delenv("QUAD_MJ_TORCH_THREADS", raising=False)
-    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    monkeypatch.setattr("quad_mj.rl.train.usable_cores", lambda: 3)
     before = torch.get_num_threads()
     try:
         assert set_threads(load_config(["algo=td3", "train.threads=all"])) == 3 == torch.get_num_threads()

@@ -71,6 +71,12 @@ def check_group_overrides(overrides: list[str], directory: Path) -> None:
             raise ValueError(f"unknown {key} {value!r}; known: {', '.join(group_choices(key, directory))}")
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity mask where the OS has one: a Slurm
+    job or a container may hold fewer than the machine's ``os.cpu_count()``)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def load_config(overrides: list[str], directory: str | Path | None = None) -> DictConfig:
     """Compose ``experiments/config.yaml`` with Hydra overrides (``key=value`` strings)."""
     directory = Path(directory) if directory is not None else config_dir()

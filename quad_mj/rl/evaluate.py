@@ -9,7 +9,6 @@ this module turns a checkpoint into a policy and hands it over.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,7 @@ from quad_mj.metrics import format_table
 from quad_mj.rl.agents import Agent, numpy_policy
 from quad_mj.airframe import get_airframe
 from quad_mj.rl.checkpoint import load_policy, run_airframe, run_task
-from quad_mj.rl.config import airframe_of, criterion_of
+from quad_mj.rl.config import airframe_of, criterion_of, usable_cores
 from quad_mj.tasks import Task, get_task
 
 EVAL_OPTIONS = ("policy", "checkpoint", "task", "episodes", "seed", "start", "horizon", "out", "record", "suite",
@@ -37,7 +36,7 @@ def eval_threads(cfg: DictConfig) -> int:
     An evaluation stops the learner, and a collector worker has usually finished its batch by
     then, so the evaluation can take every core (docs/training.md measures it)."""
     threads = cfg.eval.get("threads")
-    threads = (os.cpu_count() or 1) if threads is None else int(threads)
+    threads = usable_cores() if threads is None else int(threads)
     if threads < 1:
         raise ValueError(f"config: eval.threads must be >= 1 (or null: one per core), got {threads}")
     return threads

@@ -34,7 +34,7 @@ from quad_mj.rl.agents import make_agent
 from quad_mj.rl.checkpoint import (BEST_POLICY, CHECKPOINT, restore, save_best_policy, save_checkpoint,
                                    warm_start)
 from quad_mj.rl.collectors import make_collector
-from quad_mj.rl.config import episode_budget, load_config, run_dir_of, train_task
+from quad_mj.rl.config import episode_budget, load_config, run_dir_of, train_task, usable_cores
 from quad_mj.rl.curriculum import curriculum_of
 from quad_mj.rl.evaluate import evaluate_agent, evaluation_score
 from quad_mj.rl.normalization import update_observation_norms
@@ -69,7 +69,7 @@ def set_threads(cfg: DictConfig) -> int:
     process may use), or (null) one per core that the collector's worker processes leave free
     (the env has a core of its own when the collection runs in a worker; in process, one).
     ``QUAD_MJ_TORCH_THREADS`` overrides both."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cores = usable_cores()
     threads = cfg.train.get("threads")
     if os.environ.get("QUAD_MJ_TORCH_THREADS"):
         threads = int(os.environ["QUAD_MJ_TORCH_THREADS"])
