@@ -57,7 +57,8 @@ def rotation_matrix(quat: np.ndarray) -> np.ndarray:
 
 def euler_zyx(quat: np.ndarray) -> np.ndarray:
     """Z-Y-X Euler angles (phi, theta, psi) of (12) from (w, x, y, z) quaternions, (..., 3)."""
-    w, x, y, z = np.moveaxis(np.asarray(quat), -1, 0)
+    quat = np.asarray(quat)
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
     phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     theta = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
@@ -66,7 +67,8 @@ def euler_zyx(quat: np.ndarray) -> np.ndarray:
 
 def quat_from_euler_zyx(euler: np.ndarray) -> np.ndarray:
     """(w, x, y, z) quaternion of R_ib = Rz(psi) Ry(theta) Rx(phi), the inverse of euler_zyx."""
-    phi, theta, psi = np.moveaxis(np.asarray(euler, dtype=np.float64), -1, 0) * 0.5
+    half = np.asarray(euler, dtype=np.float64) * 0.5
+    phi, theta, psi = half[..., 0], half[..., 1], half[..., 2]
     cr, sr, cp, sp, cy, sy = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
     return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], -1)
@@ -148,25 +150,37 @@ def initial_state_arrays(airframe: Airframe, n: int, position=None, euler=None, 
 
     Defaults: at (0, 0, 1) m, level, at rest, rotors at hover speed. ``velocity`` is inertial.
     """
-    def rows(value, default, width, name):
-        try:
-            arr = np.broadcast_to(np.asarray(default if value is None else value, dtype=np.float64),
-                                  (n, width))
-        except (ValueError, TypeError):
-            arr = None
-        if arr is None or not np.all(np.isfinite(arr)):
-            raise ValueError(f"reset: {name} must be finite and broadcast to ({n}, {width}), got {value!r}")
-        return arr
-    qpos = np.empty((n, 7))
-    qpos[:, 0:3] = rows(position, (0.0, 0.0, 1.0), 3, "position")
-    qpos[:, 3:7] = quat_from_euler_zyx(rows(euler, (0.0, 0.0, 0.0), 3, "euler"))
-    qvel = np.empty((n, 6))
-    qvel[:, 0:3] = rows(velocity, (0.0, 0.0, 0.0), 3, "velocity")
-    qvel[:, 3:6] = rows(body_rates, (0.0, 0.0, 0.0), 3, "body_rates")
-    rpm = rows(rotor_rpm, (airframe.hover_rpm,) * 4, 4, "rotor_rpm")
-    if np.any(rpm < 0):
+    fields = (("position", position, (0.0, 0.0, 1.0), 3), ("euler", euler, (0.0, 0.0, 0.0), 3),
+              ("velocity", velocity, (0.0, 0.0, 0.0), 3), ("body_rates", body_rates, (0.0, 0.0, 0.0), 3),
+              ("rotor_rpm", rotor_rpm, (airframe.hover_rpm,) * 4, 4))
+    try:
+        pos, eul, vel, rates, rpm = (_state_rows(default if value is None else value, n, width)
+                                     for _, value, default, width in fields)
+    except (ValueError, TypeError):
+        pos = None
+    if pos is None or not (np.isfinite(pos).all() and np.isfinite(eul).all() and np.isfinite(vel).all()
+                           and np.isfinite(rates).all() and np.isfinite(rpm).all()):
+        for name, value, default, width in fields:       # the first field at fault, named
+            try:
+                ok = np.isfinite(_state_rows(default if value is None else value, n, width)).all()
+            except (ValueError, TypeError):
+                ok = False
+            if not ok:
+                raise ValueError(f"reset: {name} must be finite and broadcast to ({n}, {width}), got {value!r}")
+    if (rpm < 0).any():
         raise ValueError(f"reset: rotor_rpm must be >= 0, got {rotor_rpm!r}")
-    return qpos, qvel, rpm.copy()
+    qpos = np.empty((n, 7))
+    qpos[:, 0:3] = pos
+    qpos[:, 3:7] = quat_from_euler_zyx(eul)
+    qvel = np.empty((n, 6))
+    qvel[:, 0:3] = vel
+    qvel[:, 3:6] = rates
+    return qpos, qvel, np.array(rpm, dtype=np.float64)
+
+
+def _state_rows(value, n: int, width: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    return arr if arr.shape == (n, width) else np.broadcast_to(arr, (n, width))
 
 
 # ---- the batched simulator ---------------------------------------------------------------------
@@ -286,6 +300,9 @@ class BatchSimulator:
         self._body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, BODY_NAME)
         self._records: dict[int, dict] = {}
         self._rpm_command = np.full((self.num_drones, 4), self.airframe.hover_rpm)
+        self.version = 0
+        """Counts the resets and advances: what was computed from the state at one count holds
+        until the next."""
         self.force_world = np.zeros((self.num_drones, 3))
         """Disturbance force F_dist of (17), inertial frame [N] (set with :meth:`set_disturbance`)."""
         self.torque_body = np.zeros((self.num_drones, 3))
@@ -305,11 +322,13 @@ class BatchSimulator:
             return
         qpos, qvel, rpm = initial_state_arrays(self.airframe, idx.size, position, euler, velocity,
                                                body_rates, rotor_rpm)
+        self.version += 1
         self.batch.reset(idx, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._qpos[idx] = qpos
         self._qvel[idx] = qvel
-        self._act[idx] = act_from_rpm(rpm, self.airframe.ct, self.motor_model)
-        self._ctrl[idx] = self._act[idx]
+        act = act_from_rpm(rpm, self.airframe.ct, self.motor_model)
+        self._act[idx] = act
+        self._ctrl[idx] = act
         self._rpm_command[idx] = rpm
         if self._history is not None:        # the delayed commands before t = 0: the reset's
             for i in idx:
@@ -412,6 +431,7 @@ class BatchSimulator:
         if self._disturbed:
             self._xfrc[:, self._body] = world_wrench(self._qpos[:, 3:7], self.force_world, self.torque_body)
         periods = int(periods)
+        self.version += 1
         rec, out = self._buffers(periods)
         if self._time is None:
             out.start_time[0] = self.batch.data.time     # one drone: no (1,) array built per call
@@ -449,6 +469,10 @@ class BatchSimulator:
     def rotor_rpm(self) -> np.ndarray:
         """(N, 4) realized rotor speeds [RPM]."""
         return rotor_rpm_from_act(self._act, self.airframe.ct, self.motor_model)
+
+    def rotor_rpm_of(self, ids: np.ndarray) -> np.ndarray:
+        """:attr:`rotor_rpm` of drones ``ids`` only."""
+        return rotor_rpm_from_act(self._act[ids], self.airframe.ct, self.motor_model)
 
     def state(self) -> QuadState:
         return read_state(self._qpos, self._qvel, self.rotor_rpm)

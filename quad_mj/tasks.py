@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 
 import numpy as np
@@ -76,19 +77,23 @@ class InitialStateSampler:
             if name != "position_mean" and np.any(value < 0):
                 raise ValueError(f"InitialStateSampler.{name} must be >= 0")
 
-    def _draw(self, rng: np.random.Generator, spread) -> np.ndarray:
-        spread = np.asarray(spread, dtype=float)
-        if self.distribution == "uniform":
-            return rng.uniform(-1.0, 1.0, 3) * spread
-        return np.clip(rng.standard_normal(3), -self.clip, self.clip) * spread
-
     def sample(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
-        return {
-            "position": np.asarray(self.position_mean) + self._draw(rng, self.position_std),
-            "euler": self._draw(rng, self.euler_std),
-            "body_rates": self._draw(rng, self.rate_std),
-            "velocity": self._draw(rng, self.velocity_std),
-        }
+        # One draw of 12 numbers is the same stream as four draws of 3 in the fixed order.
+        spread = self._spread
+        if self.distribution == "uniform":
+            draw = rng.uniform(-1.0, 1.0, (4, 3)) * spread
+        else:
+            draw = np.clip(rng.standard_normal((4, 3)), -self.clip, self.clip) * spread
+        return {"position": self._position_mean + draw[0], "euler": draw[1], "body_rates": draw[2],
+                "velocity": draw[3]}
+
+    @functools.cached_property
+    def _spread(self) -> np.ndarray:
+        return np.array([self.position_std, self.euler_std, self.rate_std, self.velocity_std], dtype=float)
+
+    @functools.cached_property
+    def _position_mean(self) -> np.ndarray:
+        return np.asarray(self.position_mean, dtype=float)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,7 +124,15 @@ class BoxGoal:
     half_size: tuple[float, float, float] = (2.0, 2.0, 2.0)
 
     def sample(self, rng: np.random.Generator, start: np.ndarray) -> np.ndarray:
-        return np.asarray(self.center) + rng.uniform(-1.0, 1.0, 3) * np.asarray(self.half_size)
+        return self._center + rng.uniform(-1.0, 1.0, 3) * self._half_size
+
+    @functools.cached_property
+    def _center(self) -> np.ndarray:
+        return np.asarray(self.center, dtype=float)
+
+    @functools.cached_property
+    def _half_size(self) -> np.ndarray:
+        return np.asarray(self.half_size, dtype=float)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -14,6 +14,9 @@ import quad_mj
 from quad_mj import suite
 from quad_mj.envs.core import QuadTaskCore
 from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
+from quad_mj.envs.periods import kinematics_now
+from quad_mj.physics import BatchSimulator, body_velocity, euler_zyx
+from quad_mj.sim2real import SIM2REAL
 from quad_mj.tasks import EndReason, FixedGoal, InitialStateSampler, get_task
 
 TASKS = ("hover", "pitch", "goal3d")
@@ -100,6 +103,64 @@ def test_same_step_autoreset_reports_final_obs():
     assert trunc.all() and info["_final_obs"].all()
     np.testing.assert_allclose(info["final_obs"][:, 12], 0.5)  # the last obs saw the action
     np.testing.assert_array_equal(obs[:, 12:], 0.0)            # the returned obs is a reset one
+
+
+def test_partial_reset_keeps_what_the_decision_showed_the_other_drones():
+    """Only the reset rows change: the others keep the step's observation, sensor latency and
+    noise included (the whole-batch observe() they got before drew fresh noise and no latency)."""
+    task = get_task("goal3d").with_options(sim2real=SIM2REAL)
+    for mode in (AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP):
+        venv = QuadVectorEnv(task, 6, autoreset_mode=mode)
+        venv.reset(seed=3)
+        rng = np.random.default_rng(0)
+        for _ in range(3):
+            step_obs = venv.step(rng.uniform(-0.05, 0.05, (6, 4)))[0].copy()
+        mask = np.array([False, True, False, False, True, False])
+        obs, _ = venv.reset(options={"reset_mask": mask})
+        np.testing.assert_array_equal(obs[~mask], step_obs[~mask])
+        assert not np.isclose(obs[mask], step_obs[mask]).all()
+        np.testing.assert_array_equal(obs[mask][:, 12:16], 0.0)    # fresh episodes: no previous action
+        # the reset rows are what the sensors show of the new state: the true one plus bias and noise
+        truth = venv.core.kinematics()[mask]
+        sigma = np.array(task.sim2real.sensors.per_component("noise")) + np.array(
+            task.sim2real.sensors.per_component("bias"))
+        shown = np.concatenate([obs[mask][:, 0:3], obs[mask][:, 3:6], obs[mask][:, 6:9], obs[mask][:, 9:12]], 1)
+        assert (np.abs(shown - truth) <= 6 * sigma + 1e-6).all()
+
+
+def test_kinematics_kernel_equals_the_numpy_forms():
+    """The C kinematics a reset shows, against (12) and (22)-(23) in numpy, on tumbling states."""
+    rng = np.random.default_rng(7)
+    sim = BatchSimulator(num_drones=32)
+    sim.reset(None, position=rng.normal(size=(32, 3)), euler=rng.uniform(-3, 3, (32, 3)),
+              velocity=rng.normal(size=(32, 3)), body_rates=rng.normal(size=(32, 3)))
+    goal = rng.normal(size=(32, 3))
+    quat = sim.qpos[:, 3:7]
+    numpy_form = np.concatenate([sim.qpos[:, 0:3] - goal, euler_zyx(quat), body_velocity(quat, sim.qvel[:, 0:3]),
+                                 sim.qvel[:, 3:6]], 1)
+    np.testing.assert_array_equal(kinematics_now(sim.qpos, sim.qvel, goal), numpy_form)
+    rows = np.array([31, 0, 7])
+    np.testing.assert_array_equal(kinematics_now(sim.qpos, sim.qvel, goal, rows), numpy_form[rows])
+    with pytest.raises(IndexError, match="rows"):
+        kinematics_now(sim.qpos, sim.qvel, goal, np.array([32]))
+
+
+def test_initial_state_draws_keep_their_documented_order():
+    """position, euler, rates, velocity, three numbers each, one drone at a time: the stream the
+    seeded episodes (and every reported run) were drawn from."""
+    sampler = InitialStateSampler(position_mean=(0.5, -1, 1), position_std=(1, 2, 0.5), euler_std=(0.1, 0.2, 0.3),
+                                  rate_std=(1, 1, 2), velocity_std=(0.3, 0.2, 0.1))
+    for distribution in ("normal", "uniform"):
+        s = dataclasses.replace(sampler, distribution=distribution)
+        got, ref = np.random.default_rng(5), np.random.default_rng(5)
+        for _ in range(3):
+            sample = s.sample(got)
+            for name, spread in (("position", s.position_std), ("euler", s.euler_std),
+                                 ("body_rates", s.rate_std), ("velocity", s.velocity_std)):
+                z = ref.uniform(-1.0, 1.0, 3) if distribution == "uniform" else \
+                    np.clip(ref.standard_normal(3), -s.clip, s.clip)
+                want = z * np.asarray(spread) + (np.asarray(s.position_mean) if name == "position" else 0.0)
+                np.testing.assert_array_equal(sample[name], want, err_msg=f"{distribution} {name}")
 
 
 # ---- TorchRL ----------------------------------------------------------------------------------

@@ -59,9 +59,10 @@ class FlightConditions:
 
     # ---- resets ---------------------------------------------------------------------------------
 
-    def reset(self, idx: np.ndarray, rngs: list[np.random.Generator], kinematics: np.ndarray) -> None:
+    def reset(self, idx: np.ndarray, rngs: list[np.random.Generator], kinematics: np.ndarray | None) -> None:
         """Draw the conditions of drones ``idx`` (each from its own generator) and start their
-        observation history at ``kinematics`` (len(idx), 12), the reset state."""
+        observation history at ``kinematics`` (len(idx), 12), the reset state (needed only with
+        a sensor latency)."""
         if not self.active:
             return
         c = self.c
@@ -126,9 +127,10 @@ class FlightConditions:
         return self.sim.force_world
 
     def measure(self, end_kinematics: np.ndarray, period_kinematics: np.ndarray | None,
-                last_period: np.ndarray | None) -> np.ndarray:
+                last_period: np.ndarray | None, rows: np.ndarray | None = None) -> np.ndarray:
         """What the sensors show at the end of a decision: the kinematics ``latency`` periods old
-        (from this decision's periods and the ones before), with the bias and fresh noise added."""
+        (from this decision's periods and the ones before), with the bias and fresh noise added;
+        or, with ``rows``, what drones ``rows`` show at a reset (``end_kinematics`` theirs only)."""
         if not self.active:
             return end_kinematics
         kin = end_kinematics
@@ -138,7 +140,10 @@ class FlightConditions:
             kin = timeline[np.arange(n), last_period]       # period last is at L + last: L periods before it
             self.history = timeline[:, -self.latency:].copy()
         if self.sensors_active:
-            kin = kin + self.bias
+            kin = kin + (self.bias if rows is None else self.bias[rows])
             if any(self.c.sensors.noise):
-                kin = kin + self.noise_sigma * self.noise_rng.standard_normal(kin.shape)
+                # One draw for every drone, the rows' taken: the noise stream does not depend on
+                # how many drones a reset has.
+                noise = self.noise_rng.standard_normal((self.sim.num_drones, 12))
+                kin = kin + self.noise_sigma * (noise if rows is None else noise[rows])
         return kin

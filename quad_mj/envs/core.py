@@ -21,9 +21,9 @@ import numpy as np
 
 from quad_mj.airframe import Airframe
 from quad_mj.envs.conditions import PLANT_STATE_DIM, FlightConditions
-from quad_mj.envs.periods import PERIOD_TERMS, DecisionBook, PeriodKernel
+from quad_mj.envs.periods import PERIOD_TERMS, DecisionBook, PeriodKernel, kinematics_now
 from quad_mj.model import CONTROL_PERIOD
-from quad_mj.physics import BatchSimulator, Periods, body_velocity, euler_zyx
+from quad_mj.physics import BatchSimulator, Periods
 from quad_mj.tasks import EndReason, Task, get_task, observation
 
 
@@ -140,6 +140,8 @@ class QuadTaskCore:
         self.action_history = np.zeros((n, self.task.action_history, 4)) if self.task.action_history else None
         self.error_integral = np.zeros((n, 3)) if self.task.error_integral else None
         self._measured: np.ndarray | None = None     # what the sensors showed at the last decision's end
+        self._shown: np.ndarray | None = None        # the observation the front end was last given,
+        self._shown_version = -1                     # made at this sim.version
         self.seed(seed)
 
     @property
@@ -162,6 +164,9 @@ class QuadTaskCore:
         """Reset rows ``ids`` (all by default) with fresh samples; returns the full (N, d) obs."""
         if seed is not None:
             self.seed(seed)
+        if self._shown is None and self._measured is not None:
+            self.booked_observation()            # what the last decision showed: kept where not reset
+        version = self.sim.version
         if ids is None:
             idx = np.arange(self.num_envs)
         else:
@@ -175,9 +180,9 @@ class QuadTaskCore:
                 self.goal_scale = c.scale(c.offset + c.share * (self.episodes if c.unit == "episodes"
                                                                 else self.env_steps))
             samples = [self.task.initial_state.sample(self._rngs[i]) for i in idx]
-            starts = {k: np.stack([s[k] for s in samples]) for k in samples[0]}
-            goals = np.stack([self.task.goal.sample(self._rngs[i], starts["position"][j])
-                              for j, i in enumerate(idx)])
+            starts = {k: np.array([s[k] for s in samples]) for k in samples[0]}
+            goals = np.array([self.task.goal.sample(self._rngs[i], starts["position"][j])
+                              for j, i in enumerate(idx)], dtype=np.float64).reshape(-1, 3)
             if self.goal_scale != 1.0:
                 goals = starts["position"] + self.goal_scale * (goals - starts["position"])
             self.goal[idx] = goals
@@ -189,26 +194,37 @@ class QuadTaskCore:
                 self.action_history[idx] = 0.0
             if self.error_integral is not None:
                 self.error_integral[idx] = 0.0
-            self.conditions.reset(idx, self._rngs, self.kinematics()[idx])
+            self.conditions.reset(idx, self._rngs, self.kinematics(idx) if self.conditions.latency else None)
+        if idx.size == self.num_envs or self._shown is None or self._shown_version != version:
+            obs = self.observe()
+        else:
+            # Only the reset rows are new: the others keep what the last decision showed (its
+            # latency and noise included), and only the reset rows are computed.
+            obs = self._shown.copy()
+            obs[idx] = self._observation(self.conditions.measure(self.kinematics(idx), None, None, rows=idx),
+                                         self.sim.rotor_rpm_of(idx) if self.task.rotor_speed_observation else None,
+                                         idx)
         self._measured = None
-        return self.observe()
+        self._shown, self._shown_version = obs, self.sim.version
+        return obs
 
-    def kinematics(self) -> np.ndarray:
-        """(N, 12) the true position error, Euler angles, body velocity and body rates now."""
-        qpos, qvel = self.sim.qpos, self.sim.qvel
-        quat = qpos[:, 3:7]
-        return np.concatenate([qpos[:, 0:3] - self.goal, euler_zyx(quat), body_velocity(quat, qvel[:, 0:3]),
-                               qvel[:, 3:6]], axis=1)
+    def kinematics(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(N, 12) the true position error, Euler angles, body velocity and body rates now (of
+        drones ``rows`` only when given)."""
+        return kinematics_now(self.sim.qpos, self.sim.qvel, self.goal, rows)
 
     def observe(self) -> np.ndarray:
         """The (N, d) observation of the current state, as the sensors show it."""
         rotor = self.sim.rotor_rpm if self.task.rotor_speed_observation else None
         return self._observation(self.conditions.measure(self.kinematics(), None, None), rotor)
 
-    def _observation(self, kin: np.ndarray, rotor: np.ndarray | None) -> np.ndarray:
-        return observation(kin[:, 0:3], kin[:, 3:6], kin[:, 6:9], kin[:, 9:12], self.previous_action, rotor,
-                           self.airframe.hover_rpm, self.task.position_error_clip, self.action_history,
-                           self.error_integral)
+    def _observation(self, kin: np.ndarray, rotor: np.ndarray | None, rows: np.ndarray | None = None) -> np.ndarray:
+        """The observation of every drone from its measured kinematics, or of drones ``rows``."""
+        def of(array):
+            return array if rows is None or array is None else array[rows]
+        return observation(kin[:, 0:3], kin[:, 3:6], kin[:, 6:9], kin[:, 9:12], of(self.previous_action), rotor,
+                           self.airframe.hover_rpm, self.task.position_error_clip, of(self.action_history),
+                           of(self.error_integral))
 
     def step(self, action, periods: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """One decision (:meth:`decide`) as (obs, reward, terminated, truncated, info) arrays."""
@@ -224,6 +240,7 @@ class QuadTaskCore:
             raise ValueError(f"action must have shape ({self.num_envs}, {self.action_dim}) for "
                              f"task {self.task.name!r} (channels {self.task.channels}), got {shape}")
         np.copyto(self._action, action)     # one float64 buffer: the mixer keeps its address
+        self._shown = None
         before = None if self.action_history is None else self.previous_action.copy()
         # The mixer writes the full action into previous_action (the next observation's), or
         # refuses a NaN or inf action before writing anything; the history moves only after it.
@@ -250,9 +267,11 @@ class QuadTaskCore:
 
     def booked_observation(self) -> np.ndarray:
         """The observation that ends the last decision, as the sensors show it."""
-        rotor = end_rotor_rpm(self.periods.rotor_rpm, self.book.last_period) \
-            if self.task.rotor_speed_observation else None
-        return self._observation(self._measured, rotor)
+        if self._shown is None:
+            rotor = end_rotor_rpm(self.periods.rotor_rpm, self.book.last_period) \
+                if self.task.rotor_speed_observation else None
+            self._shown, self._shown_version = self._observation(self._measured, rotor), self.sim.version
+        return self._shown
 
     def privileged_state(self) -> np.ndarray:
         """(N, :data:`PRIVILEGED_DIM`) float32 what an asymmetric critic may see: the true

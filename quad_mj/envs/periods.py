@@ -46,6 +46,33 @@ class _Args(ctypes.Structure):
 _periods = LIB.quad_mj_periods
 _periods.argtypes = [ctypes.POINTER(_Args)]
 _periods.restype = None
+_kinematics = LIB.quad_mj_kinematics
+_kinematics.argtypes = [ctypes.c_int64, _p, _p, ctypes.c_int64, _p, ctypes.c_int64, _p, _p]
+_kinematics.restype = None
+
+
+def kinematics_now(qpos: np.ndarray, qvel: np.ndarray, goal: np.ndarray,
+                   rows: np.ndarray | None = None) -> np.ndarray:
+    """(n, 12) position error, Z-Y-X Euler angles (12), body velocity (22)-(23) and body rates of
+    drones ``rows`` (all by default), from their (N, nq) qpos, (N, nv) qvel and (N, 3) goal rows:
+    the kernel's own arithmetic, so what a reset shows is computed as a decision books it. The
+    rows of qpos and qvel may be strided (MuJoCo's batch views); their entries must be
+    contiguous."""
+    for name, x in (("qpos", qpos), ("qvel", qvel)):
+        if x.dtype != np.float64 or x.ndim != 2 or x.strides[1] != 8 or x.strides[0] % 8:
+            raise ValueError(f"kinematics_now: {name} must be an (N, m) float64 array with contiguous rows")
+    goal = np.ascontiguousarray(goal, dtype=np.float64)
+    if rows is None:
+        n, rows_ptr = qpos.shape[0], None
+    else:
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        if rows.size and (rows.min() < 0 or rows.max() >= qpos.shape[0]):
+            raise IndexError(f"kinematics_now: rows must be in [0, {qpos.shape[0]})")
+        n, rows_ptr = rows.size, pointer(rows)
+    out = np.empty((n, 12))
+    _kinematics(n, rows_ptr, pointer(qpos), qpos.strides[0] // 8, pointer(qvel), qvel.strides[0] // 8,
+                pointer(goal), pointer(out))
+    return out
 
 
 @dataclasses.dataclass

@@ -201,3 +201,23 @@ void quad_mj_periods(const QuadPeriods* a) {
     a->steps_in_goal_out[i] = dwell;
   }
 }
+
+// The kinematics of drones now, as the kernel books them: for i < n, drone r = rows[i] (or i
+// when rows is NULL): out[12 i ...] = (position error, Z-Y-X Euler angles, body velocity, body
+// rates) from its qpos row (qpos + r * qpos_stride), qvel row and goal (goal + 3 r). No finite
+// check: a diverged state gives what the arithmetic gives, as its numpy form does.
+void quad_mj_kinematics(int64_t n, const int64_t* rows, const double* qpos, int64_t qpos_stride,
+                        const double* qvel, int64_t qvel_stride, const double* goal, double* out) {
+  for (int64_t i = 0; i < n; i++) {
+    const int64_t r = rows ? rows[i] : i;
+    const double* q = qpos + r * qpos_stride;
+    const double* v = qvel + r * qvel_stride;
+    double* kin = out + 12 * i;
+    for (int c = 0; c < 3; c++) {
+      kin[c] = q[c] - goal[3 * r + c];
+      kin[9 + c] = v[3 + c];
+    }
+    euler_zyx(q + 3, kin + 3);
+    body_velocity(q + 3, v, kin + 6);
+  }
+}
