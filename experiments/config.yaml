@@ -69,6 +69,9 @@ train:
                        # numbers: Stage 2); null: held_goals when success_rate is set, else final_error
   curriculum: null     # e.g. {goal_scale_from: 0.25, episodes: 3000}: goals start at 1/4 of
                        # their distance from the start, growing to the task's over 3000 episodes
+  conditions_curriculum: null   # e.g. {scale_from: 0.0, env_steps: 5000000}: the env.sim2real conditions
+                       # (plant draws toward nominal, noise, bias, wind, pushes) ramped from none to
+                       # full over 5M decisions; evaluations fly them in full (docs/sim2real.md)
   progress: true       # tqdm progress bar
   quiet: false         # true (or quad-mj train --quiet): no progress bar, no evaluation lines, the summary only
   checkpoint_minutes: 2    # also write RUN_DIR/checkpoint.pt on this wall-clock cadence (null: at evaluations only)

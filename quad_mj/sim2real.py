@@ -252,6 +252,16 @@ def from_config(spec: Mapping | str | None) -> Sim2Real:
     return dataclasses.replace(base, **changes, **spec)
 
 
+def toward_nominal(draw: Mapping[str, np.ndarray], scale: float) -> dict[str, np.ndarray]:
+    """A plant draw of :meth:`PlantRandomization.sample` moved toward the nominal plant, for a
+    curriculum on the conditions: every multiplier m becomes 1 + scale (m - 1), the centre-of-mass
+    offset scale x offset (scale 1: the draw itself; 0: the nominal plant)."""
+    if scale == 1.0:
+        return dict(draw)
+    return {name: scale * np.asarray(v) if name == "com_offset" else 1.0 + scale * (np.asarray(v) - 1.0)
+            for name, v in draw.items()}
+
+
 # ---- applying a plant draw to a batch's per-simulation model fields ----------------------------
 
 PLANT_FIELDS = ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_gainprm", "actuator_gear",

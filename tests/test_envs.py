@@ -114,7 +114,9 @@ def test_partial_reset_keeps_what_the_decision_showed_the_other_drones():
         venv.reset(seed=3)
         rng = np.random.default_rng(0)
         for _ in range(3):
-            step_obs = venv.step(rng.uniform(-0.05, 0.05, (6, 4)))[0].copy()
+            returned = venv.step(rng.uniform(-0.05, 0.05, (6, 4)))[0]
+        step_obs = returned.copy()
+        returned[:] = 99.0                                             # the caller's array: changing it changes nothing
         mask = np.array([False, True, False, False, True, False])
         obs, _ = venv.reset(options={"reset_mask": mask})
         np.testing.assert_array_equal(obs[~mask], step_obs[~mask])

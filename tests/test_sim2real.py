@@ -7,11 +7,13 @@ import math
 
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 
-from quad_mj.envs.core import PRIVILEGED_DIM, QuadTaskCore
+from quad_mj.envs.core import PRIVILEGED_DIM, ConditionsCurriculum, QuadTaskCore
 from quad_mj.physics import BatchSimulator
+from quad_mj.rl.curriculum import conditions_curriculum_of
 from quad_mj.sim2real import (NOMINAL, PRESETS, SIM2REAL, PlantRandomization, SensorModel, Sim2Real, WindModel,
-                              from_config)
+                              from_config, toward_nominal)
 from quad_mj.tasks import get_task
 
 H, G = 0.005, 9.81
@@ -245,6 +247,61 @@ def test_sim2real_from_config():
     with pytest.raises(ValueError, match="motor_noise"):
         from_config({"motor_noise": -0.1})
     assert dataclasses.replace(SIM2REAL).active and not NOMINAL.active
+
+
+# ---- the conditions curriculum ----------------------------------------------------------------
+
+def test_toward_nominal_moves_each_draw_by_the_scale():
+    draw = SIM2REAL.plant.sample(np.random.default_rng(3))
+    half = toward_nominal(draw, 0.5)
+    assert half["mass"] == pytest.approx(1 + 0.5 * (draw["mass"] - 1))
+    np.testing.assert_allclose(half["com_offset"], 0.5 * draw["com_offset"])
+    np.testing.assert_allclose(half["rotor_mismatch"], 1 + 0.5 * (draw["rotor_mismatch"] - 1))
+    assert all(np.all(v == (0.0 if k == "com_offset" else 1.0)) for k, v in toward_nominal(draw, 0.0).items())
+    assert all(np.array_equal(v, draw[k]) for k, v in toward_nominal(draw, 1.0).items())
+
+
+def test_conditions_curriculum_starts_at_the_nominal_plant_and_ends_at_the_full_conditions():
+    """At scale 0 a drone under the sim2real preset flies the nominal plant, its sensors exact and
+    no wind (latencies stay); at the ramp's end it is the run without a curriculum, to the bit."""
+    task = get_task("goal3d").with_options(sim2real=dataclasses.replace(SIM2REAL, action_latency=0,
+                                                                       sensors=dataclasses.replace(SIM2REAL.sensors, latency=0)))
+    ramped = QuadTaskCore(task, 8, seed=4)
+    ramped.conditions_curriculum = ConditionsCurriculum(0.0, 10_000)     # over 10k decisions (env steps)
+    clean = QuadTaskCore("goal3d", 8, seed=4)
+    obs, obs_clean = ramped.reset(), clean.reset()
+    np.testing.assert_allclose(ramped.sim._plant["body_mass"][:, 1], 1.023)
+    np.testing.assert_allclose(ramped.conditions.plant_state[:, 11:14], 0.0)
+    np.testing.assert_array_equal(ramped.conditions.bias, 0.0)
+    np.testing.assert_array_equal(ramped.conditions.wind_constant, 0.0)
+    np.testing.assert_array_equal(obs, obs_clean)                       # exact sensors, same starts and goals
+    a = np.random.default_rng(1).uniform(-0.05, 0.05, (8, 4))
+    np.testing.assert_allclose(ramped.step(a)[0], clean.step(a)[0], atol=1e-6)   # nominal dynamics, no wind
+    ramped.env_steps = 5_000                                            # halfway: half the deviations
+    ramped.reset()
+    assert ramped.conditions.scale == 0.5
+    assert np.abs(ramped.conditions.plant_state[:, 0] - 1).max() <= 0.1 + 1e-12     # mass within +-10 %
+    ramped.env_steps = 10_000
+    ramped.seed(4)
+    ramped.reset()
+    assert ramped.conditions.scale == 1.0
+    full_draw = QuadTaskCore(task, 8, seed=4)
+    full_draw.reset()
+    np.testing.assert_array_equal(ramped.conditions.plant_state, full_draw.conditions.plant_state)
+    np.testing.assert_array_equal(ramped.conditions.wind_constant, full_draw.conditions.wind_constant)
+
+
+def test_conditions_curriculum_config_is_checked():
+    cfg = OmegaConf.create({"env": {"sim2real": "sim2real"}, "train": {"conditions_curriculum": {"scale_from": 0.2,
+                                                                                                "env_steps": 100}}})
+    c = conditions_curriculum_of(cfg, share=2, offset={"env_steps": 50})
+    assert (c.scale_from, c.length, c.unit, c.share, c.offset) == (0.2, 100, "env_steps", 2, 50)
+    with pytest.raises(ValueError, match="train.conditions_curriculum needs scale_from"):
+        conditions_curriculum_of(OmegaConf.create({"env": {"sim2real": "sim2real"},
+                                                   "train": {"conditions_curriculum": {"scale_from": 2, "env_steps": 1}}}))
+    with pytest.raises(ValueError, match="none are on; set env.sim2real=sim2real"):
+        conditions_curriculum_of(OmegaConf.create({"env": {}, "train": {"conditions_curriculum": {"scale_from": 0,
+                                                                                                  "env_steps": 1}}}))
 
 
 # ---- the evaluation suites --------------------------------------------------------------------

@@ -14,7 +14,7 @@ import numpy as np
 from quad_mj.airframe import Airframe
 from quad_mj.model import CONTROL_PERIOD
 from quad_mj.physics import BatchSimulator
-from quad_mj.sim2real import PlantRandomization, Sim2Real, plant_draw_fields
+from quad_mj.sim2real import PlantRandomization, Sim2Real, plant_draw_fields, toward_nominal
 
 PLANT_STATE = ("mass", "inertia", "arm_length", "ct", "cq", "motor_time_constant", "motor_time_constant_down",
                "rpm_min", "rpm_max", "com_offset", "rotor_mismatch")
@@ -51,6 +51,10 @@ class FlightConditions:
         self.latency = conditions.sensors.latency
         self.history: np.ndarray | None = None              # (n, latency, 12) the periods before
         self.noise_sigma = conditions.sensors.per_component("noise")
+        self.scale = 1.0
+        """How much of the conditions new episodes and decisions get (a curriculum's ramp): plant
+        draws moved toward the nominal plant (:func:`~quad_mj.sim2real.toward_nominal`), sensor
+        noise and bias, motor noise, wind and pushes times this; latencies are not scaled."""
         self.noise_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31 - 1,)))
 
     @staticmethod
@@ -67,15 +71,15 @@ class FlightConditions:
             return
         c = self.c
         if c.plant.active:
-            draws = [c.plant.sample(rngs[i]) for i in idx]
+            draws = [toward_nominal(c.plant.sample(rngs[i]), self.scale) for i in idx]
             self.sim.set_plant(idx, [plant_draw_fields(self.nominal, d) for d in draws])
             self.plant_state[idx] = np.stack([self._plant_vector(d) for d in draws])
         if any(c.sensors.bias):
             sigma = c.sensors.per_component("bias")
-            self.bias[idx] = np.stack([rngs[i].standard_normal(12) for i in idx]) * sigma
+            self.bias[idx] = np.stack([rngs[i].standard_normal(12) for i in idx]) * (sigma * self.scale)
         w = c.wind
         if w.constant is not None:
-            magnitude = np.array([rngs[i].uniform(*w.constant) for i in idx])
+            magnitude = np.array([rngs[i].uniform(*w.constant) for i in idx]) * self.scale
             self.wind_constant[idx] = magnitude[:, None] * np.stack([unit_vectors(rngs[i], 1, True)[0] for i in idx])
         self.gust[idx] = 0.0
         self.push[idx], self.push_left[idx], self.push_at[idx] = 0.0, 0, -1
@@ -85,7 +89,7 @@ class FlightConditions:
                 r = rngs[i]
                 if r.random() < w.push_probability:
                     self.push_at[i] = int(r.integers(0, max(1, decisions // 2)))
-                    self.push[i] = w.push_force * unit_vectors(r, 1)[0]
+                    self.push[i] = (w.push_force * self.scale) * unit_vectors(r, 1)[0]
         self.decision[idx] = 0
         if self.latency:
             if self.history is None:
@@ -98,7 +102,7 @@ class FlightConditions:
         """The rotor command perturbed by motor-speed noise (within the nominal limits)."""
         if self.motor_noise <= 0:
             return rpm
-        noisy = rpm * (1.0 + self.motor_noise * self.noise_rng.standard_normal(rpm.shape))
+        noisy = rpm * (1.0 + (self.motor_noise * self.scale) * self.noise_rng.standard_normal(rpm.shape))
         return np.clip(noisy, self.nominal.rpm_min, self.nominal.rpm_max)
 
     def hold_wind(self, periods: int) -> None:
@@ -110,7 +114,8 @@ class FlightConditions:
         w = self.c.wind
         if w.gust > 0:
             a = np.exp(-periods * CONTROL_PERIOD / w.gust_time_constant)
-            self.gust = self.gust * a + w.gust * np.sqrt(1.0 - a * a) * self.noise_rng.standard_normal(self.gust.shape)
+            self.gust = self.gust * a + (w.gust * self.scale) * np.sqrt(1.0 - a * a) * \
+                self.noise_rng.standard_normal(self.gust.shape)
         force = self.wind_constant + self.gust
         if w.push_force > 0:
             starting = self.decision == self.push_at
@@ -145,5 +150,5 @@ class FlightConditions:
                 # One draw for every drone, the rows' taken: the noise stream does not depend on
                 # how many drones a reset has.
                 noise = self.noise_rng.standard_normal((self.sim.num_drones, 12))
-                kin = kin + self.noise_sigma * (noise if rows is None else noise[rows])
+                kin = kin + (self.noise_sigma * self.scale) * (noise if rows is None else noise[rows])
         return kin

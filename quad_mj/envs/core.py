@@ -56,6 +56,15 @@ class GoalCurriculum:
         return min(1.0, self.scale_from + (1.0 - self.scale_from) * progress / self.length)
 
 
+@dataclasses.dataclass(frozen=True)
+class ConditionsCurriculum(GoalCurriculum):
+    """Curriculum on the sim-to-real conditions (``Task.sim2real``): new episodes, and every
+    decision after them, get the share ``s`` of the conditions
+    (:attr:`~quad_mj.envs.conditions.FlightConditions.scale`: plant draws moved toward the
+    nominal plant, noise, bias, wind and pushes times ``s``), ``s`` ramped as
+    :class:`GoalCurriculum`'s. Evaluations fly the conditions in full."""
+
+
 PRIVILEGED_DIM = 12 + 4 + 4 + PLANT_STATE_DIM + 3
 """Size of :meth:`QuadTaskCore.privileged_state`."""
 
@@ -113,6 +122,7 @@ class QuadTaskCore:
                                   action_latency=self.task.sim2real.action_latency,
                                   movable_com=self.task.sim2real.plant.com_offset is not None)
         self.airframe = self.sim.airframe
+        self._hover_rpm = self.airframe.hover_rpm      # computed once, not per observation
         self.mixer = self.task.mixer(self.airframe)
         self.row_offset = int(row_offset)
         n = self.num_envs
@@ -130,6 +140,7 @@ class QuadTaskCore:
         """New goals are ``start + goal_scale (goal - start)`` (1 = the task's own goals);
         :attr:`curriculum` sets it at every reset when given."""
         self.curriculum: GoalCurriculum | None = None
+        self.conditions_curriculum: ConditionsCurriculum | None = None
         self.env_steps = 0
         """Decisions flown, summed over drones (the curriculum's clock)."""
         self.episodes = 0
@@ -179,6 +190,10 @@ class QuadTaskCore:
                 c = self.curriculum
                 self.goal_scale = c.scale(c.offset + c.share * (self.episodes if c.unit == "episodes"
                                                                 else self.env_steps))
+            if self.conditions_curriculum is not None:
+                c = self.conditions_curriculum
+                self.conditions.scale = c.scale(c.offset + c.share * (self.episodes if c.unit == "episodes"
+                                                                      else self.env_steps))
             samples = [self.task.initial_state.sample(self._rngs[i]) for i in idx]
             starts = {k: np.array([s[k] for s in samples]) for k in samples[0]}
             goals = np.array([self.task.goal.sample(self._rngs[i], starts["position"][j])
@@ -206,7 +221,7 @@ class QuadTaskCore:
                                          idx)
         self._measured = None
         self._shown, self._shown_version = obs, self.sim.version
-        return obs
+        return obs.copy()                       # the caller's to keep or change
 
     def kinematics(self, rows: np.ndarray | None = None) -> np.ndarray:
         """(N, 12) the true position error, Euler angles, body velocity and body rates now (of
@@ -223,7 +238,7 @@ class QuadTaskCore:
         def of(array):
             return array if rows is None or array is None else array[rows]
         return observation(kin[:, 0:3], kin[:, 3:6], kin[:, 6:9], kin[:, 9:12], of(self.previous_action), rotor,
-                           self.airframe.hover_rpm, self.task.position_error_clip, of(self.action_history),
+                           self._hover_rpm, self.task.position_error_clip, of(self.action_history),
                            of(self.error_integral))
 
     def step(self, action, periods: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -271,14 +286,14 @@ class QuadTaskCore:
             rotor = end_rotor_rpm(self.periods.rotor_rpm, self.book.last_period) \
                 if self.task.rotor_speed_observation else None
             self._shown, self._shown_version = self._observation(self._measured, rotor), self.sim.version
-        return self._shown
+        return self._shown.copy()
 
     def privileged_state(self) -> np.ndarray:
         """(N, :data:`PRIVILEGED_DIM`) float32 what an asymmetric critic may see: the true
         kinematics and rotor speeds (after the last decision, or the reset), the previous full
         action, the plant draw (:data:`~quad_mj.envs.conditions.PLANT_STATE`) and the wind force."""
         kin = self.kinematics()
-        rotor = self.sim.rotor_rpm / self.airframe.hover_rpm - 1.0
+        rotor = self.sim.rotor_rpm / self._hover_rpm - 1.0
         return np.concatenate([kin, rotor, self.previous_action, self.conditions.plant_state,
                                self.conditions.wind_force], axis=1).astype(np.float32)
 

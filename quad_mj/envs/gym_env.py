@@ -72,7 +72,7 @@ class QuadEnv(gym.Env):
         if shape != (self.task.action_dim,):
             raise ValueError(f"action must have shape ({self.task.action_dim},) for task "
                              f"{self.task.name!r}, got {shape}")
-        book = self.core.decide(np.reshape(action, (1, -1)))
+        book = self.core.decide(np.asarray(action).reshape(1, -1))
         reason = int(book.reason[0])
         info = dict(zip(self._info_keys, [reason, float(book.distance[0]), reason == EndReason.SUCCESS,
                                           *book.terms[0].tolist()]))

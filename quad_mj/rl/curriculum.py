@@ -1,9 +1,11 @@
-"""``train.curriculum``: the goal-distance curriculum a config asks for.
+"""``train.curriculum`` and ``train.conditions_curriculum``: the curricula a config asks for.
 
-    train.curriculum: {goal_scale_from: 0.1, env_steps: 3000000}
+    train.curriculum: {goal_scale_from: 0.1, env_steps: 3000000}          # goal distance
+    train.conditions_curriculum: {scale_from: 0.0, env_steps: 5000000}    # the env.sim2real conditions
 
-The schedule itself is :class:`quad_mj.envs.core.GoalCurriculum`, which the training env applies
-at its resets; this module checks the config and builds it. A ramp in env steps is the robust
+The schedules themselves are :class:`quad_mj.envs.core.GoalCurriculum` and
+:class:`~quad_mj.envs.core.ConditionsCurriculum`, which the training env applies at its resets;
+this module checks the config and builds them. A ramp in env steps is the robust
 choice where episodes can be short: early crashes end thousands of episodes in the first minute,
 and a ramp in episodes would then be over before anything is learnt.
 """
@@ -12,7 +14,8 @@ from __future__ import annotations
 
 from omegaconf import DictConfig, OmegaConf
 
-from quad_mj.envs.core import GoalCurriculum
+from quad_mj.envs.core import ConditionsCurriculum, GoalCurriculum
+from quad_mj.rl.config import sim2real_of
 
 
 def curriculum_of(cfg: DictConfig, share: int = 1, offset: dict | None = None) -> GoalCurriculum | None:
@@ -33,3 +36,27 @@ def curriculum_of(cfg: DictConfig, share: int = 1, offset: dict | None = None) -
     unit = given[0]
     return GoalCurriculum(float(scale_from), int(spec.get(unit)), unit, share,
                           int((offset or {}).get(unit, 0)))
+
+
+def conditions_curriculum_of(cfg: DictConfig, share: int = 1,
+                             offset: dict | None = None) -> ConditionsCurriculum | None:
+    """``train.conditions_curriculum`` of ``cfg`` (None without one), as :func:`curriculum_of`.
+    Raises ValueError naming the field for a bad spec, or for one without ``env.sim2real``
+    conditions to ramp."""
+    spec = cfg.train.get("conditions_curriculum")
+    if not spec:
+        return None
+    scale_from = spec.get("scale_from")
+    given = [u for u in ConditionsCurriculum.UNITS if spec.get(u) is not None]
+    if scale_from is None or len(given) != 1 or not (0 <= float(scale_from) <= 1) \
+            or int(spec.get(given[0])) < 1 or set(spec) - {"scale_from", *ConditionsCurriculum.UNITS}:
+        raise ValueError("config: train.conditions_curriculum needs scale_from in [0, 1] and exactly one "
+                         "of episodes >= 1 or env_steps >= 1, e.g. "
+                         "'{scale_from: 0.0, env_steps: 5000000}'; got "
+                         f"{OmegaConf.to_container(spec)}")
+    if not sim2real_of(cfg.env).active:
+        raise ValueError("config: train.conditions_curriculum ramps the sim-to-real conditions, but none are "
+                         "on; set env.sim2real=sim2real (or env.randomization / env.sensors / env.wind)")
+    unit = given[0]
+    return ConditionsCurriculum(float(scale_from), int(spec.get(unit)), unit, share,
+                                int((offset or {}).get(unit, 0)))

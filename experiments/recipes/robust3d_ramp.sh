@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Sim-to-real training with a curriculum on the conditions (docs/sim2real.md): PPO on goal3d with
+# the Stage 3 profile (fast3d) in two phases, the second warm-started from the first (init_from),
+# then the held-out robustness suite and the nominal suite on the best policy.
+#   1. OUT/nominal: the nominal plant, trained on past the Stage 3 criterion;
+#   2. OUT:         every training drone under the sim2real conditions, ramped from none (the
+#                   nominal plant, exact sensors, no wind) to the full preset over RAMP decisions
+#                   (train.conditions_curriculum; latencies are on from the start), observing the
+#                   integral of the position error (env.error_integral; its input weights start at
+#                   zero), full-distance goals, a thrust channel of hover x (1 +- 0.3) and 30 % of
+#                   the roll and pitch torque scale, as robust3d.sh's phases 2-3.
+# Usage: bash experiments/recipes/robust3d_ramp.sh [OUT=runs/robust_ramp/ppo_s0] [SEED=0] [MINUTES=20] [RAMP=3000000] [extra overrides...]
+set -euo pipefail
+OUT=${1:-runs/robust_ramp/ppo_s0}
+SEED=${2:-0}
+MINUTES=${3:-20}
+RAMP=${4:-3000000}
+shift $(( $# < 4 ? $# : 4 ))
+QUAD_MJ=${QUAD_MJ:-quad-mj}
+BASE=(--quiet algo=ppo task=goal3d profile=fast3d seed="$SEED" train.stop_on_success=false)
+ROBUST=(env.sim2real=sim2real env.alpha_thrust=0.3 "network.action_limit=[1.0,0.3,0.3,0.2]" train.curriculum=null
+        env.error_integral=0.5 "train.conditions_curriculum={scale_from: 0.0, env_steps: $RAMP}")
+mkdir -p "$OUT"
+phase() {   # phase DIR MINUTES overrides...: train DIR unless it finished, resuming a killed run
+  local dir=$1 minutes=$2; shift 2
+  [ -f "$dir/summary.json" ] && return 0
+  local resume=false; [ -f "$dir/checkpoint.pt" ] && resume=true
+  "$QUAD_MJ" train "${BASE[@]}" out="$dir" resume=$resume train.max_minutes="$minutes" "$@"
+}
+phase "$OUT/nominal" 4 "$@"
+phase "$OUT" "$MINUTES" init_from="$OUT/nominal" "${ROBUST[@]}" "$@"
+"$QUAD_MJ" eval checkpoint="$OUT" suite=robust out="$OUT/robust_suite"
+"$QUAD_MJ" eval checkpoint="$OUT" task=goal3d episodes=100 seed=777 out="$OUT/nominal_suite" record=false
