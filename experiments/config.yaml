@@ -62,6 +62,8 @@ train:
   threads: null        # torch threads: null = one per core the collector's workers leave free (1 in
                        # process: small networks run no faster on two), all = one per core, or a number
   stop_on_success: false   # stop at the first evaluation that meets the stage criterion
+  init_rescale: false  # with init_from: scale the actor's mean outputs by source/this run's command per
+                       # unit output (alpha_thrust, action_limit), so it starts commanding what the source did
   success_final_error: 0.05  # stage criterion: every eval rollout ends within this [m], no crash ...
   success_rate: null   # ... or, when set, this fraction of the eval rollouts held the goal ball
                        # over their last dwell time, no crash (Stage 3: 0.9 with eval.rollouts 100)

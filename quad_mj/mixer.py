@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
 from quad_mj.airframe import Airframe
-from quad_mj.kernels import LIB, Pointers
+from quad_mj.kernels import LIB, Pointers, pointer
 
 CHANNEL_NAMES = ("thrust", "tau_x", "tau_y", "tau_z")
 
@@ -132,6 +132,31 @@ class Mixer:
             raise ValueError(f"{name} contains NaN or inf at index {tuple(int(i) for i in index)}; "
                              "check the policy output (the plant was not stepped)")
         return full_action, rpm
+
+    def bound(self, action: np.ndarray, full_action: np.ndarray, rpm: np.ndarray) -> Callable[[], None]:
+        """:meth:`command` on buffers fixed once: ``action`` (n, k), ``full_action`` and ``rpm``
+        (n, 4), C-contiguous float64, their addresses set here and not looked up again (a batched
+        env mixes from the same three buffers at every decision). The function it returns writes
+        ``full_action`` and ``rpm`` from what ``action`` holds then, or raises as :meth:`command`
+        does for a NaN or inf, writing nothing."""
+        k = len(self.channels)
+        n = action.shape[0] if action.ndim == 2 else -1
+        for name, x, width in (("action", action, k), ("full_action", full_action, 4), ("rpm", rpm, 4)):
+            if x.dtype != np.float64 or not x.flags.c_contiguous or x.shape != (n, width):
+                raise ValueError(f"Mixer.bound: {name} must be a C-contiguous float64 ({n}, {width}) array, "
+                                 f"got {x.dtype} {x.shape}")
+        args = self._kernel_args(self.channels)
+        args.n, args.action, args.full_action, args.rpm = n, pointer(action), pointer(full_action), pointer(rpm)
+        ref = ctypes.byref(args)
+
+        def mix() -> None:
+            bad = _mix(ref)
+            if bad >= 0:
+                index = np.unravel_index(int(bad), action.shape)
+                raise ValueError(f"action contains NaN or inf at index {tuple(int(i) for i in index)}; "
+                                 "check the policy output (the plant was not stepped)")
+        mix.buffers = (action, full_action, rpm, args)     # kept alive while the function is
+        return mix
 
     def rpm_from_full_action(self, full_action: np.ndarray) -> np.ndarray:
         """(..., 4) full action -> (..., 4) commanded rotor speeds [RPM], (25)-(29)."""

@@ -156,3 +156,28 @@ def test_output_buffers_reused_and_swapped():
         action, full, rpm = rng.uniform(-1, 1, (2, 4)), np.zeros((2, 4)), np.zeros((2, 4))
         mixer.command(action, full, rpm)
         np.testing.assert_array_equal(rpm, mixer.command(action)[1])
+
+
+def test_bound_mixer_equals_command_and_refuses_nan_without_writing():
+    """The batched env's mixer on fixed buffers: the same bits as command(), a NaN refused with
+    its index and nothing written, and buffers it cannot use refused when bound."""
+    mixer = Mixer(Airframe(), channels=(0, 1, 3), tau_scale=(0.05, 0.05, 0.02))
+    action, full, rpm = np.zeros((5, 3)), np.zeros((5, 4)), np.zeros((5, 4))
+    mix = mixer.bound(action, full, rpm)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        action[:] = rng.uniform(-1.5, 1.5, (5, 3))
+        mix()
+        want_full, want_rpm = mixer.command(action.copy())
+        np.testing.assert_array_equal(full, want_full)
+        np.testing.assert_array_equal(rpm, want_rpm)
+    before = rpm.copy(), full.copy()
+    action[3, 2] = np.nan
+    with pytest.raises(ValueError, match=r"NaN or inf at index \(3, 2\)"):
+        mix()
+    np.testing.assert_array_equal(rpm, before[0])
+    np.testing.assert_array_equal(full, before[1])
+    with pytest.raises(ValueError, match="full_action must be a C-contiguous float64"):
+        mixer.bound(action, np.zeros((5, 4), np.float32), rpm)
+    with pytest.raises(ValueError, match="rpm must be"):
+        mixer.bound(action, full, np.zeros((4, 5)).T)

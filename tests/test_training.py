@@ -13,7 +13,7 @@ import torch
 
 from quad_mj.rl import checkpoint as ckpt
 from quad_mj.rl.agents import make_agent, numpy_policy
-from quad_mj.rl.checkpoint import restore, save_checkpoint, warm_start
+from quad_mj.rl.checkpoint import channel_command_scale, restore, save_checkpoint, warm_start
 from quad_mj.rl.config import load_config, train_task
 from quad_mj.envs.core import GoalCurriculum, QuadTaskCore
 from quad_mj.rl.train import set_threads, train
@@ -161,6 +161,32 @@ def test_warm_start_into_a_run_that_observes_more_acts_as_the_source(tmp_path, a
     with pytest.raises(ValueError, match="does not observe \\['error_integral'\\]"):
         observation_columns(dst_task, src_task)
     assert train(cfg)["episodes"] >= 8
+
+
+def test_warm_start_with_init_rescale_commands_what_the_source_commanded(tmp_path):
+    """init_from into a wider thrust channel and torque limit: without init_rescale the actor's
+    outputs are the source's, so its commands grow with the scale; with it the mean rows are
+    scaled down and, where the tanh is linear, it commands the source's thrust and torques."""
+    extra = ["algo.steps_per_env=50", "algo.epochs=2", "algo.minibatch_size=64"]
+    train(tiny(tmp_path / "src", "algo=ppo", "task=goal3d", "train.episodes=8", *extra,
+               "network.action_limit=[1.0,0.2,0.2,0.2]"))
+    wider = ["env.alpha_thrust=0.4", "network.action_limit=[1.0,0.5,0.5,0.5]"]
+    src_task = ckpt.run_task(tmp_path / "src")
+    src_actor, _ = ckpt.load_actor(tmp_path / "src")
+    obs = 0.01 * torch.randn(256, src_task.observation_dim)        # near hover: small outputs
+    src_cmd = numpy_policy(src_actor)(obs.numpy()) * channel_command_scale(src_task, torch.ones(4))
+    for rescale in (False, True):
+        cfg = tiny(tmp_path / f"dst{rescale}", "algo=ppo", "task=goal3d", "train.episodes=8", *extra, *wider,
+                   f"init_from={tmp_path / 'src'}", f"train.init_rescale={str(rescale).lower()}")
+        dst_task = train_task(cfg)
+        agent = make_agent("ppo", dst_task.observation_dim, dst_task.action_dim, cfg)
+        warm_start(agent, tmp_path / "src", dst_task, cfg)
+        cmd = numpy_policy(agent.actor)(obs.numpy()) * channel_command_scale(dst_task, torch.ones(4))
+        gain = np.median(np.abs(cmd) / np.maximum(np.abs(src_cmd), 1e-9), axis=0)
+        if rescale:
+            np.testing.assert_allclose(gain, 1.0, rtol=0.05)
+        else:
+            np.testing.assert_allclose(gain, [2.0, 2.5, 2.5, 2.5], rtol=0.05)   # 0.4/0.2, 0.5/0.2
 
 
 def test_sigterm_stops_cleanly_with_a_final_checkpoint(tmp_path):

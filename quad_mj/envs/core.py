@@ -133,6 +133,7 @@ class QuadTaskCore:
         self.kernel = PeriodKernel(self.task, n)
         self._rpm = np.zeros((n, 4))
         self._action = np.zeros((n, self.action_dim))
+        self._mix = self.mixer.bound(self._action, self.previous_action, self._rpm)
         self.periods: Periods | None = None
         self.book: DecisionBook | None = None
         self.record_periods = False
@@ -259,21 +260,25 @@ class QuadTaskCore:
         before = None if self.action_history is None else self.previous_action.copy()
         # The mixer writes the full action into previous_action (the next observation's), or
         # refuses a NaN or inf action before writing anything; the history moves only after it.
-        _, rpm = self.mixer.command(self._action, self.previous_action, self._rpm)
+        self._mix()                         # self._action -> self.previous_action, self._rpm
         if before is not None:              # the actions before the previous one
             self.action_history[:, 1:] = self.action_history[:, :-1]
             self.action_history[:, 0] = before
-        self.sim.command_clamped(self.conditions.command(rpm))
         k = self.task.action_repeat if periods is None else int(periods)
-        self.conditions.hold_wind(k)
+        conditions = self.conditions
+        if conditions.active:
+            self.sim.command_clamped(conditions.command(self._rpm))
+            conditions.hold_wind(k)
+        else:
+            self.sim.command_clamped(self._rpm)
         self.periods = self.sim.advance(k)
-        self.book = self.kernel(self.periods, self.goal, self.steps_in_goal, self.step_count, self.record_periods,
-                                kinematics=self.conditions.latency > 0)
+        self.book = book = self.kernel(self.periods, self.goal, self.steps_in_goal, self.step_count,
+                                       self.record_periods, kinematics=conditions.latency > 0)
         self.step_count += k
         self.env_steps += self.num_envs
-        self.steps_in_goal[:] = self.book.steps_in_goal
-        self._measured = self.conditions.measure(self.book.kinematics, self.book.period_kinematics,
-                                                 self.book.last_period)
+        self.steps_in_goal[:] = book.steps_in_goal
+        self._measured = conditions.measure(book.kinematics, book.period_kinematics, book.last_period) \
+            if conditions.active else book.kinematics
         if self.error_integral is not None:
             clip = self.task.error_integral
             self.error_integral[:] = np.clip(self.error_integral + self._measured[:, 0:3] * (k * CONTROL_PERIOD),

@@ -151,8 +151,9 @@ class PeriodKernel:
         the counters before it, ``goal`` (N, 3). ``per_period``: also every period's reward, terms,
         reason and end; ``kinematics``: every period's kinematics."""
         a = self._args
-        given = (periods, goal, steps_in_goal, step_count)
-        if len(self._bound) != len(given) or any(x is not y for x, y in zip(given, self._bound)):
+        b = self._bound
+        if not b or periods is not b[0] or goal is not b[1] or steps_in_goal is not b[2] or step_count is not b[3]:
+            given = (periods, goal, steps_in_goal, step_count)
             inputs = [np.ascontiguousarray(x, dtype=np.float64) for x in
                       (periods.qpos, periods.qvel, periods.act, periods.time, periods.start_time, goal)]
             counters = [np.ascontiguousarray(x, dtype=np.int64) for x in (steps_in_goal, step_count)]

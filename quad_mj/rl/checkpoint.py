@@ -25,7 +25,7 @@ import torch
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
-from quad_mj.rl.agents import Agent, make_deterministic_actor, make_stochastic_actor, numpy_policy
+from quad_mj.rl.agents import Agent, action_limit, make_deterministic_actor, make_stochastic_actor, numpy_policy
 from quad_mj.rl.config import airframe_of, train_task
 from quad_mj.tasks import Task, get_task
 
@@ -235,6 +235,12 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
     ``env.action_history``, ``env.rotor_speed_observation`` added) starts with zero weights on the
     new entries, so it flies as the source did until it learns to use them
     (:func:`observation_columns`). Optimizer states and SAC's temperature start fresh.
+
+    ``train.init_rescale``: where this run's actor commands more per unit of output than the
+    source's (a wider ``env.alpha_thrust`` or ``network.action_limit``), the actor's mean rows
+    are scaled by source/this (:func:`channel_command_scale`), so that it starts by commanding
+    the thrust and torques the source did (exactly where the tanh is linear, near hover) and not
+    proportionally more.
     """
     saved = safe_torch_load(Path(source_dir) / CHECKPOINT)
     src_cfg = saved["config"]
@@ -265,8 +271,29 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
         else:
             dst_state[key] = _map_channels(src, dst.clone(), src_channels, dst_channels, obs_dim)
         copied.append(key)
+    if cfg.train.get("init_rescale", False):
+        src_task = train_task(OmegaConf.create(src_cfg))
+        ratio = (channel_command_scale(src_task, action_limit(src_task.action_dim, OmegaConf.create(src_cfg)))
+                 / channel_command_scale(task, action_limit(task.action_dim, cfg)))
+        ratio = torch.tensor([float(ratio[src_channels.index(c)]) if c in src_channels else 1.0
+                              for c in dst_channels], dtype=torch.float32)
+        for prefix in ("actor_network_params", "target_actor_network_params"):
+            weights = [k for k in dst_state if k.startswith(prefix) and k.endswith("weight")]
+            if weights:                  # the output layer: its first k rows are the mean (loc)
+                out = weights[-1]
+                k = len(dst_channels)
+                dst_state[out][:k] *= ratio[:, None]
+                dst_state[out[:-len("weight")] + "bias"][:k] *= ratio
     agent.loss.load_state_dict(dst_state)
     return copied
+
+
+def channel_command_scale(task: Task, limit: torch.Tensor) -> np.ndarray:
+    """What an actor output of 1 on each of ``task``'s unlocked channels commands, in the mixer's
+    units (25)-(26): alpha_T of the hover thrust, or the channel's full-scale torque [N m], times
+    the actor's ``network.action_limit`` bound."""
+    full = np.array([task.alpha_thrust, *task.tau_scale])
+    return full[list(task.channels)] * limit.numpy().astype(np.float64)
 
 
 def observation_columns(source: Task, target: Task) -> tuple[list[int], list[int]]:
