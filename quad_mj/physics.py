@@ -214,6 +214,7 @@ class SingleBatch:
         self.model = model
         self.data = mujoco.MjData(model)
         self._own_model = False
+        self._state = (self.data.qpos, self.data.qvel, self.data.act)   # live views, made once
 
     def expand(self, name: str) -> np.ndarray:
         """A live (1, ...) view of a model field of this simulation's own copy of the model."""
@@ -246,9 +247,10 @@ class SingleBatch:
         m, d = self.model, self.data
         qpos, qvel, act = out["qpos"][0], out["qvel"][0], out["act"][0]
         time = out[mujoco.mjtState.mjSTATE_TIME][0, :, 0]
+        d_qpos, d_qvel, d_act = self._state
         for j in range(nstep):
             mujoco.mj_step(m, d)
-            qpos[j], qvel[j], act[j], time[j] = d.qpos, d.qvel, d.act, d.time
+            qpos[j], qvel[j], act[j], time[j] = d_qpos, d_qvel, d_act, d.time
         return out
 
     def get_data(self, sim: int) -> mujoco.MjData:
