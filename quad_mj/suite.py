@@ -68,9 +68,13 @@ class Physics(dm_mujoco.Physics):
         m, d = self.model.ptr, self.data.ptr
         periods = self._records(nstep)
         periods.start_time[0] = d.time
+        views = self.__dict__.get("_state_views")
+        if views is None or views[0] is not d:       # MjData's arrays, viewed once per MjData
+            views = self.__dict__["_state_views"] = (d, d.qpos, d.qvel, d.act)
+        _, qpos, qvel, act = views
         for j in range(nstep):
             mujoco.mj_step(m, d)
-            periods.qpos[0, j], periods.qvel[0, j], periods.act[0, j] = d.qpos, d.qvel, d.act
+            periods.qpos[0, j], periods.qvel[0, j], periods.act[0, j] = qpos, qvel, act
             periods.time[0, j] = d.time
         if self.motor_model != "rpm":
             periods.rotor_rpm[:] = rotor_rpm_from_act(periods.act, self.airframe.ct, self.motor_model)
@@ -165,7 +169,13 @@ class QuadTask(base.Task):
         physics.set_state(**start)
         _show_goal(physics, self.goal, self.task.goal_radius)
         physics.forward()  # keep dm_control's derived quantities current
-        self.mixer = self.task.mixer(physics.airframe)
+        mixed_for = getattr(self, "_mixed_for", (None, None))
+        if mixed_for[0] is not physics.airframe or mixed_for[1] is not physics.rpm_command:
+            self.mixer = self.task.mixer(physics.airframe)
+            self._action = np.zeros((1, self.task.action_dim))
+            self._mix = self.mixer.bound(self._action, self.previous_action, physics.rpm_command)
+            self._mixed_for = (physics.airframe, physics.rpm_command)
+            self._hover_rpm = physics.airframe.hover_rpm
         self.previous_action[:] = 0.0
         self.steps_in_goal[:] = 0
         self._end_reason = EndReason.RUNNING
@@ -175,11 +185,12 @@ class QuadTask(base.Task):
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
-        action = np.asarray(action, dtype=np.float64)
-        if action.shape != (self.task.action_dim,):
-            raise ValueError(f"action must have shape ({self.task.action_dim},), got {action.shape}")
-        _, rpm = self.mixer.command(action[None], self.previous_action, physics.rpm_command)
-        physics.data.ctrl[:] = rpm[0] if physics.motor_model == "rpm" else thrust_from_rpm(rpm[0], physics.airframe.ct)
+        if np.shape(action) != (self.task.action_dim,):
+            raise ValueError(f"action must have shape ({self.task.action_dim},), got {np.shape(action)}")
+        self._action[0] = action
+        self._mix()                       # -> self.previous_action, physics.rpm_command
+        rpm = physics.rpm_command[0]
+        physics.data.ctrl[:] = rpm if physics.motor_model == "rpm" else thrust_from_rpm(rpm, physics.airframe.ct)
 
     def after_step(self, physics):
         if physics.periods is None:
@@ -187,7 +198,7 @@ class QuadTask(base.Task):
         book = self.kernel(physics.periods, self._goal, self.steps_in_goal, self._no_time_limit)
         self.steps_in_goal[:] = book.steps_in_goal
         self._obs = booked_observation(self.task, book, physics.periods.rotor_rpm, self.previous_action,
-                                       physics.airframe.hover_rpm)[0]
+                                       self._hover_rpm)[0]
         self._reward, self._end_reason = float(book.reward[0]), int(book.reason[0])
         self._terms = book.terms[0].tolist()
 

@@ -165,6 +165,19 @@ def test_initial_state_draws_keep_their_documented_order():
                 np.testing.assert_array_equal(sample[name], want, err_msg=f"{distribution} {name}")
 
 
+def test_dm_control_refuses_a_nan_action_naming_it_and_steps_nothing():
+    env = suite.load("quadcopter", "goal3d", task_kwargs={"random": 2})
+    env.reset()
+    qpos = env.physics.data.qpos.copy()
+    previous = env.task.previous_action.copy()
+    with pytest.raises(ValueError, match=r"NaN or inf at index \(0, 2\)"):
+        env.step(np.array([0.0, 0.0, np.nan, 0.0]))
+    np.testing.assert_array_equal(env.physics.data.qpos, qpos)
+    np.testing.assert_array_equal(env.task.previous_action, previous)
+    with pytest.raises(ValueError, match=r"action must have shape \(4,\)"):
+        env.step(np.zeros(3))
+
+
 # ---- TorchRL ----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("task", TASKS)

@@ -173,7 +173,9 @@ class QuadTaskCore:
         self._rngs = row_generators(seed, range(self.row_offset, self.row_offset + self.num_envs))
 
     def reset(self, ids=None, seed: int | None = None) -> np.ndarray:
-        """Reset rows ``ids`` (all by default) with fresh samples; returns the full (N, d) obs."""
+        """Reset rows ``ids`` (all by default) with fresh samples; returns the full (N, d) obs:
+        the reset rows' new observation, and for the others the one the last decision (or reset)
+        gave them, unless the simulator was stepped or reset outside this core since."""
         if seed is not None:
             self.seed(seed)
         if self._shown is None and self._measured is not None:
