@@ -16,12 +16,12 @@ import sys
 import time
 
 import torch
-from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 
 from quad_mj.envs.core import PRIVILEGED_DIM
 from quad_mj.rl.agents import make_agent
 from quad_mj.rl.config import load_config, train_task
+from quad_mj.rl.reference import collector_like
 from quad_mj.rl.updates import OffPolicyLearner
 
 VARIANTS = {
@@ -36,16 +36,13 @@ UPDATES_PER_CALL = 32
 
 
 def replay(obs: int, act: int, n: int = 100_000) -> ReplayBuffer:
+    """``n`` transitions as the collector writes them (:func:`quad_mj.rl.reference.collector_like`),
+    with the privileged state an asymmetric critic reads and the 3-step returns' spacing."""
     gen = torch.Generator().manual_seed(0)
-
-    def f(*s):
-        return torch.randn(n, *s, generator=gen)
-
-    term = torch.zeros(n, 1, dtype=torch.bool)
-    data = TensorDict(observation=f(obs), action=torch.rand(n, act, generator=gen) * 2 - 1, state=f(PRIVILEGED_DIM),
-                      steps_to_next_obs=torch.full((n, 1), 3, dtype=torch.long),
-                      next=TensorDict(observation=f(obs), state=f(PRIVILEGED_DIM), reward=f(1) * 0.01,
-                                      terminated=term, done=term.clone(), batch_size=[n]), batch_size=[n])
+    data = collector_like(n, obs, act, gen)
+    data["state"] = torch.randn(n, PRIVILEGED_DIM, generator=gen)
+    data["next", "state"] = torch.randn(n, PRIVILEGED_DIM, generator=gen)
+    data["steps_to_next_obs"] = torch.full((n, 1), 3, dtype=torch.long)
     buffer = ReplayBuffer(storage=LazyTensorStorage(n), batch_size=256)
     buffer.extend(data)
     return buffer

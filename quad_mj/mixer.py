@@ -63,6 +63,12 @@ _mix.argtypes = [ctypes.POINTER(_MixArgs)]
 _mix.restype = ctypes.c_int64
 
 
+def _refuse_non_finite(flat_index: int, shape: tuple, name: str) -> None:
+    index = np.unravel_index(int(flat_index), shape)
+    raise ValueError(f"{name} contains NaN or inf at index {tuple(int(i) for i in index)}; "
+                     "check the policy output (the plant was not stepped)")
+
+
 @dataclasses.dataclass(frozen=True)
 class Mixer:
     """Action2RPM for one airframe and one set of unlocked channels.
@@ -128,9 +134,7 @@ class Mixer:
         a.n, a.action, a.full_action, a.rpm = action.size // k, address(action), address(full_action), address(rpm)
         bad = _mix(ctypes.byref(a))
         if bad >= 0:
-            index = np.unravel_index(int(bad), action.shape)
-            raise ValueError(f"{name} contains NaN or inf at index {tuple(int(i) for i in index)}; "
-                             "check the policy output (the plant was not stepped)")
+            _refuse_non_finite(bad, action.shape, name)
         return full_action, rpm
 
     def bound(self, action: np.ndarray, full_action: np.ndarray, rpm: np.ndarray) -> Callable[[], None]:
@@ -152,9 +156,7 @@ class Mixer:
         def mix() -> None:
             bad = _mix(ref)
             if bad >= 0:
-                index = np.unravel_index(int(bad), action.shape)
-                raise ValueError(f"action contains NaN or inf at index {tuple(int(i) for i in index)}; "
-                                 "check the policy output (the plant was not stepped)")
+                _refuse_non_finite(bad, action.shape, "action")
         mix.buffers = (action, full_action, rpm, args)     # kept alive while the function is
         return mix
 

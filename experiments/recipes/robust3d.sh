@@ -18,18 +18,10 @@ set -euo pipefail
 OUT=${1:-runs/robust/ppo_s0}
 SEED=${2:-0}
 shift $(( $# < 2 ? $# : 2 ))
-QUAD_MJ=${QUAD_MJ:-quad-mj}
-BASE=(--quiet algo=ppo task=goal3d profile=fast3d seed="$SEED" train.stop_on_success=false)
+source "$(dirname "${BASH_SOURCE[0]}")/robust_phases.sh"
 ROBUST=(env.sim2real=sim2real env.alpha_thrust=0.3 "network.action_limit=[1.0,0.3,0.3,0.2]" train.curriculum=null)
 mkdir -p "$OUT"
-phase() {   # phase DIR MINUTES overrides...: train DIR unless it finished, resuming a killed run
-  local dir=$1 minutes=$2; shift 2
-  [ -f "$dir/summary.json" ] && return 0
-  local resume=false; [ -f "$dir/checkpoint.pt" ] && resume=true
-  "$QUAD_MJ" train "${BASE[@]}" out="$dir" resume=$resume train.max_minutes="$minutes" "$@"
-}
 phase "$OUT/nominal" 4 "$@"
 phase "$OUT/adapt" 10 init_from="$OUT/nominal" "${ROBUST[@]}" "$@"
 phase "$OUT" 12 init_from="$OUT/adapt" "${ROBUST[@]}" env.error_integral=0.5 "$@"
-"$QUAD_MJ" eval checkpoint="$OUT" suite=robust out="$OUT/robust_suite"
-"$QUAD_MJ" eval checkpoint="$OUT" task=goal3d episodes=100 seed=777 out="$OUT/nominal_suite" record=false
+suites "$OUT"

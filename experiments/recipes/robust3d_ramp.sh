@@ -21,18 +21,10 @@ SEED=${2:-0}
 MINUTES=${3:-20}
 RAMP=${4:-3000000}
 shift $(( $# < 4 ? $# : 4 ))
-QUAD_MJ=${QUAD_MJ:-quad-mj}
-BASE=(--quiet algo=ppo task=goal3d profile=fast3d seed="$SEED" train.stop_on_success=false)
+source "$(dirname "${BASH_SOURCE[0]}")/robust_phases.sh"
 ROBUST=(env.sim2real=sim2real env.alpha_thrust=0.5 "network.action_limit=[1.0,0.4,0.4,0.3]" train.init_rescale=true
         train.curriculum=null env.error_integral=0.5 "train.conditions_curriculum={scale_from: 0.0, env_steps: $RAMP}")
 mkdir -p "$OUT"
-phase() {   # phase DIR MINUTES overrides...: train DIR unless it finished, resuming a killed run
-  local dir=$1 minutes=$2; shift 2
-  [ -f "$dir/summary.json" ] && return 0
-  local resume=false; [ -f "$dir/checkpoint.pt" ] && resume=true
-  "$QUAD_MJ" train "${BASE[@]}" out="$dir" resume=$resume train.max_minutes="$minutes" "$@"
-}
 phase "$OUT/nominal" 4 "$@"
 phase "$OUT" "$MINUTES" init_from="$OUT/nominal" "${ROBUST[@]}" "$@"
-"$QUAD_MJ" eval checkpoint="$OUT" suite=robust out="$OUT/robust_suite"
-"$QUAD_MJ" eval checkpoint="$OUT" task=goal3d episodes=100 seed=777 out="$OUT/nominal_suite" record=false
+suites "$OUT"

@@ -55,6 +55,11 @@ class GoalCurriculum:
         """``s`` after ``progress`` episodes or env steps (the curriculum's unit)."""
         return min(1.0, self.scale_from + (1.0 - self.scale_from) * progress / self.length)
 
+    def scale_at(self, episodes: int, env_steps: int) -> float:
+        """``s`` of an env that has counted ``episodes`` and ``env_steps`` itself (times
+        ``share``, plus ``offset``)."""
+        return self.scale(self.offset + self.share * (episodes if self.unit == "episodes" else env_steps))
+
 
 @dataclasses.dataclass(frozen=True)
 class ConditionsCurriculum(GoalCurriculum):
@@ -178,8 +183,8 @@ class QuadTaskCore:
         gave them, unless the simulator was stepped or reset outside this core since."""
         if seed is not None:
             self.seed(seed)
-        if self._shown is None and self._measured is not None:
-            self.booked_observation()            # what the last decision showed: kept where not reset
+        if self._measured is not None:
+            self._booked()                       # what the last decision showed: kept where not reset
         version = self.sim.version
         if ids is None:
             idx = np.arange(self.num_envs)
@@ -190,13 +195,9 @@ class QuadTaskCore:
             self.episodes += int(self._started[idx].sum())
             self._started[idx] = True
             if self.curriculum is not None:
-                c = self.curriculum
-                self.goal_scale = c.scale(c.offset + c.share * (self.episodes if c.unit == "episodes"
-                                                                else self.env_steps))
+                self.goal_scale = self.curriculum.scale_at(self.episodes, self.env_steps)
             if self.conditions_curriculum is not None:
-                c = self.conditions_curriculum
-                self.conditions.scale = c.scale(c.offset + c.share * (self.episodes if c.unit == "episodes"
-                                                                      else self.env_steps))
+                self.conditions.scale = self.conditions_curriculum.scale_at(self.episodes, self.env_steps)
             samples = [self.task.initial_state.sample(self._rngs[i]) for i in idx]
             starts = {k: np.array([s[k] for s in samples]) for k in samples[0]}
             goals = np.array([self.task.goal.sample(self._rngs[i], starts["position"][j])
@@ -267,20 +268,16 @@ class QuadTaskCore:
             self.action_history[:, 1:] = self.action_history[:, :-1]
             self.action_history[:, 0] = before
         k = self.task.action_repeat if periods is None else int(periods)
-        conditions = self.conditions
-        if conditions.active:
-            self.sim.command_clamped(conditions.command(self._rpm))
-            conditions.hold_wind(k)
-        else:
-            self.sim.command_clamped(self._rpm)
+        conditions = self.conditions                # on the nominal plant each call returns at once
+        self.sim.command_clamped(conditions.command(self._rpm))
+        conditions.hold_wind(k)
         self.periods = self.sim.advance(k)
         self.book = book = self.kernel(self.periods, self.goal, self.steps_in_goal, self.step_count,
                                        self.record_periods, kinematics=conditions.latency > 0)
         self.step_count += k
         self.env_steps += self.num_envs
         self.steps_in_goal[:] = book.steps_in_goal
-        self._measured = conditions.measure(book.kinematics, book.period_kinematics, book.last_period) \
-            if conditions.active else book.kinematics
+        self._measured = conditions.measure(book.kinematics, book.period_kinematics, book.last_period)
         if self.error_integral is not None:
             clip = self.task.error_integral
             self.error_integral[:] = np.clip(self.error_integral + self._measured[:, 0:3] * (k * CONTROL_PERIOD),
@@ -289,11 +286,15 @@ class QuadTaskCore:
 
     def booked_observation(self) -> np.ndarray:
         """The observation that ends the last decision, as the sensors show it."""
+        return self._booked().copy()
+
+    def _booked(self) -> np.ndarray:
+        """:meth:`booked_observation`, computed once per decision and kept (not copied)."""
         if self._shown is None:
             rotor = end_rotor_rpm(self.periods.rotor_rpm, self.book.last_period) \
                 if self.task.rotor_speed_observation else None
             self._shown, self._shown_version = self._observation(self._measured, rotor), self.sim.version
-        return self._shown.copy()
+        return self._shown
 
     def privileged_state(self) -> np.ndarray:
         """(N, :data:`PRIVILEGED_DIM`) float32 what an asymmetric critic may see: the true

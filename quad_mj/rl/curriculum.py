@@ -18,24 +18,30 @@ from quad_mj.envs.core import ConditionsCurriculum, GoalCurriculum
 from quad_mj.rl.config import sim2real_of
 
 
+def _ramp(cfg: DictConfig, field: str, scale_key: str, example: str, cls: type, share: int,
+          offset: dict | None):
+    """``cls(scale_from, length, unit, share, offset)`` from ``train.<field>`` (None when unset),
+    its start under ``scale_key``; ValueError naming the field for a bad spec."""
+    spec = cfg.train.get(field)
+    if not spec:
+        return None
+    scale_from = spec.get(scale_key)
+    given = [u for u in cls.UNITS if spec.get(u) is not None]
+    if scale_from is None or len(given) != 1 or not (0 <= float(scale_from) <= 1) \
+            or int(spec.get(given[0])) < 1 or set(spec) - {scale_key, *cls.UNITS}:
+        raise ValueError(f"config: train.{field} needs {scale_key} in [0, 1] and exactly one "
+                         f"of episodes >= 1 or env_steps >= 1, e.g. '{example}'; got "
+                         f"{OmegaConf.to_container(spec)}")
+    unit = given[0]
+    return cls(float(scale_from), int(spec.get(unit)), unit, share, int((offset or {}).get(unit, 0)))
+
+
 def curriculum_of(cfg: DictConfig, share: int = 1, offset: dict | None = None) -> GoalCurriculum | None:
     """The curriculum of ``cfg`` (None without one), for an env holding 1/``share`` of the
     training batch; ``offset``: the trainer's counters of a resumed run. Raises ValueError
     naming the field for a bad ``train.curriculum``."""
-    spec = cfg.train.get("curriculum")
-    if not spec:
-        return None
-    scale_from = spec.get("goal_scale_from")
-    given = [u for u in GoalCurriculum.UNITS if spec.get(u) is not None]
-    if scale_from is None or len(given) != 1 or not (0 <= float(scale_from) <= 1) \
-            or int(spec.get(given[0])) < 1 or set(spec) - {"goal_scale_from", *GoalCurriculum.UNITS}:
-        raise ValueError("config: train.curriculum needs goal_scale_from in [0, 1] and exactly one "
-                         "of episodes >= 1 or env_steps >= 1, e.g. "
-                         "'{goal_scale_from: 0.1, env_steps: 500000}'; got "
-                         f"{OmegaConf.to_container(spec)}")
-    unit = given[0]
-    return GoalCurriculum(float(scale_from), int(spec.get(unit)), unit, share,
-                          int((offset or {}).get(unit, 0)))
+    return _ramp(cfg, "curriculum", "goal_scale_from", "{goal_scale_from: 0.1, env_steps: 500000}",
+                 GoalCurriculum, share, offset)
 
 
 def conditions_curriculum_of(cfg: DictConfig, share: int = 1,
@@ -43,20 +49,9 @@ def conditions_curriculum_of(cfg: DictConfig, share: int = 1,
     """``train.conditions_curriculum`` of ``cfg`` (None without one), as :func:`curriculum_of`.
     Raises ValueError naming the field for a bad spec, or for one without ``env.sim2real``
     conditions to ramp."""
-    spec = cfg.train.get("conditions_curriculum")
-    if not spec:
-        return None
-    scale_from = spec.get("scale_from")
-    given = [u for u in ConditionsCurriculum.UNITS if spec.get(u) is not None]
-    if scale_from is None or len(given) != 1 or not (0 <= float(scale_from) <= 1) \
-            or int(spec.get(given[0])) < 1 or set(spec) - {"scale_from", *ConditionsCurriculum.UNITS}:
-        raise ValueError("config: train.conditions_curriculum needs scale_from in [0, 1] and exactly one "
-                         "of episodes >= 1 or env_steps >= 1, e.g. "
-                         "'{scale_from: 0.0, env_steps: 5000000}'; got "
-                         f"{OmegaConf.to_container(spec)}")
-    if not sim2real_of(cfg.env).active:
+    ramp = _ramp(cfg, "conditions_curriculum", "scale_from", "{scale_from: 0.0, env_steps: 5000000}",
+                 ConditionsCurriculum, share, offset)
+    if ramp is not None and not sim2real_of(cfg.env).active:
         raise ValueError("config: train.conditions_curriculum ramps the sim-to-real conditions, but none are "
                          "on; set env.sim2real=sim2real (or env.randomization / env.sensors / env.wind)")
-    unit = given[0]
-    return ConditionsCurriculum(float(scale_from), int(spec.get(unit)), unit, share,
-                                int((offset or {}).get(unit, 0)))
+    return ramp
