@@ -27,6 +27,7 @@ env:
                        # (the paper's 0.2); 0.5 leaves authority for a +-20 % mass error (docs/sim2real.md)
   action_history: 0    # observation option: the full actions before the previous one (L2F: 16-32)
   error_integral: 0.0  # observation option: the position-error integral [m s], clipped to +-this; 0 = off
+  error_integral_radius: null  # the integral grows only while the error norm is within this [m]; null = always
   # Sim-to-real conditions (docs/sim2real.md), all off by default: the paper's exact plant.
   # env.sim2real=sim2real turns on the documented preset of every one; each can also be set alone.
   sim2real: null
@@ -64,6 +65,8 @@ train:
   stop_on_success: false   # stop at the first evaluation that meets the stage criterion
   init_rescale: false  # with init_from: scale the actor's mean outputs by source/this run's command per
                        # unit output (alpha_thrust, action_limit), so it starts commanding what the source did
+  init_integral_gain: 0.0  # with init_from into a run that adds env.error_integral: the actor's integral
+                       # input weights start as this [1/s] times its position-error ones (a PI prior), not 0
   success_final_error: 0.05  # stage criterion: every eval rollout ends within this [m], no crash ...
   success_rate: null   # ... or, when set, this fraction of the eval rollouts held the goal ball
                        # over their last dwell time, no crash (Stage 3: 0.9 with eval.rollouts 100)

@@ -196,6 +196,10 @@ class Task:
     """Observation option: append the integral of the observed position error over the episode
     [m s], each axis clipped to +-``error_integral`` (anti-windup); 0 is off. It is the memory a
     memoryless policy lacks to remove a steady offset."""
+    error_integral_radius: float = math.inf
+    """Anti-windup of the error integral by conditional integration: the integral grows only
+    while the observed position error is within this norm [m] and holds its value outside it,
+    so a far goal's approach does not wind it up; inf (the default) integrates always."""
     sim2real: Sim2Real = NOMINAL
     """Randomized plant, noisy and late sensors, action latency, motor noise, wind
     (:mod:`quad_mj.sim2real`); the default is the paper's exact plant."""
@@ -223,6 +227,9 @@ class Task:
         if not (math.isfinite(self.error_integral) and self.error_integral >= 0):
             raise ValueError(f"Task.error_integral is the integral's clip [m s], >= 0 (0: off), "
                              f"got {self.error_integral!r}")
+        if not self.error_integral_radius > 0:
+            raise ValueError(f"Task.error_integral_radius is the error norm [m] within which the error integral "
+                             f"grows, > 0 (inf: always), got {self.error_integral_radius!r}")
         if not isinstance(self.sim2real, Sim2Real):
             raise ValueError(f"Task.sim2real must be a quad_mj.sim2real.Sim2Real, got {type(self.sim2real).__name__}")
         if not self.position_error_clip > 0:
@@ -354,3 +361,15 @@ def observation(position_error: np.ndarray, euler: np.ndarray, body_velocity: np
     if error_integral is not None:
         out[..., at:at + 3] = error_integral
     return out
+
+
+def integrate_error(integral: np.ndarray, position_error: np.ndarray, dt: float, clip: float,
+                    radius: float = math.inf) -> np.ndarray:
+    """One decision's step of the observed position-error integral (N, 3) [m s]: ``integral +
+    position_error dt``, each axis clipped to +-``clip``; rows whose error norm exceeds ``radius``
+    keep their integral (conditional integration, the anti-windup of :attr:`Task.error_integral_radius`)."""
+    grown = np.clip(integral + position_error * dt, -clip, clip)
+    if math.isfinite(radius):
+        far = np.einsum("ij,ij->i", position_error, position_error) > radius * radius
+        grown[far] = integral[far]
+    return grown

@@ -11,6 +11,7 @@ from omegaconf import OmegaConf
 
 from quad_mj.envs.core import PRIVILEGED_DIM, ConditionsCurriculum, QuadTaskCore
 from quad_mj.physics import BatchSimulator
+from quad_mj.rl.config import load_config, train_task
 from quad_mj.rl.curriculum import conditions_curriculum_of
 from quad_mj.sim2real import (NOMINAL, PRESETS, SIM2REAL, PlantRandomization, SensorModel, Sim2Real, WindModel,
                               from_config, toward_nominal)
@@ -220,6 +221,29 @@ def test_error_integral_is_clipped():
     for _ in range(50):
         obs, *_ = core.step(np.zeros((1, 4)))
     assert np.abs(obs[0, 16:19]).max() == pytest.approx(0.01)
+
+
+def test_error_integral_radius_integrates_only_near_the_goal():
+    """Conditional integration: with a radius, a drone whose observed error norm exceeds it keeps
+    its integral; within it the integral grows by error x decision time (a loop over the
+    decisions of flights that start 0.3-2 m from their goals, against the env's observation)."""
+    radius, clip = 0.5, 10.0
+    task = get_task("goal3d").with_options(error_integral=clip, error_integral_radius=radius)
+    core = QuadTaskCore(task, 8, seed=3)
+    core.reset()
+    integral, grew, held = np.zeros((8, 3)), 0, 0
+    for _ in range(40):
+        obs, *_ = core.step(np.zeros((8, 4)))
+        error = core.kinematics()[:, 0:3]
+        near = np.linalg.norm(error, axis=1) <= radius
+        integral[near] += error[near] * H
+        grew, held = grew + near.sum(), held + (~near).sum()
+        np.testing.assert_allclose(obs[:, 16:19], integral, rtol=1e-5, atol=1e-7)
+    assert grew > 0 and held > 0                      # both branches were exercised
+    with pytest.raises(ValueError, match="error_integral_radius"):
+        get_task("goal3d").with_options(error_integral=0.5, error_integral_radius=0.0)
+    with pytest.raises(ValueError, match="needs env.error_integral"):
+        train_task(load_config(["task=goal3d", "env.error_integral_radius=0.3"]))
 
 
 def test_privileged_state_holds_the_truth_and_the_conditions():

@@ -163,6 +163,30 @@ def test_warm_start_into_a_run_that_observes_more_acts_as_the_source(tmp_path, a
     assert train(cfg)["episodes"] >= 8
 
 
+def test_init_integral_gain_starts_the_actor_as_a_pi_form_of_its_source(tmp_path):
+    """train.init_integral_gain=k: the warm-started actor answers (e, I) as its source answers a
+    position error of e + k I (the first layer sees the PI form), on random observations; it is
+    refused where no error integral is added."""
+    from quad_mj.rl.checkpoint import load_actor
+    extra = ["algo.steps_per_env=50", "algo.epochs=2", "algo.minibatch_size=64"]
+    train(tiny(tmp_path / "src", "algo=ppo", "task=goal3d", "train.episodes=8", *extra))
+    cfg = tiny(tmp_path / "dst", "algo=ppo", "task=goal3d", "train.episodes=8", "env.error_integral=0.5",
+               "train.init_integral_gain=0.4", f"init_from={tmp_path / 'src'}", *extra)
+    src_task, dst_task = ckpt.run_task(tmp_path / "src"), train_task(cfg)
+    agent = make_agent("ppo", dst_task.observation_dim, dst_task.action_dim, cfg)
+    warm_start(agent, tmp_path / "src", dst_task, cfg)
+    src_actor, _ = load_actor(tmp_path / "src")
+    obs, integral = torch.randn(64, src_task.observation_dim), torch.randn(64, 3)
+    as_pi = obs.clone()
+    as_pi[:, 0:3] += 0.4 * integral
+    np.testing.assert_allclose(numpy_policy(agent.actor)(torch.cat([obs, integral], dim=1).numpy()),
+                               numpy_policy(src_actor)(as_pi.numpy()), atol=1e-5)
+    same = tiny(tmp_path / "same", "algo=ppo", "task=goal3d", "train.episodes=8", "train.init_integral_gain=0.4",
+                f"init_from={tmp_path / 'src'}", *extra)
+    with pytest.raises(ValueError, match="init_integral_gain applies to a warm start"):
+        warm_start(make_agent("ppo", src_task.observation_dim, 4, same), tmp_path / "src", train_task(same), same)
+
+
 def test_warm_start_with_init_rescale_commands_what_the_source_commanded(tmp_path):
     """init_from into a wider thrust channel and torque limit: without init_rescale the actor's
     outputs are the source's, so its commands grow with the scale; with it the mean rows are

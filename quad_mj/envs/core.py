@@ -24,7 +24,7 @@ from quad_mj.envs.conditions import PLANT_STATE_DIM, FlightConditions
 from quad_mj.envs.periods import PERIOD_TERMS, DecisionBook, PeriodKernel, kinematics_now
 from quad_mj.model import CONTROL_PERIOD
 from quad_mj.physics import BatchSimulator, Periods
-from quad_mj.tasks import EndReason, Task, get_task, observation
+from quad_mj.tasks import EndReason, Task, get_task, integrate_error, observation
 
 
 @dataclasses.dataclass(frozen=True)
@@ -279,9 +279,8 @@ class QuadTaskCore:
         self.steps_in_goal[:] = book.steps_in_goal
         self._measured = conditions.measure(book.kinematics, book.period_kinematics, book.last_period)
         if self.error_integral is not None:
-            clip = self.task.error_integral
-            self.error_integral[:] = np.clip(self.error_integral + self._measured[:, 0:3] * (k * CONTROL_PERIOD),
-                                             -clip, clip)
+            self.error_integral[:] = integrate_error(self.error_integral, self._measured[:, 0:3], k * CONTROL_PERIOD,
+                                                     self.task.error_integral, self.task.error_integral_radius)
         return self.book
 
     def booked_observation(self) -> np.ndarray:

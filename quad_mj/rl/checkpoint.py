@@ -34,12 +34,14 @@ CHECKPOINT = "checkpoint.pt"
 BEST_POLICY = "best_policy.pt"
 MUST_MATCH = ("algo.name", "task", "network.hidden_sizes", "network.activation",
               "env.rotor_speed_observation", "env.action_repeat", "network.action_limit",
-              "env.position_error_clip", "env.action_history", "env.error_integral", "network.asymmetric_critic",
+              "env.position_error_clip", "env.action_history", "env.error_integral", "env.error_integral_radius",
+              "network.asymmetric_critic",
               "env.airframe", "network.observation_norm", "network.critic_hidden_sizes", "network.critic_layer_norm",
               "optim.n_steps")
 DEFAULTS = {"network.observation_norm": False, "network.critic_hidden_sizes": None,
             "network.critic_layer_norm": False, "optim.n_steps": 1, "env.action_repeat": 1, "network.action_limit": None, "env.position_error_clip": None,
-            "env.action_history": 0, "env.error_integral": 0.0, "network.asymmetric_critic": False,
+            "env.action_history": 0, "env.error_integral": 0.0, "env.error_integral_radius": None,
+            "network.asymmetric_critic": False,
             "env.airframe": "table1"}
 """Values of keys that configs written before the key existed imply."""
 
@@ -271,6 +273,9 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
         else:
             dst_state[key] = _map_channels(src, dst.clone(), src_channels, dst_channels, obs_dim)
         copied.append(key)
+    gain = float(cfg.train.get("init_integral_gain", 0.0) or 0.0)
+    if gain:
+        integral_prior(dst_state, src_task=train_task(OmegaConf.create(src_cfg)), task=task, cfg=cfg, gain=gain)
     if cfg.train.get("init_rescale", False):
         src_task = train_task(OmegaConf.create(src_cfg))
         ratio = (channel_command_scale(src_task, action_limit(src_task.action_dim, OmegaConf.create(src_cfg)))
@@ -286,6 +291,28 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
                 dst_state[out[:-len("weight")] + "bias"][:k] *= ratio
     agent.loss.load_state_dict(dst_state)
     return copied
+
+
+def integral_prior(state: dict, *, src_task: Task, task: Task, cfg: DictConfig, gain: float) -> None:
+    """``train.init_integral_gain``: in a warm start that adds the error integral, the actor's
+    first-layer columns for it start as ``gain`` [1/s] times its position-error columns, so the
+    first layer sees e + gain * int(e) dt, a PI form with integral time 1/gain, where zero columns
+    would leave the integral to be discovered. Critics keep zero columns."""
+    spans, at = {}, 0
+    for name, size in task.observation_layout:
+        spans[name] = slice(at, at + size)
+        at += size
+    if "error_integral" not in spans or any(name == "error_integral" for name, _ in src_task.observation_layout):
+        raise ValueError("train.init_integral_gain applies to a warm start (init_from) into a run that adds "
+                         "env.error_integral to the source's observation; set it to 0 otherwise")
+    if cfg.network.get("observation_norm", False):
+        raise ValueError("train.init_integral_gain scales raw observation columns; it cannot be combined with "
+                         "network.observation_norm (the actor's inputs are normalized first)")
+    for prefix in ("actor_network_params", "target_actor_network_params"):
+        weights = [k for k in state if k.startswith(prefix) and k.endswith("weight")]
+        if weights:
+            first = state[weights[0]]
+            first[:, spans["error_integral"]] = gain * first[:, spans["position_error"]]
 
 
 def channel_command_scale(task: Task, limit: torch.Tensor) -> np.ndarray:

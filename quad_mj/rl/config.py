@@ -202,6 +202,11 @@ def train_task(cfg: DictConfig) -> Task:
         task = task.with_options(action_history=int(env.action_history))
     if env.get("error_integral"):
         task = task.with_options(error_integral=float(env.error_integral))
+    if env.get("error_integral_radius") is not None:
+        if not env.get("error_integral"):
+            raise ValueError("env.error_integral_radius bounds the error integral's growth: it needs "
+                             "env.error_integral (the integral's clip [m s]) set too")
+        task = task.with_options(error_integral_radius=float(env.error_integral_radius))
     conditions = sim2real_of(env)
     if conditions.active:
         task = task.with_options(sim2real=conditions)
