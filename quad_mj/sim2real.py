@@ -225,6 +225,25 @@ ranges, on draws of a seed no training run uses."""
 PRESETS = {"nominal": NOMINAL, "sim2real": SIM2REAL}
 
 
+def leave_one_out(conditions: Sim2Real) -> dict[str, Sim2Real]:
+    """``conditions`` with one family of them switched off at a time, by family name (only the
+    families that are on): the plant draw, the sensors (noise, bias, latency), their noise alone,
+    the wind (constant, gusts, pushes), its gusts alone, the action latency and the motor noise.
+    Flying a suite under each says which condition costs a policy the most
+    (``benchmarks/robust_ablation.py``)."""
+    sensors, wind = conditions.sensors, conditions.wind
+    families = {
+        "plant": (conditions.plant.active, {"plant": PlantRandomization()}),
+        "sensors": (sensors.active, {"sensors": SensorModel()}),
+        "sensor noise": (any(sensors.noise), {"sensors": dataclasses.replace(sensors, noise=(0.0,) * 4)}),
+        "wind": (wind.active, {"wind": WindModel()}),
+        "gusts": (wind.gust > 0, {"wind": dataclasses.replace(wind, gust=0.0)}),
+        "action latency": (conditions.action_latency > 0, {"action_latency": 0}),
+        "motor noise": (conditions.motor_noise > 0, {"motor_noise": 0.0}),
+    }
+    return {name: dataclasses.replace(conditions, **change) for name, (on, change) in families.items() if on}
+
+
 def from_config(spec: Mapping | str | None) -> Sim2Real:
     """A :class:`Sim2Real` from a config value: None, a preset name, or a mapping with the keys
     ``preset``, ``plant``, ``sensors``, ``wind``, ``action_latency``, ``motor_noise`` (a preset's

@@ -14,7 +14,7 @@ from quad_mj.physics import BatchSimulator
 from quad_mj.rl.config import load_config, train_task
 from quad_mj.rl.curriculum import conditions_curriculum_of
 from quad_mj.sim2real import (NOMINAL, PRESETS, SIM2REAL, PlantRandomization, SensorModel, Sim2Real, WindModel,
-                              from_config, toward_nominal)
+                              from_config, leave_one_out, toward_nominal)
 from quad_mj.tasks import get_task
 
 H, G = 0.005, 9.81
@@ -360,3 +360,18 @@ def test_robust_suite_writes_each_flights_draw_and_a_breakdown(tmp_path):
     assert eval_main(["policy=pid", "suite=robust", "episodes=6", f"out={tmp_path / 'again'}", "record=false"]) == 0
     again = json.loads((tmp_path / "again" / "metrics.json").read_text())
     assert [m["perturbation"] for m in again["episodes"]] == draws
+
+
+def test_leave_one_out_switches_off_one_family_and_keeps_the_rest():
+    variants = leave_one_out(SIM2REAL)
+    assert set(variants) == {"plant", "sensors", "sensor noise", "wind", "gusts", "action latency", "motor noise"}
+    fields = ("plant", "sensors", "wind", "action_latency", "motor_noise")
+    changed = {name: {f for f in fields if getattr(v, f) != getattr(SIM2REAL, f)} for name, v in variants.items()}
+    assert changed == {"plant": {"plant"}, "sensors": {"sensors"}, "sensor noise": {"sensors"}, "wind": {"wind"},
+                       "gusts": {"wind"}, "action latency": {"action_latency"}, "motor noise": {"motor_noise"}}
+    assert not variants["plant"].plant.active and not variants["wind"].wind.active
+    assert variants["sensor noise"].sensors.bias == SIM2REAL.sensors.bias and not any(variants["sensor noise"].sensors.noise)
+    assert variants["gusts"].wind.gust == 0 and variants["gusts"].wind.constant == SIM2REAL.wind.constant
+    assert leave_one_out(NOMINAL) == {}
+    only_noise = Sim2Real(motor_noise=0.01)
+    assert set(leave_one_out(only_noise)) == {"motor noise"} and not leave_one_out(only_noise)["motor noise"].active

@@ -6,14 +6,17 @@
 #   2. OUT:         every training drone under the sim2real conditions, ramped from none (the
 #                   nominal plant, exact sensors, no wind) to the full preset over RAMP decisions
 #                   (train.conditions_curriculum; latencies are on from the start), observing the
-#                   integral of the position error (env.error_integral; its input weights start at
-#                   zero), full-distance goals, a thrust channel of hover x (1 +- 0.5) (a drone of
+#                   integral of the position error (env.error_integral, growing only within 0.3 m of
+#                   the goal: env.error_integral_radius; the actor's input weights for it start as
+#                   1.0/s times its position-error ones, a PI prior: train.init_integral_gain),
+#                   full-distance goals, a thrust channel of hover x (1 +- 0.5) (a drone of
 #                   mass x 1.2 and c_t x 0.9 needs 1.33 x the nominal hover thrust), 40 % of the
 #                   roll and pitch and 30 % of the yaw torque scale, and the warm-started actor's
 #                   mean rows scaled so that it first commands what the nominal one did
-#                   (train.init_rescale). docs/sim2real.md, run (B): 46 % of the robustness suite
-#                   held, 6 % crashed (seed 0, 20 minutes); with robust3d.sh's alpha_T 0.3 and 30 %
-#                   torque, and no rescale, run (A): 15 % / 28 %.
+#                   (train.init_rescale). docs/sim2real.md, run (C1): 60 % of the robustness suite
+#                   held, 4 % crashed (seed 0, 20 minutes); with the integral's weights at zero, run
+#                   (B): 46 % / 6 %; with robust3d.sh's alpha_T 0.3 and 30 % torque, and no rescale
+#                   either, run (A): 15 % / 28 %.
 # Usage: bash experiments/recipes/robust3d_ramp.sh [OUT=runs/robust_ramp/ppo_s0] [SEED=0] [MINUTES=20] [RAMP=3000000] [extra overrides...]
 set -euo pipefail
 OUT=${1:-runs/robust_ramp/ppo_s0}
@@ -23,7 +26,8 @@ RAMP=${4:-3000000}
 shift $(( $# < 4 ? $# : 4 ))
 source "$(dirname "${BASH_SOURCE[0]}")/robust_phases.sh"
 ROBUST=(env.sim2real=sim2real env.alpha_thrust=0.5 "network.action_limit=[1.0,0.4,0.4,0.3]" train.init_rescale=true
-        train.curriculum=null env.error_integral=0.5 "train.conditions_curriculum={scale_from: 0.0, env_steps: $RAMP}")
+        train.curriculum=null env.error_integral=0.5 env.error_integral_radius=0.3 train.init_integral_gain=1.0
+        "train.conditions_curriculum={scale_from: 0.0, env_steps: $RAMP}")
 mkdir -p "$OUT"
 phase "$OUT/nominal" 4 "$@"
 phase "$OUT" "$MINUTES" init_from="$OUT/nominal" "${ROBUST[@]}" "$@"

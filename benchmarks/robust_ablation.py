@@ -1,0 +1,61 @@
+"""Which sim-to-real condition costs a policy the most: the held-out robustness suite flown in
+full and with one family of its conditions switched off at a time
+(:func:`quad_mj.sim2real.leave_one_out`), the same 100 draws each time.
+
+    python benchmarks/robust_ablation.py RUN_DIR            # a trained policy (its best_policy.pt)
+    python benchmarks/robust_ablation.py pid_integral 0.5   # a built-in policy at alpha_T 0.5
+
+Per row: goals held, crashed, the median final error, and over the flights that did not crash
+the median steady offset (the norm of the mean error over the last second) and the median
+wander about that mean (RMS), which tell a bias the policy leaves from the jitter noise causes.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from quad_mj.evaluation import BASELINE_NAMES, fly, make_policy
+from quad_mj.rl.checkpoint import load_policy, run_task
+from quad_mj.rl.evaluate import ROBUST_SEED
+from quad_mj.sim2real import ROBUST_SUITE, leave_one_out
+from quad_mj.tasks import get_task
+
+LAST_SECOND = 200   # control periods
+
+
+def suite_row(flights: list[dict]) -> dict:
+    flown = [f for f in flights if not f["crashed"]]
+    tail = [f["position"][-LAST_SECOND:] - f["goal"] for f in flown]
+    return {"held": np.mean([f["success"] for f in flights]), "crashed": np.mean([f["crashed"] for f in flights]),
+            "final": np.median([np.linalg.norm(f["position"][-1] - f["goal"]) for f in flights]),
+            "offset": np.median([np.linalg.norm(t.mean(0)) for t in tail]) if tail else float("nan"),
+            "wander": np.median([np.sqrt(((t - t.mean(0)) ** 2).sum(1).mean()) for t in tail]) if tail else float("nan")}
+
+
+def main(argv: list[str]) -> int:
+    if not argv:
+        print(__doc__)
+        return 2
+    who = argv[0]
+    builtin = who in BASELINE_NAMES or who == "pid_integral"
+    if not builtin and not Path(who).is_dir():
+        raise SystemExit(f"{who!r} is neither a run directory nor a built-in policy (pid, pid_integral)")
+    base = get_task("goal3d") if builtin else run_task(who, "goal3d")
+    if builtin and len(argv) > 1:
+        base = base.with_options(alpha_thrust=float(argv[1]))
+    print(f"{who}: robustness suite, seed {ROBUST_SEED}, 100 flights per row")
+    print(f"{'switched off':16s} {'held':>5s} {'crashed':>7s} {'final':>7s} {'offset':>7s} {'wander':>7s}")
+    for name, conditions in {"(none)": ROBUST_SUITE, **leave_one_out(ROBUST_SUITE)}.items():
+        task = base.with_options(sim2real=conditions)
+        policy, reset = make_policy(who, task) if builtin else (load_policy(who, task), None)
+        r = suite_row(fly(policy, task, 100, seed=ROBUST_SEED, reset_policy=reset))
+        print(f"{name:16s} {r['held']:5.0%} {r['crashed']:7.0%} {r['final']:7.3f} {r['offset']:7.3f} {r['wander']:7.3f}",
+              flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
