@@ -99,7 +99,9 @@ def layout_lines(task: Task) -> list[str]:
              "rotor_speed": "realized rotor speeds w_i / w_hover - 1",
              "action_history": f"the {task.action_history} full actions before the previous one, most recent first",
              "error_integral": f"integral of the observed position error over the episode [m s], clipped to "
-                               f"+-{task.error_integral}"}
+                               f"+-{task.error_integral}" + (
+                f", growing only while the error's norm is <= {task.error_integral_radius} m (held outside)"
+                if math.isfinite(task.error_integral_radius) else "")}
     lines, at = [], 0
     for name, size in task.observation_layout:
         lines.append(f"obs[{at}:{at + size}]  {name}: {units[name]}")

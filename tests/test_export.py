@@ -103,3 +103,11 @@ def test_exported_module_is_the_deterministic_actor(run):
     assert exported.normalizes == saved["config"]["network"]["observation_norm"]
     if exported.normalizes:                  # trained statistics, not the identity
         assert (exported.obs_scale - 1).abs().max() > 1e-3 and exported.obs_loc.abs().max() > 1e-3
+
+
+def test_the_layout_tells_a_firmware_how_the_error_integral_grows():
+    from quad_mj.export import layout_lines
+    from quad_mj.tasks import get_task
+    line = layout_lines(get_task("goal3d").with_options(error_integral=0.5, error_integral_radius=0.3))[-1]
+    assert line.startswith("obs[16:19]  error_integral") and "+-0.5" in line and "<= 0.3 m" in line
+    assert "norm" not in layout_lines(get_task("goal3d").with_options(error_integral=0.5))[-1]
