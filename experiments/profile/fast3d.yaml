@@ -73,7 +73,7 @@ eval:
 per_algo:
   # The off-policy methods on Stage 3 (docs/results.md: with this block DDPG met the criterion on
   # seeds 0-4 in 378-654 s (Dec 15 host), TD3 on 4 of seeds 0-4 in 20 minutes (88-98 % of the
-  # held-out goals held), SAC on 1 of seeds 0-4): 32 drones in this process (their updates,
+  # held-out goals held), SAC on 2 of seeds 0-4): 32 drones in this process (their updates,
   # not the env, bound the run), the curriculum over 1M decisions (about what they collect in 10
   # minutes), a critic that sees the privileged state, inputs normalized inside the networks,
   # 3-step returns and wider LayerNorm critics (each a named option, docs/training.md; which of
