@@ -13,8 +13,8 @@
 #                   mass x 1.2 and c_t x 0.9 needs 1.33 x the nominal hover thrust), 40 % of the
 #                   roll and pitch and 30 % of the yaw torque scale, and the warm-started actor's
 #                   mean rows scaled so that it first commands what the nominal one did
-#                   (train.init_rescale). docs/sim2real.md, run (C1): 60 % of the robustness suite
-#                   held, 4 % crashed (seed 0, 20 minutes); with the integral's weights at zero, run
+#                   (train.init_rescale). docs/sim2real.md, run (C): 60 % of the robustness suite
+#                   held, 4 % crashed (seed 0, 20 minutes; seed 1: 61 % / 6 %); with the integral's weights at zero, run
 #                   (B): 46 % / 6 %; with robust3d.sh's alpha_T 0.3 and 30 % torque, and no rescale
 #                   either, run (A): 15 % / 28 %.
 # Usage: bash experiments/recipes/robust3d_ramp.sh [OUT=runs/robust_ramp/ppo_s0] [SEED=0] [MINUTES=20] [RAMP=3000000] [extra overrides...]
