@@ -252,9 +252,10 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
     src_channels = tuple(get_task(src_cfg["task"]).channels)
     dst_channels = tuple(task.channels)
     obs_dim = task.observation_dim
+    src_task = train_task(OmegaConf.create(src_cfg))
     columns = None
     if saved["obs_dim"] != obs_dim:
-        columns = observation_columns(train_task(OmegaConf.create(src_cfg)), task)
+        columns = observation_columns(src_task, task)
         if src_channels != dst_channels:
             raise ValueError("init_from: a warm start either adds observation entries or maps action channels, "
                              f"not both (source {src_cfg['task']}, observation {saved['obs_dim']} values; this run "
@@ -275,9 +276,8 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
         copied.append(key)
     gain = float(cfg.train.get("init_integral_gain", 0.0) or 0.0)
     if gain:
-        integral_prior(dst_state, src_task=train_task(OmegaConf.create(src_cfg)), task=task, cfg=cfg, gain=gain)
+        integral_prior(dst_state, src_task=src_task, task=task, cfg=cfg, gain=gain)
     if cfg.train.get("init_rescale", False):
-        src_task = train_task(OmegaConf.create(src_cfg))
         ratio = (channel_command_scale(src_task, action_limit(src_task.action_dim, OmegaConf.create(src_cfg)))
                  / channel_command_scale(task, action_limit(task.action_dim, cfg)))
         ratio = torch.tensor([float(ratio[src_channels.index(c)]) if c in src_channels else 1.0
@@ -298,11 +298,8 @@ def integral_prior(state: dict, *, src_task: Task, task: Task, cfg: DictConfig, 
     first-layer columns for it start as ``gain`` [1/s] times its position-error columns, so the
     first layer sees e + gain * int(e) dt, a PI form with integral time 1/gain, where zero columns
     would leave the integral to be discovered. Critics keep zero columns."""
-    spans, at = {}, 0
-    for name, size in task.observation_layout:
-        spans[name] = slice(at, at + size)
-        at += size
-    if "error_integral" not in spans or any(name == "error_integral" for name, _ in src_task.observation_layout):
+    spans = observation_spans(task)
+    if "error_integral" not in spans or "error_integral" in observation_spans(src_task):
         raise ValueError("train.init_integral_gain applies to a warm start (init_from) into a run that adds "
                          "env.error_integral to the source's observation; set it to 0 otherwise")
     if cfg.network.get("observation_norm", False):
@@ -312,7 +309,7 @@ def integral_prior(state: dict, *, src_task: Task, task: Task, cfg: DictConfig, 
         weights = [k for k in state if k.startswith(prefix) and k.endswith("weight")]
         if weights:
             first = state[weights[0]]
-            first[:, spans["error_integral"]] = gain * first[:, spans["position_error"]]
+            first[:, list(spans["error_integral"])] = gain * first[:, list(spans["position_error"])]
 
 
 def channel_command_scale(task: Task, limit: torch.Tensor) -> np.ndarray:
@@ -323,17 +320,20 @@ def channel_command_scale(task: Task, limit: torch.Tensor) -> np.ndarray:
     return full[list(task.channels)] * limit.numpy().astype(np.float64)
 
 
+def observation_spans(task: Task) -> dict[str, range]:
+    """Each entry of ``task``'s observation by name -> its columns (:attr:`Task.observation_layout`)."""
+    out, at = {}, 0
+    for name, size in task.observation_layout:
+        out[name] = range(at, at + size)
+        at += size
+    return out
+
+
 def observation_columns(source: Task, target: Task) -> tuple[list[int], list[int]]:
     """(source columns, target columns) of every observation entry both tasks observe, for a
     warm start into a run that observes more (an action history, an error integral, rotor speeds).
     The target must observe everything the source did."""
-    def spans(t: Task) -> dict[str, range]:
-        out, at = {}, 0
-        for name, size in t.observation_layout:
-            out[name] = range(at, at + size)
-            at += size
-        return out
-    src, dst = spans(source), spans(target)
+    src, dst = observation_spans(source), observation_spans(target)
     dropped = [name for name in src if name not in dst or len(src[name]) != len(dst[name])]
     if dropped:
         raise ValueError(f"init_from: this run does not observe {dropped} as the source run did; a warm start "
