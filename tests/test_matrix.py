@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 
+from omegaconf import OmegaConf
+
 from quad_mj.rl.config import load_config
 from quad_mj.rl.train import train
 
@@ -57,3 +59,52 @@ def test_cells_are_checked_on_held_out_seeds_and_reported(tmp_path):
     assert "| TD3 | 0/1 (-) |" in text and "| TD3 | 5/5" not in text   # the run under OUT wins
     assert "not run" in text                                            # DDPG: neither
     assert all(p.stat().st_size > 10_000 for p in report.heatmaps(cells, tmp_path / "img2", kept))
+
+
+def test_each_off_policy_ablation_variant_changes_exactly_its_option_of_the_stage3_recipe():
+    from quad_mj.rl.ablation import VARIANTS
+    recipe = ["task=goal3d", "profile=fast3d"]
+    names = [v.name for v in VARIANTS]
+    assert len(set(names)) == len(names) and names[0] == "full"
+    for algo in ("ddpg", "td3", "sac"):
+        full = flat(load_config(recipe + [f"algo={algo}"]))
+        for variant in VARIANTS[1:]:
+            cfg = flat(load_config(recipe + [f"algo={algo}"] + list(variant.overrides)))
+            # what the variant sets, and nothing else: a variant that no longer changes the recipe fails here
+            assert {key: cfg[key] for key in variant.changes} == variant.changes, (algo, variant.name)
+            assert {key for key in full if full[key] != cfg[key]} == set(variant.changes), (algo, variant.name)
+
+
+def flat(cfg) -> dict:
+    return dict(_flatten(OmegaConf.to_container(cfg, resolve=True)))
+
+
+def _flatten(tree, prefix=""):
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            yield from _flatten(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value
+
+
+def test_ablation_report_lists_finished_variants_in_order_with_their_numbers(tmp_path):
+    report = load("ablation_report")
+
+    def finished(name, held, crash, solved, criterion=True):
+        run = tmp_path / f"ddpg_s10_{name}"
+        run.mkdir()
+        (run / "summary.json").write_text(json.dumps({
+            "env_steps": 250_000, "updates": 62_500, "load_average": [2.0, 2.1, 2.2],
+            "solved_at": {"wall_time": 512.3, "env_steps": 230_000} if solved else None}))
+        if criterion:
+            (run / "criterion.json").write_text(json.dumps({
+                "met": held >= 0.9 and crash == 0,
+                "held_out": {"success_rate": held, "crash_rate": crash, "final_error_median": 0.0456}}))
+
+    finished("one_step_returns", 0.41, 0.07, solved=False)
+    finished("full", 0.95, 0.0, solved=True)
+    finished("no_observation_norm", 0.5, 0.0, solved=False, criterion=False)   # still training
+    lines = report.table(report.rows(tmp_path)).splitlines()
+    assert len(lines) == 4
+    assert lines[2] == "| full | 95% / 0% / 4.6 cm (met) | 512 s, 230k | 250k, 62.5k | 2.1 |"
+    assert lines[3].startswith("| one_step_returns | 41% / 7% / 4.6 cm | not met |")
