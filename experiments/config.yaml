@@ -133,6 +133,8 @@ network:
   activation: relu
   asymmetric_critic: false   # the critics see the privileged state (true kinematics, rotor speeds,
                              # plant draw, wind) instead of the observation; the actor does not
+  critic_memory: false       # with asymmetric_critic: the privileged state also holds the actor's memory
+                             # (env.action_history, env.error_integral), which the true state lacks
   action_limit: null   # actor output bound per action entry in (0, 1], e.g. [1, 0.2, 0.2, 0.2]:
                        # the policy commands at most that fraction of a channel's full scale
   observation_norm: false    # actor and critics normalize their inputs by the running mean/std of

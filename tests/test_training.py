@@ -163,6 +163,59 @@ def test_warm_start_into_a_run_that_observes_more_acts_as_the_source(tmp_path, a
     assert train(cfg)["episodes"] >= 8
 
 
+def critic_values(agent, state: torch.Tensor) -> np.ndarray:
+    from tensordict import TensorDict
+    loss = agent.loss
+    with loss.critic_network_params.to_module(loss.critic_network), torch.no_grad():
+        return loss.critic_network(TensorDict({"state": state}, [len(state)]))["state_value"].numpy()
+
+
+def test_critic_memory_shows_the_critic_the_actors_integral_and_warm_starts_as_its_source(tmp_path):
+    """network.critic_memory: the privileged state gains the actor's error integral (and action
+    history), as the env keeps them; a warm start from a run whose critic did not see them starts
+    with zero weights there, so the critic values any state as the source's did."""
+    from quad_mj.envs.core import PRIVILEGED_DIM, privileged_dim
+    from quad_mj.envs.torchrl_env import QuadTorchEnv
+    task = get_task("goal3d").with_options(error_integral=0.5, action_history=2)
+    env = QuadTorchEnv(task, 3, seed=4, privileged_state=True, privileged_memory=True)
+    td = env.reset()
+    for _ in range(5):
+        td = env.step(td.set("action", 0.3 * torch.rand(3, 4) - 0.15))["next"]
+    state = td["state"].numpy()
+    assert state.shape == (3, privileged_dim(task, True)) == (3, PRIVILEGED_DIM + 8 + 3)
+    np.testing.assert_allclose(state[:, :PRIVILEGED_DIM], env.core.privileged_state()[:, :PRIVILEGED_DIM])
+    np.testing.assert_allclose(state[:, PRIVILEGED_DIM:PRIVILEGED_DIM + 8], env.core.action_history.reshape(3, 8),
+                               atol=1e-7)
+    np.testing.assert_allclose(state[:, -3:], env.core.error_integral, atol=1e-7)
+    assert np.abs(state[:, -3:]).max() > 0                       # the integral has moved
+    with pytest.raises(ValueError, match="needs privileged_state=True"):
+        QuadTorchEnv(task, 1, privileged_memory=True)
+
+    extra = ["algo.steps_per_env=50", "algo.epochs=2", "algo.minibatch_size=64", "network.asymmetric_critic=true"]
+    train(tiny(tmp_path / "src", "algo=ppo", "task=goal3d", "train.episodes=8", *extra))
+    cfg = tiny(tmp_path / "dst", "algo=ppo", "task=goal3d", "train.episodes=8", "env.error_integral=0.5",
+               "network.critic_memory=true", f"init_from={tmp_path / 'src'}", *extra)
+    dst_task = train_task(cfg)
+    agent = make_agent("ppo", dst_task.observation_dim, 4, cfg, state_dim=privileged_dim(dst_task, True))
+    warm_start(agent, tmp_path / "src", dst_task, cfg)
+    source = make_agent("ppo", dst_task.observation_dim - 3, 4, tiny(tmp_path / "x", "algo=ppo", "task=goal3d", *extra))
+    source.loss.load_state_dict(ckpt.safe_torch_load(tmp_path / "src" / ckpt.CHECKPOINT)["loss"])
+    plain = torch.randn(64, PRIVILEGED_DIM)
+    values = critic_values(agent, torch.cat([plain, torch.randn(64, 3)], dim=1))
+    np.testing.assert_allclose(values, critic_values(source, plain), rtol=1e-5, atol=1e-5)
+    assert np.abs(values).max() > 0
+    summary = train(cfg)                                         # and it trains on from there
+    assert summary["episodes"] >= 8 and all(np.isfinite(v) for v in summary["last_losses"].values())
+    for bad, match in ((["network.critic_memory=true", "env.error_integral=0.5"], "needs network.asymmetric_critic"),
+                       (["network.critic_memory=true", "network.asymmetric_critic=true"], "this actor has none")):
+        with pytest.raises(ValueError, match=match):
+            load_config(["algo=ppo", "task=goal3d", *bad])
+    wrong = tiny(tmp_path / "wrong", "algo=ppo", "task=goal3d", "train.episodes=8", "env.error_integral=0.5",
+                 f"init_from={tmp_path / 'src'}", *extra[:3])
+    with pytest.raises(ValueError, match="network.asymmetric_critic=true, this run with false"):
+        warm_start(make_agent("ppo", dst_task.observation_dim, 4, wrong), tmp_path / "src", train_task(wrong), wrong)
+
+
 def test_init_integral_gain_starts_the_actor_as_a_pi_form_of_its_source(tmp_path):
     """train.init_integral_gain=k: the warm-started actor answers (e, I) as its source answers a
     position error of e + k I (the first layer sees the PI form), on random observations; it is

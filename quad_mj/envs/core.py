@@ -71,7 +71,23 @@ class ConditionsCurriculum(GoalCurriculum):
 
 
 PRIVILEGED_DIM = 12 + 4 + 4 + PLANT_STATE_DIM + 3
-"""Size of :meth:`QuadTaskCore.privileged_state`."""
+"""Size of :meth:`QuadTaskCore.privileged_state` without the actor's memory."""
+
+
+def privileged_layout(task: Task, memory: bool = False) -> tuple[tuple[str, int], ...]:
+    """(name, size) of each entry of :meth:`QuadTaskCore.privileged_state`: the true state
+    (``plant``: kinematics, rotor speeds, previous action, plant draw, wind) and, with ``memory``,
+    what the actor remembers and the true state does not hold, in the observation's order: the
+    earlier actions (``task.action_history``) and the position-error integral (``task.error_integral``)."""
+    out = (("plant", PRIVILEGED_DIM),)
+    if memory:
+        out += ((("action_history", 4 * task.action_history),) if task.action_history else ()) \
+            + ((("error_integral", 3),) if task.error_integral else ())
+    return out
+
+
+def privileged_dim(task: Task, memory: bool = False) -> int:
+    return sum(size for _, size in privileged_layout(task, memory))
 
 
 def row_generators(seed: int | None, rows: range) -> list[np.random.Generator]:
@@ -295,14 +311,19 @@ class QuadTaskCore:
             self._shown, self._shown_version = self._observation(self._measured, rotor), self.sim.version
         return self._shown
 
-    def privileged_state(self) -> np.ndarray:
-        """(N, :data:`PRIVILEGED_DIM`) float32 what an asymmetric critic may see: the true
+    def privileged_state(self, memory: bool = False) -> np.ndarray:
+        """(N, :func:`privileged_dim`) float32 what an asymmetric critic may see: the true
         kinematics and rotor speeds (after the last decision, or the reset), the previous full
-        action, the plant draw (:data:`~quad_mj.envs.conditions.PLANT_STATE`) and the wind force."""
+        action, the plant draw (:data:`~quad_mj.envs.conditions.PLANT_STATE`) and the wind force;
+        with ``memory`` also the actor's memory (:func:`privileged_layout`), without which the
+        value of a state would not depend on, say, how far the error integral has wound up."""
         kin = self.kinematics()
         rotor = self.sim.rotor_rpm / self._hover_rpm - 1.0
-        return np.concatenate([kin, rotor, self.previous_action, self.conditions.plant_state,
-                               self.conditions.wind_force], axis=1).astype(np.float32)
+        parts = [kin, rotor, self.previous_action, self.conditions.plant_state, self.conditions.wind_force]
+        if memory:
+            parts += ([self.action_history.reshape(self.num_envs, -1)] if self.action_history is not None else []) \
+                + ([self.error_integral] if self.error_integral is not None else [])
+        return np.concatenate(parts, axis=1).astype(np.float32)
 
     def state(self):
         return self.sim.state()

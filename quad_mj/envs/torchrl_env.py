@@ -5,7 +5,8 @@ send it for the sub-envs that are done). Keys: ``observation`` (float32), ``acti
 ``reward``, ``done``/``terminated``/``truncated`` and ``success`` (bool, ``[N, 1]``), and the
 per-drone ``end_reason`` (int64, see :class:`quad_mj.tasks.EndReason`); with
 ``privileged_state=True`` also ``state`` (float32, what an asymmetric critic sees:
-:meth:`~quad_mj.envs.core.QuadTaskCore.privileged_state`).
+:meth:`~quad_mj.envs.core.QuadTaskCore.privileged_state`, with ``privileged_memory=True`` the
+actor's memory as well).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from quad_mj.envs.core import PRIVILEGED_DIM, QuadTaskCore
+from quad_mj.envs.core import QuadTaskCore, privileged_dim
 from quad_mj.tasks import Task, get_task
 
 
@@ -25,7 +26,8 @@ class QuadTorchEnv(EnvBase):
 
     def __init__(self, task: str | Task = "hover", num_envs: int = 1, *, airframe=None,
                  seed: int | None = None, nthread: int | None = None, motor_model: str = "rpm",
-                 device="cpu", privileged_state: bool = False, **task_changes):
+                 device="cpu", privileged_state: bool = False,
+                 privileged_memory: bool = False, **task_changes):
         task = get_task(task)
         if task_changes:
             task = task.with_options(**task_changes)
@@ -35,7 +37,12 @@ class QuadTorchEnv(EnvBase):
                                  motor_model=motor_model)
         B = self.batch_size
         self.privileged_state = bool(privileged_state)
-        extra = {"state": Unbounded((*B, PRIVILEGED_DIM), dtype=torch.float32, device=device)} \
+        self.privileged_memory = bool(privileged_memory)
+        if self.privileged_memory and not self.privileged_state:
+            raise ValueError("QuadTorchEnv: privileged_memory adds the actor's memory to the privileged state; "
+                             "it needs privileged_state=True")
+        extra = {"state": Unbounded((*B, privileged_dim(task, self.privileged_memory)), dtype=torch.float32,
+                                    device=device)} \
             if self.privileged_state else {}
         self.observation_spec = Composite(
             observation=Unbounded((*B, task.observation_dim), dtype=torch.float32, device=device),
@@ -66,7 +73,7 @@ class QuadTorchEnv(EnvBase):
             "success": false.clone(),
         }, batch_size=self.batch_size, device=self.device)
         if self.privileged_state:
-            out["state"] = self._to(self.core.privileged_state(), torch.float32)
+            out["state"] = self._to(self.core.privileged_state(self.privileged_memory), torch.float32)
         return out
 
     def _step(self, tensordict: TensorDict) -> TensorDict:
@@ -83,7 +90,7 @@ class QuadTorchEnv(EnvBase):
             "end_reason": self._to(info["end_reason"].reshape(col), torch.int64),
         }, batch_size=self.batch_size, device=self.device)
         if self.privileged_state:
-            out["state"] = self._to(self.core.privileged_state(), torch.float32)
+            out["state"] = self._to(self.core.privileged_state(self.privileged_memory), torch.float32)
         return out
 
     def _set_seed(self, seed: int | None) -> None:

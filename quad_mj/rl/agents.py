@@ -198,22 +198,23 @@ def fast_collector_policy(actor: ProbabilisticActor) -> TensorDictModule:
     return TensorDictModule(sampler, in_keys=["observation"], out_keys=["loc", "scale", "action", "action_log_prob"])
 
 
-def critic_input(obs_dim: int, cfg) -> tuple[str, int]:
+def critic_input(obs_dim: int, cfg, state_dim: int = PRIVILEGED_DIM) -> tuple[str, int]:
     """(key, size) of what the critics see: the observation, or with
-    ``network.asymmetric_critic`` the env's privileged ``state`` (true kinematics, rotor speeds,
-    plant draw, wind: the actor still sees only the observation)."""
+    ``network.asymmetric_critic`` the env's privileged ``state`` of ``state_dim`` entries (true
+    kinematics, rotor speeds, plant draw, wind, and with ``network.critic_memory`` the actor's
+    memory: :func:`quad_mj.envs.core.privileged_dim`; the actor still sees only the observation)."""
     if cfg.network.get("asymmetric_critic", False):
-        return "state", PRIVILEGED_DIM
+        return "state", int(state_dim)
     return "observation", obs_dim
 
 
-def make_qvalue(obs_dim: int, action_dim: int, cfg) -> ValueOperator:
-    key, size = critic_input(obs_dim, cfg)
+def make_qvalue(obs_dim: int, action_dim: int, cfg, state_dim: int = PRIVILEGED_DIM) -> ValueOperator:
+    key, size = critic_input(obs_dim, cfg, state_dim)
     return ValueOperator(_normalized(key, size, _critic_mlp(size + action_dim, cfg), cfg), in_keys=[key, "action"])
 
 
-def make_value(obs_dim: int, cfg) -> ValueOperator:
-    key, size = critic_input(obs_dim, cfg)
+def make_value(obs_dim: int, cfg, state_dim: int = PRIVILEGED_DIM) -> ValueOperator:
+    key, size = critic_input(obs_dim, cfg, state_dim)
     return ValueOperator(_normalized(key, size, _critic_mlp(size, cfg), cfg), in_keys=[key])
 
 
@@ -229,8 +230,9 @@ def sac_target_entropy(action_dim: int, cfg) -> float:
     return float(-action_dim + torch.log(action_limit(action_dim, cfg)).sum())
 
 
-def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
-    """The algorithm's actor, loss, optimizers, target updater and exploration."""
+def make_agent(algo: str, obs_dim: int, action_dim: int, cfg, state_dim: int = PRIVILEGED_DIM) -> Agent:
+    """The algorithm's actor, loss, optimizers, target updater and exploration; ``state_dim``:
+    the size of the privileged state an asymmetric critic sees."""
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
     spec = _action_spec(action_dim)
@@ -241,7 +243,7 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
 
     if algo == "ppo":
         actor = make_stochastic_actor(obs_dim, action_dim, cfg)
-        critic = make_value(obs_dim, cfg)
+        critic = make_value(obs_dim, cfg, state_dim)
         loss = ClipPPOLoss(actor, critic, clip_epsilon=a.clip_epsilon, entropy_bonus=a.entropy_coeff > 0,
                            entropy_coeff=a.entropy_coeff, critic_coeff=a.critic_coeff,
                            loss_critic_type="l2", normalize_advantage=True)
@@ -251,7 +253,7 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
 
     if algo == "sac":
         actor = make_stochastic_actor(obs_dim, action_dim, cfg)
-        qnet = make_qvalue(obs_dim, action_dim, cfg)
+        qnet = make_qvalue(obs_dim, action_dim, cfg, state_dim)
         target_entropy = sac_target_entropy(action_dim, cfg)
         loss = SACLoss(actor, qnet, num_qvalue_nets=2, loss_function="l2", alpha_init=a.alpha_init,
                        target_entropy=target_entropy, action_spec=spec, delay_qvalue=True)
@@ -263,7 +265,7 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg) -> Agent:
 
     actor = make_deterministic_actor(obs_dim, action_dim, cfg)
     actor_spec = _actor_spec(action_limit(action_dim, cfg))  # exploration stays within the actor's bound
-    qnet = make_qvalue(obs_dim, action_dim, cfg)
+    qnet = make_qvalue(obs_dim, action_dim, cfg, state_dim)
     if algo == "td3":
         # the target smoothing noise (6) is clamped to the actor's bounds, not the env's: with
         # network.action_limit the smoothed next actions must stay actions the actor can take

@@ -25,6 +25,7 @@ import torch
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
+from quad_mj.envs.core import privileged_layout
 from quad_mj.rl.agents import Agent, action_limit, make_deterministic_actor, make_stochastic_actor, numpy_policy
 from quad_mj.rl.config import airframe_of, train_task
 from quad_mj.tasks import Task, get_task
@@ -32,16 +33,18 @@ from quad_mj.tasks import Task, get_task
 FORMAT_VERSION = 1
 CHECKPOINT = "checkpoint.pt"
 BEST_POLICY = "best_policy.pt"
+ACTOR_PREFIXES = ("actor_network_params", "target_actor_network_params")
+"""Where a loss's state dict keeps the actor's parameters; every other parameter is a critic's."""
 MUST_MATCH = ("algo.name", "task", "network.hidden_sizes", "network.activation",
               "env.rotor_speed_observation", "env.action_repeat", "network.action_limit",
               "env.position_error_clip", "env.action_history", "env.error_integral", "env.error_integral_radius",
-              "network.asymmetric_critic",
+              "network.asymmetric_critic", "network.critic_memory",
               "env.airframe", "network.observation_norm", "network.critic_hidden_sizes", "network.critic_layer_norm",
               "optim.n_steps")
 DEFAULTS = {"network.observation_norm": False, "network.critic_hidden_sizes": None,
             "network.critic_layer_norm": False, "optim.n_steps": 1, "env.action_repeat": 1, "network.action_limit": None, "env.position_error_clip": None,
             "env.action_history": 0, "env.error_integral": 0.0, "env.error_integral_radius": None,
-            "network.asymmetric_critic": False,
+            "network.asymmetric_critic": False, "network.critic_memory": False,
             "env.airframe": "table1"}
 """Values of keys that configs written before the key existed imply."""
 
@@ -253,13 +256,21 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
     dst_channels = tuple(task.channels)
     obs_dim = task.observation_dim
     src_task = train_task(OmegaConf.create(src_cfg))
-    columns = None
-    if saved["obs_dim"] != obs_dim:
-        columns = observation_columns(src_task, task)
-        if src_channels != dst_channels:
-            raise ValueError("init_from: a warm start either adds observation entries or maps action channels, "
-                             f"not both (source {src_cfg['task']}, observation {saved['obs_dim']} values; this run "
-                             f"{task.name}, {obs_dim})")
+    # what each network's first layer reads: (source layout, this run's layout)
+    inputs = {"actor": (src_task.observation_layout, task.observation_layout)}
+    asymmetric = bool(cfg.network.get("asymmetric_critic", False))
+    if asymmetric != bool(src_cfg["network"].get("asymmetric_critic", False)):
+        raise ValueError(f"init_from: {source_dir} was trained with network.asymmetric_critic="
+                         f"{str(not asymmetric).lower()}, this run with {str(asymmetric).lower()}: its critics "
+                         "read other inputs; set network.asymmetric_critic as the source had it")
+    inputs["critic"] = ((privileged_layout(src_task, bool(src_cfg["network"].get("critic_memory", False))),
+                         privileged_layout(task, bool(cfg.network.get("critic_memory", False))))
+                        if asymmetric else inputs["actor"])
+    grown = {net: tuple(src) != tuple(dst) for net, (src, dst) in inputs.items()}
+    if any(grown.values()) and src_channels != dst_channels:
+        raise ValueError("init_from: a warm start either adds observation entries or maps action channels, "
+                         f"not both (source {src_cfg['task']}, observation {saved['obs_dim']} values; this run "
+                         f"{task.name}, {obs_dim})")
     src_state = saved["loss"]
     dst_state = agent.loss.state_dict()
     copied = []
@@ -267,12 +278,15 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
         if key not in src_state or "param" not in key:
             continue
         src = src_state[key]
+        src_layout, dst_layout = inputs["actor" if key.startswith(ACTOR_PREFIXES) else "critic"]
+        src_in, dst_in = sum(size for _, size in src_layout), sum(size for _, size in dst_layout)
         if src.shape == dst.shape:
             dst_state[key] = src.clone()
-        elif columns is not None:
-            dst_state[key] = _map_observation(src, dst.clone(), columns, saved["obs_dim"], obs_dim, key)
+        elif tuple(src_layout) != tuple(dst_layout):
+            dst_state[key] = _map_observation(src, dst.clone(), shared_columns(src_layout, dst_layout),
+                                              src_in, dst_in, key)
         else:
-            dst_state[key] = _map_channels(src, dst.clone(), src_channels, dst_channels, obs_dim)
+            dst_state[key] = _map_channels(src, dst.clone(), src_channels, dst_channels, dst_in)
         copied.append(key)
     gain = float(cfg.train.get("init_integral_gain", 0.0) or 0.0)
     if gain:
@@ -282,7 +296,7 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
                  / channel_command_scale(task, action_limit(task.action_dim, cfg)))
         ratio = torch.tensor([float(ratio[src_channels.index(c)]) if c in src_channels else 1.0
                               for c in dst_channels], dtype=torch.float32)
-        for prefix in ("actor_network_params", "target_actor_network_params"):
+        for prefix in ACTOR_PREFIXES:
             weights = [k for k in dst_state if k.startswith(prefix) and k.endswith("weight")]
             if weights:                  # the output layer: its first k rows are the mean (loc)
                 out = weights[-1]
@@ -305,7 +319,7 @@ def integral_prior(state: dict, *, src_task: Task, task: Task, cfg: DictConfig, 
     if cfg.network.get("observation_norm", False):
         raise ValueError("train.init_integral_gain scales raw observation columns; it cannot be combined with "
                          "network.observation_norm (the actor's inputs are normalized first)")
-    for prefix in ("actor_network_params", "target_actor_network_params"):
+    for prefix in ACTOR_PREFIXES:
         weights = [k for k in state if k.startswith(prefix) and k.endswith("weight")]
         if weights:
             first = state[weights[0]]
@@ -320,26 +334,36 @@ def channel_command_scale(task: Task, limit: torch.Tensor) -> np.ndarray:
     return full[list(task.channels)] * limit.numpy().astype(np.float64)
 
 
-def observation_spans(task: Task) -> dict[str, range]:
-    """Each entry of ``task``'s observation by name -> its columns (:attr:`Task.observation_layout`)."""
+def spans(layout) -> dict[str, range]:
+    """Each entry of a (name, size) layout by name -> its columns."""
     out, at = {}, 0
-    for name, size in task.observation_layout:
+    for name, size in layout:
         out[name] = range(at, at + size)
         at += size
     return out
 
 
-def observation_columns(source: Task, target: Task) -> tuple[list[int], list[int]]:
-    """(source columns, target columns) of every observation entry both tasks observe, for a
-    warm start into a run that observes more (an action history, an error integral, rotor speeds).
-    The target must observe everything the source did."""
-    src, dst = observation_spans(source), observation_spans(target)
+def observation_spans(task: Task) -> dict[str, range]:
+    """Each entry of ``task``'s observation by name -> its columns (:attr:`Task.observation_layout`)."""
+    return spans(task.observation_layout)
+
+
+def shared_columns(source_layout, target_layout) -> tuple[list[int], list[int]]:
+    """(source columns, target columns) of every entry both (name, size) layouts hold, for a warm
+    start into a network that reads more (an action history, an error integral, rotor speeds; the
+    actor's memory in a critic's privileged state). The target must hold everything the source did."""
+    src, dst = spans(source_layout), spans(target_layout)
     dropped = [name for name in src if name not in dst or len(src[name]) != len(dst[name])]
     if dropped:
         raise ValueError(f"init_from: this run does not observe {dropped} as the source run did; a warm start "
                          "can only add observation entries (source layout "
-                         f"{[n for n, _ in source.observation_layout]}, this run's {[n for n, _ in target.observation_layout]})")
+                         f"{[n for n, _ in source_layout]}, this run's {[n for n, _ in target_layout]})")
     return ([c for name in src for c in src[name]], [c for name in src for c in dst[name]])
+
+
+def observation_columns(source: Task, target: Task) -> tuple[list[int], list[int]]:
+    """:func:`shared_columns` of two tasks' observations."""
+    return shared_columns(source.observation_layout, target.observation_layout)
 
 
 def _map_observation(src, dst, columns, src_obs_dim, dst_obs_dim, key):

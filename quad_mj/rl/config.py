@@ -136,6 +136,13 @@ def validate(cfg: DictConfig) -> None:
     if n_steps > 1 and cfg.algo.name == "ppo":
         raise ValueError("config: optim.n_steps is for ddpg, td3 and sac (PPO's returns are GAE: algo.gae_lambda); "
                          "set optim.n_steps=1")
+    if cfg.network.get("critic_memory", False):
+        if not cfg.network.get("asymmetric_critic", False):
+            raise ValueError("config: network.critic_memory adds the actor's memory to the privileged state the "
+                             "critics see; it needs network.asymmetric_critic=true")
+        if not (cfg.env.get("error_integral") or cfg.env.get("action_history")):
+            raise ValueError("config: network.critic_memory shows the critics the actor's memory, and this actor has "
+                             "none: set env.error_integral or env.action_history, or network.critic_memory=false")
     clip = cfg.network.get("observation_norm_clip", 10.0)
     if not (isinstance(clip, (int, float)) and clip > 0):
         raise ValueError(f"config: network.observation_norm_clip must be a positive number, got {clip!r}")

@@ -30,6 +30,7 @@ from torchrl._utils import logger as torchrl_logger
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from tqdm import tqdm
 
+from quad_mj.envs.core import privileged_dim
 from quad_mj.rl.agents import make_agent
 from quad_mj.rl.checkpoint import (BEST_POLICY, CHECKPOINT, restore, save_best_policy, save_checkpoint,
                                    warm_start)
@@ -147,7 +148,8 @@ def train(cfg: DictConfig) -> dict:
 
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
-    agent = make_agent(cfg.algo.name, task.observation_dim, task.action_dim, cfg)
+    agent = make_agent(cfg.algo.name, task.observation_dim, task.action_dim, cfg,
+                       state_dim=privileged_dim(task, bool(cfg.network.get("critic_memory", False))))
     off_policy = agent.algo != "ppo"
     buffer = ReplayBuffer(storage=LazyTensorStorage(int(cfg.replay.size)),
                           batch_size=int(cfg.optim.batch_size)) if off_policy else None

@@ -30,7 +30,8 @@ def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offse
     """
     env = QuadTorchEnv(task, cfg.env.num_envs if num_envs is None else int(num_envs), seed=cfg.seed,
                        airframe=airframe_of(cfg), motor_model=cfg.env.motor_model, nthread=nthread,
-                       privileged_state=bool(cfg.network.get("asymmetric_critic", False)))
+                       privileged_state=bool(cfg.network.get("asymmetric_critic", False)),
+                       privileged_memory=bool(cfg.network.get("critic_memory", False)))
     if row_offset:
         env.core.row_offset = int(row_offset)
         env.core.seed(cfg.seed)
