@@ -17,8 +17,8 @@ from pathlib import Path
 
 from quad_mj.rl.ablation import VARIANTS
 
-HEADER = ("| variant | held-out: held / crashed / median final error | criterion in training | "
-          "decisions, updates in the budget | load |\n|---|---|---|---|---|")
+HEADER = ("| variant | seed | held-out: held / crashed / median final error | criterion in training | "
+          "decisions, updates in the budget | load |\n|---|---:|---|---|---|---|")
 
 
 def rows(out: Path) -> list[dict]:
@@ -30,7 +30,9 @@ def rows(out: Path) -> list[dict]:
                 continue
             summary = json.loads((run / "summary.json").read_text())
             criterion = json.loads((run / "criterion.json").read_text())
-            found.append({"variant": variant.name, "run": run.name, "summary": summary, "criterion": criterion})
+            seed = run.name[:-len(variant.name) - 1].rsplit("_s", 1)[1]
+            found.append({"variant": variant.name, "seed": int(seed), "run": run.name, "summary": summary,
+                          "criterion": criterion})
     return found
 
 
@@ -42,7 +44,7 @@ def row_text(row: dict) -> str:
     solved = s.get("solved_at")
     when = f"{solved['wall_time']:.0f} s, {solved['env_steps'] / 1e3:.0f}k" if solved else "not met"
     load = f"{s['load_average'][1]:.1f}" if s.get("load_average") else "-"
-    return f"| {row['variant']} | {outcome} | {when} | {s['env_steps'] / 1e3:.0f}k, {s['updates'] / 1e3:.1f}k | {load} |"
+    return f"| {row['variant']} | {row['seed']} | {outcome} | {when} | {s['env_steps'] / 1e3:.0f}k, {s['updates'] / 1e3:.1f}k | {load} |"
 
 
 def table(found: list[dict]) -> str:

@@ -106,5 +106,5 @@ def test_ablation_report_lists_finished_variants_in_order_with_their_numbers(tmp
     finished("no_observation_norm", 0.5, 0.0, solved=False, criterion=False)   # still training
     lines = report.table(report.rows(tmp_path)).splitlines()
     assert len(lines) == 4
-    assert lines[2] == "| full | 95% / 0% / 4.6 cm (met) | 512 s, 230k | 250k, 62.5k | 2.1 |"
-    assert lines[3].startswith("| one_step_returns | 41% / 7% / 4.6 cm | not met |")
+    assert lines[2] == "| full | 10 | 95% / 0% / 4.6 cm (met) | 512 s, 230k | 250k, 62.5k | 2.1 |"
+    assert lines[3].startswith("| one_step_returns | 10 | 41% / 7% / 4.6 cm | not met |")

@@ -76,8 +76,10 @@ per_algo:
   # held-out goals held), SAC on 2 of seeds 0-4): 32 drones in this process (their updates,
   # not the env, bound the run), the curriculum over 1M decisions (about what they collect in 10
   # minutes), a critic that sees the privileged state, inputs normalized inside the networks,
-  # 3-step returns and wider LayerNorm critics (each a named option, docs/training.md; which of
-  # them DDPG needs was not measured one at a time), and torch on every core (train.threads: all;
+  # 3-step returns and wider LayerNorm critics (each a named option, docs/training.md; one at a
+  # time, experiments/recipes/offpolicy3d_ablation.sh on tuning seed 10: only the 3-step returns
+  # were needed alone, and the [128, 128] critics without LayerNorm made 1.9x the decisions in
+  # the same 15 minutes; not changed on one seed), and torch on every core (train.threads: all;
   # TD3's updates run 1.29x faster on two threads than on one, benchmarks/bench_offpolicy3d.py,
   # and the run is the same to the bit).
   ddpg: &offpolicy3d
