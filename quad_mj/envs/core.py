@@ -76,10 +76,10 @@ PRIVILEGED_DIM = 12 + 4 + 4 + PLANT_STATE_DIM + 3
 
 def privileged_layout(task: Task, memory: bool = False) -> tuple[tuple[str, int], ...]:
     """(name, size) of each entry of :meth:`QuadTaskCore.privileged_state`: the true state
-    (``plant``: kinematics, rotor speeds, previous action, plant draw, wind) and, with ``memory``,
+    (``true_state``: kinematics, rotor speeds, previous action, plant draw, wind) and, with ``memory``,
     what the actor remembers and the true state does not hold, in the observation's order: the
     earlier actions (``task.action_history``) and the position-error integral (``task.error_integral``)."""
-    out = (("plant", PRIVILEGED_DIM),)
+    out = (("true_state", PRIVILEGED_DIM),)
     if memory:
         out += ((("action_history", 4 * task.action_history),) if task.action_history else ()) \
             + ((("error_integral", 3),) if task.error_integral else ())
