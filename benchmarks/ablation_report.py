@@ -30,8 +30,7 @@ def rows(out: Path) -> list[dict]:
                 continue
             summary = json.loads((run / "summary.json").read_text())
             criterion = json.loads((run / "criterion.json").read_text())
-            seed = run.name[:-len(variant.name) - 1].rsplit("_s", 1)[1]
-            found.append({"variant": variant.name, "seed": int(seed), "run": run.name, "summary": summary,
+            found.append({"variant": variant.name, "seed": criterion["seed"], "run": run.name, "summary": summary,
                           "criterion": criterion})
     return found
 

@@ -98,7 +98,7 @@ def test_ablation_report_lists_finished_variants_in_order_with_their_numbers(tmp
             "solved_at": {"wall_time": 512.3, "env_steps": 230_000} if solved else None}))
         if criterion:
             (run / "criterion.json").write_text(json.dumps({
-                "met": held >= 0.9 and crash == 0,
+                "seed": 10, "met": held >= 0.9 and crash == 0,
                 "held_out": {"success_rate": held, "crash_rate": crash, "final_error_median": 0.0456}}))
 
     finished("one_step_returns", 0.41, 0.07, solved=False)

@@ -320,9 +320,8 @@ class QuadTaskCore:
         kin = self.kinematics()
         rotor = self.sim.rotor_rpm / self._hover_rpm - 1.0
         parts = [kin, rotor, self.previous_action, self.conditions.plant_state, self.conditions.wind_force]
-        if memory:
-            parts += ([self.action_history.reshape(self.num_envs, -1)] if self.action_history is not None else []) \
-                + ([self.error_integral] if self.error_integral is not None else [])
+        held = {"action_history": self.action_history, "error_integral": self.error_integral}
+        parts += [held[name].reshape(self.num_envs, -1) for name, _ in privileged_layout(self.task, memory)[1:]]
         return np.concatenate(parts, axis=1).astype(np.float32)
 
     def state(self):

@@ -16,36 +16,36 @@ from __future__ import annotations
 import dataclasses
 
 
+def _hydra(value) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_hydra(v) for v in value) + "]"
+    return str(value)
+
+
 @dataclasses.dataclass(frozen=True)
 class Variant:
     name: str
-    overrides: tuple[str, ...]
-    """``key=value`` overrides on top of the profile's per_algo block."""
-    changes: dict
-    """What the variant changes, key -> value it sets (what a test holds the composed config to)."""
+    changes: dict = dataclasses.field(default_factory=dict)
+    """What the variant sets on top of the profile's per_algo block: config key -> value."""
 
-
-def _variant(name: str, **changes) -> Variant:
-    def text(value) -> str:
-        if value is None:
-            return "null"
-        if isinstance(value, bool):
-            return str(value).lower()
-        if isinstance(value, (list, tuple)):
-            return "[" + ",".join(text(v) for v in value) + "]"
-        return str(value)
-    keys = {key.replace("__", "."): value for key, value in changes.items()}
-    return Variant(name, tuple(f"{key}={text(value)}" for key, value in keys.items()), keys)
+    @property
+    def overrides(self) -> tuple[str, ...]:
+        """:attr:`changes` as ``key=value`` command-line overrides."""
+        return tuple(f"{key}={_hydra(value)}" for key, value in self.changes.items())
 
 
 VARIANTS: tuple[Variant, ...] = (
-    _variant("full"),
-    _variant("no_asymmetric_critic", network__asymmetric_critic=False),
-    _variant("no_observation_norm", network__observation_norm=False),
-    _variant("no_layer_norm_wide_critic", network__critic_layer_norm=False, network__critic_hidden_sizes=None),
-    _variant("one_step_returns", optim__n_steps=1),
-    _variant("action_history_8", env__action_history=8),
-    _variant("batch_1024_utd_1_16", optim__batch_size=1024, optim__utd_ratio=0.0625),
+    Variant("full"),
+    Variant("no_asymmetric_critic", {"network.asymmetric_critic": False}),
+    Variant("no_observation_norm", {"network.observation_norm": False}),
+    Variant("no_layer_norm_wide_critic", {"network.critic_layer_norm": False, "network.critic_hidden_sizes": None}),
+    Variant("one_step_returns", {"optim.n_steps": 1}),
+    Variant("action_history_8", {"env.action_history": 8}),
+    Variant("batch_1024_utd_1_16", {"optim.batch_size": 1024, "optim.utd_ratio": 0.0625}),
 )
 
 

@@ -266,8 +266,10 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
     inputs["critic"] = ((privileged_layout(src_task, bool(src_cfg["network"].get("critic_memory", False))),
                          privileged_layout(task, bool(cfg.network.get("critic_memory", False))))
                         if asymmetric else inputs["actor"])
-    grown = {net: tuple(src) != tuple(dst) for net, (src, dst) in inputs.items()}
-    if any(grown.values()) and src_channels != dst_channels:
+    # per network: (source input size, this run's, the shared entries' columns where the input grew)
+    reads = {net: (sum(n for _, n in src), sum(n for _, n in dst), shared_columns(src, dst) if tuple(src) != tuple(dst)
+                   else None) for net, (src, dst) in inputs.items()}
+    if any(columns is not None for *_, columns in reads.values()) and src_channels != dst_channels:
         raise ValueError("init_from: a warm start either adds observation entries or maps action channels, "
                          f"not both (source {src_cfg['task']}, observation {saved['obs_dim']} values; this run "
                          f"{task.name}, {obs_dim})")
@@ -278,13 +280,11 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
         if key not in src_state or "param" not in key:
             continue
         src = src_state[key]
-        src_layout, dst_layout = inputs["actor" if key.startswith(ACTOR_PREFIXES) else "critic"]
-        src_in, dst_in = sum(size for _, size in src_layout), sum(size for _, size in dst_layout)
+        src_in, dst_in, columns = reads["actor" if key.startswith(ACTOR_PREFIXES) else "critic"]
         if src.shape == dst.shape:
             dst_state[key] = src.clone()
-        elif tuple(src_layout) != tuple(dst_layout):
-            dst_state[key] = _map_observation(src, dst.clone(), shared_columns(src_layout, dst_layout),
-                                              src_in, dst_in, key)
+        elif columns is not None:
+            dst_state[key] = _map_observation(src, dst.clone(), columns, src_in, dst_in, key)
         else:
             dst_state[key] = _map_channels(src, dst.clone(), src_channels, dst_channels, dst_in)
         copied.append(key)
