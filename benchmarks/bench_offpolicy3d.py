@@ -24,13 +24,16 @@ from quad_mj.rl.config import load_config, train_task
 from quad_mj.rl.reference import collector_like
 from quad_mj.rl.updates import OffPolicyLearner
 
+CHEAP_CRITIC = ["network.critic_hidden_sizes=null", "network.critic_layer_norm=false"]
 VARIANTS = {
     "ddpg": ["algo=ddpg"],
     "td3": ["algo=td3"],
     "sac": ["algo=sac"],
     "td3 policy_delay 1": ["algo=td3", "algo.policy_delay=1"],
-    "td3 critics [128, 128]": ["algo=td3", "network.critic_hidden_sizes=[128,128]"],
+    "td3 critics 128x128": ["algo=td3", "network.critic_hidden_sizes=[128,128]"],
     "td3 batch 1024": ["algo=td3", "optim.batch_size=1024"],
+    "ddpg critics 128x128 no LayerNorm": ["algo=ddpg", *CHEAP_CRITIC],
+    "sac critics 128x128 no LayerNorm": ["algo=sac", *CHEAP_CRITIC],
 }
 UPDATES_PER_CALL = 32
 

@@ -10,7 +10,7 @@ seeds by the matrix's cell check (benchmarks/matrix_cell.py):
 * Stage 3 (goal3d, profile fast3d): >= 90 % of 100 goals of seed 777 held, no crash.
 
 On a quiet 2-core machine a Stage 1 cell takes seconds to a minute, Stage 2 one to three
-minutes, Stage 3 one to two (PPO) or six to ten (DDPG); each is capped by its profile's
+minutes, Stage 3 one to two (PPO), six to ten (DDPG) or 15-19 (TD3, SAC); each is capped by its profile's
 train.max_minutes.
 """
 
@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PROFILES = {"hover": "fast", "pitch": "fast_pitch", "goal3d": "fast3d"}
 CLAIMED = ([("hover", algo) for algo in ("ddpg", "td3", "sac", "ppo")]
            + [("pitch", algo) for algo in ("ddpg", "td3", "sac", "ppo")]
-           + [("goal3d", algo) for algo in ("ddpg", "td3", "ppo")])
+           + [("goal3d", algo) for algo in ("ddpg", "td3", "sac", "ppo")])
 """The cells that meet their criterion on at least 4 of 5 seeds in docs/results.md."""
 
 

@@ -62,13 +62,14 @@ def test_cells_are_checked_on_held_out_seeds_and_reported(tmp_path):
 
 
 def test_each_off_policy_ablation_variant_changes_exactly_its_option_of_the_stage3_recipe():
-    from quad_mj.rl.ablation import VARIANTS
+    from quad_mj.rl.ablation import VARIANTS, variants
     recipe = ["task=goal3d", "profile=fast3d"]
     names = [v.name for v in VARIANTS]
     assert len(set(names)) == len(names) and names[0] == "full"
     for algo in ("ddpg", "td3", "sac"):
         full = flat(load_config(recipe + [f"algo={algo}"]))
-        for variant in VARIANTS[1:]:
+        assert variants(algo)[0].name == "full" and len(variants(algo)) == len(VARIANTS) - 1
+        for variant in variants(algo)[1:]:
             cfg = flat(load_config(recipe + [f"algo={algo}"] + list(variant.overrides)))
             # what the variant sets, and nothing else: a variant that no longer changes the recipe fails here
             assert {key: cfg[key] for key in variant.changes} == variant.changes, (algo, variant.name)

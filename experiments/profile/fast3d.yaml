@@ -73,7 +73,7 @@ eval:
 per_algo:
   # The off-policy methods on Stage 3 (docs/results.md: with this block DDPG met the criterion on
   # seeds 0-4 in 378-654 s (Dec 15 host), TD3 on 4 of seeds 0-4 in 20 minutes (88-98 % of the
-  # held-out goals held), SAC on 2 of seeds 0-4): 32 drones in this process (their updates,
+  # held-out goals held), SAC on 5 of seeds 0-4 with its cheaper critics): 32 drones in this process (their updates,
   # not the env, bound the run), the curriculum over 1M decisions (about what they collect in 10
   # minutes), a critic that sees the privileged state, inputs normalized inside the networks,
   # 3-step returns and wider LayerNorm critics (each a named option, docs/training.md; one at a
@@ -95,4 +95,10 @@ per_algo:
                        # of [-1, 1]; with it, 92 % of the held-out goals held, none crashed at 19 min)
     <<: *offpolicy3d
     algo: {policy_noise_relative: true}
-  sac: *offpolicy3d
+  sac:                 # the same block with [128, 128] critics and no LayerNorm: 2.1x the updates per
+                       # second (benchmarks/bench_offpolicy3d.py, one thread: 152 against 71); on tuning
+                       # seeds 10 and 11 (two runs at a time, one thread each) the criterion at 1087 s and
+                       # 839 s, then on seeds 0-4 at 849-1089 s (5/5; the block's LayerNorm critics: 2/5)
+    <<: *offpolicy3d
+    network: {asymmetric_critic: true, observation_norm: true, critic_hidden_sizes: [128, 128],
+              critic_layer_norm: false}

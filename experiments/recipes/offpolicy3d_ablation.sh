@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # What each off-policy option on Stage 3 is worth (docs/results.md, "Off-policy options one at a
 # time"): fast3d's per_algo block for ALGO (asymmetric critic, observation normalization, [256, 256]
-# LayerNorm critics, 3-step returns) trained in full, with each of its options taken out one at a
+# LayerNorm critics (SAC: [128, 128] without LayerNorm), 3-step returns) trained in full, with each of its options taken out one at a
 # time, and with each option the issue list names but the block leaves off put in (an action
 # history, larger batches at a lower update-to-data ratio). Every variant trains MINUTES on one
 # torch thread (train.threads=1), PARALLEL at a time, so that all of them share the machine
@@ -19,7 +19,7 @@ QUAD_MJ=${QUAD_MJ:-quad-mj}
 PYTHON=${PYTHON:-python}
 export OUT ALGO SEED MINUTES QUAD_MJ PYTHON
 mkdir -p "$OUT"
-"$PYTHON" -m quad_mj.rl.ablation |   # one "name overrides..." line per variant
+"$PYTHON" -m quad_mj.rl.ablation "$ALGO" |   # one "name overrides..." line per variant of ALGO
   xargs -P "$PARALLEL" -L 1 bash -c '
     run=$OUT/${ALGO}_s${SEED}_$0
     if [ -f "$run/criterion.json" ]; then echo "skip $run (done)"; exit 0; fi
