@@ -1,7 +1,7 @@
 """Gradient updates per second of the Stage 3 off-policy learners (the ``fast3d`` profile's
-per-algorithm block: [128, 128] actor, [256, 256] LayerNorm critics that see the privileged
-state, observation normalization, 3-step returns, batch 256), by torch thread count, with
-variants of the recipe. The trainer's learner (:class:`quad_mj.rl.updates.OffPolicyLearner`)
+per-algorithm block: [128, 128] actor, [256, 256] LayerNorm critics (SAC: [128, 128] without
+LayerNorm) that see the privileged state, observation normalization, 3-step returns, batch 256),
+by torch thread count, with variants of the recipe. The trainer's learner (:class:`quad_mj.rl.updates.OffPolicyLearner`)
 on a replay buffer of 100k random transitions; the variants in interleaved rounds, the median
 of three reported.
 
@@ -33,7 +33,7 @@ VARIANTS = {
     "td3 critics 128x128": ["algo=td3", "network.critic_hidden_sizes=[128,128]"],
     "td3 batch 1024": ["algo=td3", "optim.batch_size=1024"],
     "ddpg critics 128x128 no LayerNorm": ["algo=ddpg", *CHEAP_CRITIC],
-    "sac critics 128x128 no LayerNorm": ["algo=sac", *CHEAP_CRITIC],
+    "sac critics 256x256 LayerNorm": ["algo=sac", "network.critic_hidden_sizes=[256,256]", "network.critic_layer_norm=true"],
 }
 UPDATES_PER_CALL = 32
 
