@@ -7,7 +7,8 @@ import json
 import sys
 from pathlib import Path
 
-
+import numpy as np
+import pytest
 from omegaconf import OmegaConf
 
 from quad_mj.rl.config import load_config
@@ -109,3 +110,28 @@ def test_ablation_report_lists_finished_variants_in_order_with_their_numbers(tmp
     assert len(lines) == 4
     assert lines[2] == "| full | 10 | 95% / 0% / 4.6 cm (met) | 512 s, 230k | 250k, 62.5k | 2.1 |"
     assert lines[3].startswith("| one_step_returns | 10 | 41% / 7% / 4.6 cm | not met |")
+
+
+def test_integral_use_reads_the_integral_gain_of_a_linear_actor_and_the_suite_offsets(tmp_path):
+    """benchmarks/integral_use.py on an actor whose answer is known: a linear map whose integral
+    columns are k_axis times its position-error columns on the channel of each axis."""
+    from quad_mj.tasks import get_task
+    use = load("integral_use")
+    task = get_task("goal3d").with_options(error_integral=0.5)
+    layout = task.observation_layout
+    columns = use.spans(layout)
+    weights = np.zeros((sum(size for _, size in layout), 4))
+    gains = (0.3, 0.45, 0.8)
+    for axis, channel in use.AXIS_CHANNEL.items():
+        weights[columns["position_error"][axis], channel] = -2.0 - axis
+        weights[columns["error_integral"][axis], channel] = gains[axis] * (-2.0 - axis)
+        weights[columns["euler"][axis], channel] = 5.0          # other inputs do not enter the ratio
+    assert np.allclose(use.integral_gains(lambda obs: np.tanh(obs @ weights + 0.1), layout), gains, rtol=2e-2)
+    with pytest.raises(SystemExit, match="does not observe env.error_integral"):
+        use.integral_gains(lambda obs: obs[:, :4], get_task("goal3d").observation_layout)
+    suite = tmp_path / "robust_suite"
+    suite.mkdir()
+    flights = [{"final_position": [1.0 + dx, 2.0, 3.0 - dx], "goal": [1.0, 2.0, 3.0], "crashed": False}
+               for dx in (0.01, -0.03, 0.05)] + [{"final_position": [9, 9, 9], "goal": [0, 0, 0], "crashed": True}]
+    (suite / "metrics.json").write_text(json.dumps({"episodes": flights}))
+    assert np.allclose(use.suite_offsets(tmp_path), [0.03, 0.0, 0.03])
