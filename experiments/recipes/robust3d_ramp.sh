@@ -16,7 +16,7 @@
 #                   commands what the nominal one did (train.init_rescale), and PPO's learning
 #                   rate at 3e-4 (optim.lr; the nominal phase keeps fast3d's 1e-3).
 #                   docs/sim2real.md, run (G): 79 % of the robustness suite held, 3 % crashed
-#                   (seed 0, 20 minutes); at alpha_T 0.5, run (F): 73 % / 3 % (seed 1: 52 % / 5 %);
+#                   (seed 0, 20 minutes; seed 1: 67 % / 5 %); at alpha_T 0.5, run (F): 73 % / 3 % (seed 1: 52 % / 5 %);
 #                   at lr 1e-3, run (C): 60 % / 4 % (seed 1: 61 % / 6 %); with the integral's
 #                   weights at zero as well, run (B): 46 % / 6 %; with robust3d.sh's alpha_T 0.3
 #                   and 30 % torque, and no rescale either, run (A): 15 % / 28 %.
