@@ -1,9 +1,9 @@
 """Gradient updates per second of the Stage 3 off-policy learners (the ``fast3d`` profile's
 per-algorithm block: [128, 128] actor, [256, 256] LayerNorm critics (SAC: [128, 128] without
 LayerNorm) that see the privileged state, observation normalization, 3-step returns, batch 256),
-by torch thread count, with variants of the recipe. The trainer's learner (:class:`quad_mj.rl.updates.OffPolicyLearner`)
-on a replay buffer of 100k random transitions; the variants in interleaved rounds, the median
-of three reported.
+by torch thread count, with variants of the recipe. The trainer's learner
+(:class:`quad_mj.rl.updates.OffPolicyLearner`) on a replay buffer of 100k random transitions; the
+variants in interleaved rounds, the median of three reported.
 
     .venv/bin/python benchmarks/bench_offpolicy3d.py                    # every variant, 1 and 2 threads
     .venv/bin/python benchmarks/bench_offpolicy3d.py td3,sac 1,2
@@ -24,7 +24,6 @@ from quad_mj.rl.config import load_config, train_task
 from quad_mj.rl.reference import collector_like
 from quad_mj.rl.updates import OffPolicyLearner
 
-CHEAP_CRITIC = ["network.critic_hidden_sizes=null", "network.critic_layer_norm=false"]
 VARIANTS = {
     "ddpg": ["algo=ddpg"],
     "td3": ["algo=td3"],
@@ -32,7 +31,7 @@ VARIANTS = {
     "td3 policy_delay 1": ["algo=td3", "algo.policy_delay=1"],
     "td3 critics 128x128": ["algo=td3", "network.critic_hidden_sizes=[128,128]"],
     "td3 batch 1024": ["algo=td3", "optim.batch_size=1024"],
-    "ddpg critics 128x128 no LayerNorm": ["algo=ddpg", *CHEAP_CRITIC],
+    "ddpg critics 128x128 no LayerNorm": ["algo=ddpg", "network.critic_hidden_sizes=[128,128]", "network.critic_layer_norm=false"],
     "sac critics 256x256 LayerNorm": ["algo=sac", "network.critic_hidden_sizes=[256,256]", "network.critic_layer_norm=true"],
 }
 UPDATES_PER_CALL = 32
