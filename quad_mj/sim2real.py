@@ -109,8 +109,11 @@ randomize, +-10 % thrust coefficient with +-1 % between rotors, a motor lag from
 the nominal 76 ms, slowing down up to twice as slowly (measured Crazyflie motors: 0.05-0.09 s up,
 0.07-0.3 s down), and a 1 mm centre-of-mass offset per axis. The last two are sized by the
 task's torque scale (0.05 N m roll and pitch, the paper's): 1 mm of offset takes 0.010 N m and 1 %
-of rotor mismatch up to 0.005 N m of it; 3 mm and 3 % (the first preset) took 0.029 and 0.016 N m,
-more than a policy limited to a fraction of that scale can hold (docs/sim2real.md)."""
+on one rotor 0.005 N m of it; 3 mm and 3 % (the first preset) took 0.029 and 0.016 N m, more than a
+policy limited to a fraction of that scale can hold (docs/sim2real.md). Together, on the heaviest,
+thrust-poorest draws, the steady torque command that holds a drawn plant level
+(:func:`holding_command`) reaches 0.53 of the scale: a policy needs a torque bound
+(``network.action_limit``) above that, and room to turn with on top."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -286,6 +289,65 @@ def toward_nominal(draw: Mapping[str, np.ndarray], scale: float) -> dict[str, np
         return dict(draw)
     return {name: scale * np.asarray(v) if name == "com_offset" else 1.0 + scale * (np.asarray(v) - 1.0)
             for name, v in draw.items()}
+
+
+def plant_allocation(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> np.ndarray:
+    """M of (27) for a drawn plant, about its centre of mass: (T, tau_x, tau_y, tau_z) = M w^2.
+
+    Each rotor's c_t, c_q carry the draw's multipliers and its mismatch, its arm the arm-length
+    multiplier, and its lever arm is taken from the displaced centre of mass c: the thrust of
+    rotor i gives (y_i - c_y, -(x_i - c_x), 0) c_t,i w_i^2, as in (19).
+    """
+    ct = nominal.ct * draw["ct"] * draw["rotor_mismatch"]
+    cq = nominal.cq * draw["cq"] * draw["rotor_mismatch"]
+    rotor = nominal.rotor_positions.copy()
+    rotor[:, :2] *= draw["arm_length"]
+    lever = rotor - np.asarray(draw["com_offset"])
+    return np.stack([ct, ct * lever[:, 1], -ct * lever[:, 0], -nominal.spin_directions * cq])
+
+
+def holding_command(nominal: Airframe, draw: Mapping[str, np.ndarray], g: float = 9.81) -> np.ndarray:
+    """The (T, tau_x, tau_y, tau_z) command [N, N m] the nominal mixer (28) must be given for a
+    drawn plant to hover level: its weight in thrust and no torque about its centre of mass.
+
+    The mixer turns a command u into w^2 = M_nom^+ u, the plant makes M_plant w^2
+    (:func:`plant_allocation`), so u solves M_plant M_nom^+ u = (m g, 0, 0, 0). A centre-of-mass
+    offset and a rotor mismatch need a steady torque command; a policy whose torque channels are
+    bounded below it (``network.action_limit`` times the task's ``tau_scale``) cannot hold the
+    drone level at all. Rotor-speed limits are not applied (hover is far inside them).
+    """
+    mass = nominal.mass * float(draw["mass"])
+    through = plant_allocation(nominal, draw) @ nominal.allocation_pinv
+    return np.linalg.solve(through, np.array([mass * g, 0.0, 0.0, 0.0]))
+
+
+def torque_share_to_hold(nominal: Airframe, draws: list[Mapping[str, np.ndarray]],
+                         tau_scale) -> np.ndarray:
+    """(n, 3) |tau| of :func:`holding_command` as a share of the task's torque scale, per draw
+    and axis: the least torque bound (``network.action_limit``) a policy needs to hold each
+    drawn plant level (axes whose scale is 0 read 0)."""
+    scale = np.asarray(tau_scale, dtype=float)
+    need = np.abs(np.stack([holding_command(nominal, d)[1:] for d in draws]))
+    return np.divide(need, scale, out=np.zeros_like(need), where=scale > 0)
+
+
+def torque_bound_shortfall(plant: PlantRandomization, nominal: Airframe, tau_scale, channels,
+                           bound, draws: int = 2000, seed: int = 0) -> tuple[float, np.ndarray]:
+    """How many of ``plant``'s draws a policy bounded to ``bound`` (its action bound per unlocked
+    channel of ``channels``, as ``network.action_limit``) cannot hold level, and the bound each
+    unlocked torque channel would need to hold them all: -> (share of draws, needed bound per
+    channel, 0 for the thrust). ``draws`` draws of a fixed seed (:func:`torque_share_to_hold`);
+    a locked torque axis is not counted (the task does not fly it)."""
+    rng = np.random.default_rng(seed)
+    share = torque_share_to_hold(nominal, [plant.sample(rng) for _ in range(int(draws))], tau_scale)
+    needed, short = np.zeros(len(channels)), np.zeros(len(share), dtype=bool)
+    for k, channel in enumerate(channels):
+        if channel == 0:
+            continue
+        need = share[:, channel - 1]
+        needed[k] = need.max()
+        short |= need > bound[k]
+    return float(short.mean()), needed
 
 
 # ---- applying a plant draw to a batch's per-simulation model fields ----------------------------

@@ -9,13 +9,15 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
+from quad_mj.airframe import Airframe
 from quad_mj.envs.core import PRIVILEGED_DIM, ConditionsCurriculum, QuadTaskCore
 from quad_mj.physics import BatchSimulator
 from quad_mj.rl.config import load_config, train_task
 from quad_mj.rl.curriculum import conditions_curriculum_of
+from quad_mj.rl.train import warn_unholdable_plants
 from quad_mj.sim2real import (NOMINAL, PRESETS, SIM2REAL, PlantRandomization, SensorModel, Sim2Real, WindModel,
-                              from_config, leave_one_out, toward_nominal)
-from quad_mj.tasks import get_task
+                              from_config, holding_command, leave_one_out, torque_bound_shortfall, toward_nominal)
+from quad_mj.tasks import InitialStateSampler, get_task
 
 H, G = 0.005, 9.81
 
@@ -90,6 +92,83 @@ def test_thrust_coefficient_error_shows_and_single_drone_plants_are_private():
     assert (core.sim.qvel[0, 2]) / H == pytest.approx(-0.1 * G, rel=1e-6)
     assert core.sim.qpos[0, 2] < z0
     assert BatchSimulator().model.actuator_gainprm[0, 0] == pytest.approx(1.4865e-7)
+
+
+def nominal_draw(**changes):
+    draw = PlantRandomization().sample(np.random.default_rng(0))
+    draw.update({k: np.asarray(v, dtype=float) for k, v in changes.items()})
+    return draw
+
+
+def test_holding_command_against_hand_derived_torques():
+    """A centre of mass displaced by c needs the roll and pitch torque (c_y m g, -c_x m g) about the
+    body origin to hold level; a rotor whose c_t is mu_i times the nominal needs w_i^2 = m g /
+    (4 c_t mu_i) (each rotor a quarter of the weight), which the nominal mixer reads as the torque
+    sum_i (y_i, -x_i) m g / (4 mu_i)."""
+    frame = Airframe()
+    weight = frame.mass * G
+    u = holding_command(frame, nominal_draw(com_offset=[0.002, -0.001, 0.004]))
+    np.testing.assert_allclose(u, [weight, -0.001 * weight, -0.002 * weight, 0.0], atol=1e-12)
+    mu = np.array([1.01, 0.99, 1.0, 1.02])
+    u = holding_command(frame, nominal_draw(rotor_mismatch=mu))
+    r = frame.rotor_positions
+    w2 = weight / (4 * frame.ct * mu)
+    assert u[0] == pytest.approx(frame.ct * w2.sum())
+    np.testing.assert_allclose(u[1:3], [frame.ct * (r[:, 1] * w2).sum(), -frame.ct * (r[:, 0] * w2).sum()],
+                               rtol=1e-10)
+    np.testing.assert_allclose(u[3], -frame.cq * (frame.spin_directions * w2).sum(), rtol=1e-10)
+    heavy = holding_command(frame, nominal_draw(mass=1.2, ct=0.9, arm_length=0.95))
+    np.testing.assert_allclose(heavy, [1.2 * weight / 0.9, 0, 0, 0], atol=1e-9)   # c_t x 0.9: ask 1 / 0.9 more
+
+
+def test_holding_command_holds_the_drawn_plant_level_in_mujoco():
+    """The drawn plant flown with the holding command's torques stops turning once the motors have
+    caught up (their lag), where the zero torque command spins it up at tau / I."""
+    offset = 0.001
+    plant = PlantRandomization(com_offset=(offset, offset))
+    task = get_task("goal3d").with_options(sim2real=Sim2Real(plant=plant), dwell_time=math.inf, horizon=100.0,
+                                           initial_state=InitialStateSampler(position_std=(0.0, 0.0, 0.0)))
+    frame = Airframe()
+    u = holding_command(frame, nominal_draw(com_offset=[offset] * 3))
+    hold = np.concatenate([[0.0], u[1:] / np.asarray(task.tau_scale)])
+    rates = {}
+    for name, action in (("zero", np.zeros(4)), ("hold", hold)):
+        core = QuadTaskCore(task, 1, seed=0)
+        core.reset()
+        history = []
+        for _ in range(120):
+            core.step(action[None])
+            history.append(core.sim.qvel[0, 3:5].copy())
+        rates[name] = np.array(history)
+    spin_up = (rates["zero"][-1] - rates["zero"][-41]) / (40 * H)          # over the last 0.2 s
+    np.testing.assert_allclose(np.abs(spin_up), frame.mass * G * offset / frame.inertia[0], rtol=0.05)
+    assert np.abs(rates["hold"][-1] - rates["hold"][-41]).max() / (40 * H) < 0.03 * np.abs(spin_up).min()
+
+
+def test_torque_bound_shortfall_names_the_bound_that_holds_every_draw():
+    """A 2 mm offset on both axes takes m g 0.002 = 0.0201 N m, 0.401 of the 0.05 N m scale."""
+    plant = PlantRandomization(com_offset=(0.002, 0.002))
+    task = get_task("goal3d")
+    need = Airframe().mass * G * 0.002 / 0.05
+    short, needed = torque_bound_shortfall(plant, Airframe(), task.tau_scale, task.channels, [1.0, 0.4, 0.4, 0.3], 5)
+    assert short == 1.0
+    np.testing.assert_allclose(needed, [0.0, need, need, 0.0], atol=1e-12)
+    assert torque_bound_shortfall(plant, Airframe(), task.tau_scale, task.channels, [1.0, 0.41, 0.41, 0.3], 5)[0] == 0
+    short, needed = torque_bound_shortfall(SIM2REAL.plant, Airframe(), task.tau_scale, task.channels,
+                                           [1.0, 0.4, 0.4, 0.3])
+    assert 0.0 < short < 0.05 and 0.4 < needed[1] < 0.8 and needed[3] < 0.3
+
+
+def test_training_warns_of_plants_the_action_bound_cannot_hold(capsys):
+    cfg = load_config(["algo=ppo", "task=goal3d", "profile=fast3d", "env.sim2real=sim2real",
+                       "network.action_limit=[1.0,0.4,0.4,0.3]"])
+    warn_unholdable_plants(train_task(cfg), cfg)
+    err = capsys.readouterr().err
+    assert "of env.randomization's plant draws need a steady torque beyond network.action_limit" in err
+    cfg = load_config(["algo=ppo", "task=goal3d", "profile=fast3d", "env.sim2real=sim2real",
+                       "network.action_limit=[1.0,0.8,0.8,0.3]"])
+    warn_unholdable_plants(train_task(cfg), cfg)
+    assert capsys.readouterr().err == ""
 
 
 # ---- sensors ----------------------------------------------------------------------------------

@@ -19,6 +19,7 @@ import logging
 import math
 import os
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -31,11 +32,11 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer
 from tqdm import tqdm
 
 from quad_mj.envs.core import privileged_dim
-from quad_mj.rl.agents import make_agent
+from quad_mj.rl.agents import action_limit, make_agent
 from quad_mj.rl.checkpoint import (BEST_POLICY, CHECKPOINT, restore, save_best_policy, save_checkpoint,
                                    warm_start)
 from quad_mj.rl.collectors import make_collector
-from quad_mj.rl.config import episode_budget, load_config, run_dir_of, train_task, usable_cores
+from quad_mj.rl.config import airframe_of, episode_budget, load_config, run_dir_of, train_task, usable_cores
 from quad_mj.rl.curriculum import conditions_curriculum_of, curriculum_of
 from quad_mj.rl.evaluate import evaluate_agent, evaluation_score
 from quad_mj.rl.normalization import update_observation_norms
@@ -43,6 +44,7 @@ from quad_mj.rl.nstep import n_step_transitions
 from quad_mj.rl.runlog import RunLog
 from quad_mj.rl.train_env import TrainEnvFactory
 from quad_mj.rl.updates import OffPolicyLearner, PPOLearner, n_steps_of
+from quad_mj.sim2real import torque_bound_shortfall
 
 
 # ---- the loop --------------------------------------------------------------------------------
@@ -126,6 +128,23 @@ def eval_line(counters: dict, result: dict) -> str:
             + (" -- SOLVED" if result["solved"] else ""))
 
 
+def warn_unholdable_plants(task, cfg: DictConfig) -> None:
+    """Say so when the plant randomization draws drones that need a steadier torque to hold level
+    than the actor's bound lets it command (a centre-of-mass offset, a rotor mismatch): those
+    drones crash whatever the policy learns."""
+    if not task.sim2real.plant.active:
+        return
+    bound = action_limit(task.action_dim, cfg).numpy()
+    share, needed = torque_bound_shortfall(task.sim2real.plant, airframe_of(cfg), task.tau_scale,
+                                           task.channels, bound)
+    if share > 0:
+        wanted = ", ".join(f"{max(b, n):.2f}" if c else f"{b:g}" for c, b, n in zip(task.channels, bound, needed))
+        print(f"quad-mj train: warning: {share:.1%} of env.randomization's plant draws need a steady torque "
+              f"beyond network.action_limit ({', '.join(f'{b:g}' for b in bound)}) to hold level, and cannot be "
+              f"flown; a bound of at least [{wanted}] holds every draw (quad_mj.sim2real.holding_command)",
+              file=sys.stderr)
+
+
 def train(cfg: DictConfig) -> dict:
     """Train one agent; returns a summary (also written to RUN_DIR/summary.json)."""
     set_threads(cfg)
@@ -134,6 +153,7 @@ def train(cfg: DictConfig) -> dict:
     torchrl_logger.setLevel(logging.WARNING)   # a default run shows progress, evaluations, summary
     run_dir = run_dir_of(cfg)
     task = train_task(cfg)
+    warn_unholdable_plants(task, cfg)
     budget = episode_budget(cfg)
     resume = bool(cfg.resume) and (run_dir / CHECKPOINT).is_file()
     if cfg.resume and not resume:
