@@ -169,6 +169,10 @@ def test_training_warns_of_plants_the_action_bound_cannot_hold(capsys):
                        "network.action_limit=[1.0,0.8,0.8,0.3]"])
     warn_unholdable_plants(train_task(cfg), cfg)
     assert capsys.readouterr().err == ""
+    # the preset's absolute 1 mm offset on a 27 g airframe, whose torque scale is scaled by inertia
+    cfg = load_config(["algo=ppo", "task=goal3d", "profile=fast3d", "env.sim2real=sim2real", "env.airframe=crazyflie"])
+    warn_unholdable_plants(train_task(cfg), cfg)
+    assert "a bound of at least [1, 5." in capsys.readouterr().err
 
 
 # ---- sensors ----------------------------------------------------------------------------------

@@ -33,7 +33,7 @@ RAMP=${4:-3000000}
 FAST_MINUTES=${FAST_MINUTES:-15}
 shift $(( $# < 4 ? $# : 4 ))
 source "$(dirname "${BASH_SOURCE[0]}")/robust_phases.sh"
-CONDITIONS=(env.sim2real=sim2real env.alpha_thrust=0.8 "network.action_limit=[1.0,0.4,0.4,0.3]" train.curriculum=null
+CONDITIONS=(env.sim2real=sim2real env.alpha_thrust=0.8 "network.action_limit=[1.0,0.8,0.8,0.3]" train.curriculum=null
             env.error_integral=0.5 env.error_integral_radius=0.3 optim.lr=3e-4)
 WARM=(train.init_rescale=true train.init_integral_gain=1.0 "train.conditions_curriculum={scale_from: 0.0, env_steps: $RAMP}")
 mkdir -p "$OUT"
