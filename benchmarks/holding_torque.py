@@ -3,9 +3,9 @@ torque each drawn plant needs with the nominal mixer (:func:`quad_mj.sim2real.ho
 a centre-of-mass offset and a rotor mismatch), as a share of the task's torque scale, over the
 held-out robustness suite's 100 draws and over 20000 draws of the sim2real preset.
 
-    python benchmarks/holding_torque.py                  # against the bound [1.0, 0.4, 0.4, 0.3]
-    python benchmarks/holding_torque.py 1.0,0.8,0.8,0.3  # another network.action_limit
-    python benchmarks/holding_torque.py RUN_DIR          # a run's suite flights: crashes by share
+    python benchmarks/holding_torque.py                  # against the recipe's bound [1.0, 0.8, 0.8, 0.3]
+    python benchmarks/holding_torque.py 1.0,0.4,0.4,0.3  # another network.action_limit
+    python benchmarks/holding_torque.py RUN_DIR          # a run's bound and its suite's crashes
 
 A drone whose share exceeds the bound on an axis cannot be held level by any policy with that
 bound; one just below it has no torque left to turn with.
@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from quad_mj.airframe import Airframe
 from quad_mj.envs.core import QuadTaskCore
@@ -30,6 +31,8 @@ PLANT_LAYOUT = {"mass": slice(0, 1), "inertia": slice(1, 4), "arm_length": slice
                 "rpm_min": slice(9, 10), "rpm_max": slice(10, 11), "com_offset": slice(11, 14),
                 "rotor_mismatch": slice(14, 18)}
 """The columns of ``QuadTaskCore.conditions.plant_state``."""
+RECIPE_BOUND = (1.0, 0.8, 0.8, 0.3)
+"""``network.action_limit`` of experiments/recipes/robust3d_ramp.sh."""
 
 
 def suite_draws() -> list[dict]:
@@ -42,7 +45,10 @@ def suite_draws() -> list[dict]:
 
 def main(argv: list[str]) -> int:
     run = Path(argv[0]) if argv and Path(argv[0]).is_dir() else None
-    bound = np.array([1.0, 0.4, 0.4, 0.3]) if run or not argv else np.array([float(v) for v in argv[0].split(",")])
+    if run is not None:
+        bound = np.asarray(OmegaConf.load(run / "config.yaml").network.action_limit, dtype=float)
+    else:
+        bound = np.array([float(v) for v in argv[0].split(",")] if argv else RECIPE_BOUND)
     task, frame = get_task("goal3d"), Airframe()
     suite = torque_share_to_hold(frame, suite_draws(), task.tau_scale)
     rng = np.random.default_rng(0)

@@ -11,19 +11,21 @@
 #                   1.0/s times its position-error ones, a PI prior: train.init_integral_gain),
 #                   full-distance goals, a thrust channel of hover x (1 +- 0.8) (a drone of
 #                   mass x 1.2 and c_t x 0.9 needs 1.33 x the nominal hover thrust; at +- 0.5 the
-#                   channel left it 1.5), 40 % of the roll and pitch and 30 % of the yaw torque
-#                   scale, and the warm-started actor's mean rows scaled so that it first
-#                   commands what the nominal one did (train.init_rescale), and PPO's learning
-#                   rate at 3e-4 (optim.lr; the nominal phase keeps fast3d's 1e-3).
-#                   docs/sim2real.md, run (G): 79 % of the robustness suite held, 3 % crashed
-#                   (seed 0, 20 minutes; seed 1: 67 % / 5 %; seed 2: 62 % / 5 %).
+#                   channel left it 1.5), 80 % of the roll and pitch and 30 % of the yaw torque
+#                   scale (the preset's draws need up to 0.53 and 0.22 of it to hold level,
+#                   quad_mj.sim2real.holding_command; at 0.4 two of the suite's plants could not be
+#                   held), the warm-started actor's mean rows scaled so that it first commands
+#                   what the nominal one did (train.init_rescale), and PPO's learning rate at 3e-4
+#                   (optim.lr; the nominal phase keeps fast3d's 1e-3). docs/sim2real.md, run (J):
+#                   95 % of the robustness suite held, 1 % crashed (seed 0, 20 minutes; seed 1:
+#                   96 % / 0 %).
 #   3. OUT/decide25ms: the same conditions in full, deciding every 25 ms instead of 50 ms
 #                   (env.action_repeat=5, the discount per decision optim.gamma=0.995 so that the
 #                   discount per second stays fast3d's), FAST_MINUTES (15) more. docs/sim2real.md,
-#                   run (H): 87 % held, 4 % crashed (seed 0; seed 1: 81 % / 4 %; seed 2: 79 % / 3 %).
+#                   run (K): 100 % held, 0 % crashed, 3.2 cm median (seed 0; seed 1: 98 % / 1 %).
 #   4. OUT:         the same, deciding every 10 ms (env.action_repeat=2, optim.gamma=0.998),
-#                   FAST_MINUTES more. docs/sim2real.md, run (I): 91 % held, 3 % crashed, 3.7 cm
-#                   median (seed 0; seeds 1-4: 89 / 82 / 88 / 86 % held, 3-4 % crashed).
+#                   FAST_MINUTES more. docs/sim2real.md, run (L): 99 % held, 1 % crashed, 2.9 cm
+#                   median (seed 0; seed 1: 98 % / 0 % / 2.7 cm).
 # Usage: [FAST_MINUTES=15] bash experiments/recipes/robust3d_ramp.sh [OUT=runs/robust_ramp/ppo_s0] [SEED=0] [MINUTES=20] [RAMP=3000000] [extra overrides...]
 set -euo pipefail
 OUT=${1:-runs/robust_ramp/ppo_s0}
