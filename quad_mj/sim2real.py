@@ -291,6 +291,15 @@ def toward_nominal(draw: Mapping[str, np.ndarray], scale: float) -> dict[str, np
             for name, v in draw.items()}
 
 
+def drawn_rotors(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each rotor's c_t and c_q (the draw's multipliers times its mismatch) and hub position (x and
+    y scaled by the arm-length multiplier) -> (ct (4,), cq (4,), positions (4, 3))."""
+    rotor = nominal.rotor_positions.copy()
+    rotor[:, :2] *= draw["arm_length"]
+    return (nominal.ct * draw["ct"] * draw["rotor_mismatch"], nominal.cq * draw["cq"] * draw["rotor_mismatch"],
+            rotor)
+
+
 def plant_allocation(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> np.ndarray:
     """M of (27) for a drawn plant, about its centre of mass: (T, tau_x, tau_y, tau_z) = M w^2.
 
@@ -298,15 +307,12 @@ def plant_allocation(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> np.nd
     multiplier, and its lever arm is taken from the displaced centre of mass c: the thrust of
     rotor i gives (y_i - c_y, -(x_i - c_x), 0) c_t,i w_i^2, as in (19).
     """
-    ct = nominal.ct * draw["ct"] * draw["rotor_mismatch"]
-    cq = nominal.cq * draw["cq"] * draw["rotor_mismatch"]
-    rotor = nominal.rotor_positions.copy()
-    rotor[:, :2] *= draw["arm_length"]
+    ct, cq, rotor = drawn_rotors(nominal, draw)
     lever = rotor - np.asarray(draw["com_offset"])
     return np.stack([ct, ct * lever[:, 1], -ct * lever[:, 0], -nominal.spin_directions * cq])
 
 
-def holding_command(nominal: Airframe, draw: Mapping[str, np.ndarray], g: float = 9.81) -> np.ndarray:
+def holding_command(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> np.ndarray:
     """The (T, tau_x, tau_y, tau_z) command [N, N m] the nominal mixer (28) must be given for a
     drawn plant to hover level: its weight in thrust and no torque about its centre of mass.
 
@@ -318,7 +324,7 @@ def holding_command(nominal: Airframe, draw: Mapping[str, np.ndarray], g: float 
     """
     mass = nominal.mass * float(draw["mass"])
     through = plant_allocation(nominal, draw) @ nominal.allocation_pinv
-    return np.linalg.solve(through, np.array([mass * g, 0.0, 0.0, 0.0]))
+    return np.linalg.solve(through, np.array([mass * nominal.g, 0.0, 0.0, 0.0]))
 
 
 def torque_share_to_hold(nominal: Airframe, draws: list[Mapping[str, np.ndarray]],
@@ -360,13 +366,10 @@ PLANT_FIELDS = ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_
 def plant_draw_fields(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The values of :data:`PLANT_FIELDS` for the quad's body, rotor sites and rotor actuators
     for one drone's draw (the rotor sites' x and y scaled by the arm-length multiplier)."""
-    ct = nominal.ct * draw["ct"] * draw["rotor_mismatch"]
-    cq = nominal.cq * draw["cq"] * draw["rotor_mismatch"]
+    ct, cq, rotor = drawn_rotors(nominal, draw)
     spin = nominal.spin_directions
     tm = nominal.motor_time_constant * draw["motor_time_constant"]
     down = tm * draw["motor_time_constant_down"]
-    rotor = nominal.rotor_positions.copy()
-    rotor[:, :2] *= draw["arm_length"]
     return {"body_mass": nominal.mass * draw["mass"],
             "body_inertia": np.asarray(nominal.inertia) * draw["inertia"],
             "body_ipos": draw["com_offset"],
