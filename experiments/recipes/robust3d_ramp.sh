@@ -17,15 +17,17 @@
 #                   held), the warm-started actor's mean rows scaled so that it first commands
 #                   what the nominal one did (train.init_rescale), and PPO's learning rate at 3e-4
 #                   (optim.lr; the nominal phase keeps fast3d's 1e-3). docs/sim2real.md, run (J):
-#                   95 % of the robustness suite held, 1 % crashed (seed 0, 20 minutes; seed 1:
-#                   96 % / 0 %).
+#                   95 % of the robustness suite held, 1 % crashed (seed 0, 20 minutes; seeds 1-3:
+#                   96 / 98 / 97 % held, none crashed).
 #   3. OUT/decide25ms: the same conditions in full, deciding every 25 ms instead of 50 ms
 #                   (env.action_repeat=5, the discount per decision optim.gamma=0.995 so that the
 #                   discount per second stays fast3d's), FAST_MINUTES (15) more. docs/sim2real.md,
-#                   run (K): 100 % held, 0 % crashed, 3.2 cm median (seed 0; seed 1: 98 % / 1 %).
+#                   run (K): 100 % held, 0 % crashed, 3.2 cm median (seed 0; seeds 1-3: 98 / 100 /
+#                   100 % held, 1 / 0 / 0 % crashed).
 #   4. OUT:         the same, deciding every 10 ms (env.action_repeat=2, optim.gamma=0.998),
 #                   FAST_MINUTES more. docs/sim2real.md, run (L): 99 % held, 1 % crashed, 2.9 cm
-#                   median (seed 0; seed 1: 98 % / 0 % / 2.7 cm).
+#                   median (seed 0; seeds 1-3: 98 / 100 / 100 % held, none crashed, 2.7 / 2.7 /
+#                   2.6 cm median: the target of 90 %, no crash, 3 cm).
 # Usage: [FAST_MINUTES=15] bash experiments/recipes/robust3d_ramp.sh [OUT=runs/robust_ramp/ppo_s0] [SEED=0] [MINUTES=20] [RAMP=3000000] [extra overrides...]
 set -euo pipefail
 OUT=${1:-runs/robust_ramp/ppo_s0}
