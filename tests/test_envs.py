@@ -132,7 +132,10 @@ def test_partial_reset_keeps_what_the_decision_showed_the_other_drones():
 
 
 def test_kinematics_kernel_equals_the_numpy_forms():
-    """The C kinematics a reset shows, against (12) and (22)-(23) in numpy, on tumbling states."""
+    """The C kinematics a reset shows, against (12) and (22)-(23) in numpy, on tumbling states.
+
+    To the bit but for the Euler angles: numpy's arctan2 and arcsin take SIMD paths on CPUs with
+    AVX-512, which differ from the C library's by an ulp or two, so those get 4 ulp."""
     rng = np.random.default_rng(7)
     sim = BatchSimulator(num_drones=32)
     sim.reset(None, position=rng.normal(size=(32, 3)), euler=rng.uniform(-3, 3, (32, 3)),
@@ -141,9 +144,12 @@ def test_kinematics_kernel_equals_the_numpy_forms():
     quat = sim.qpos[:, 3:7]
     numpy_form = np.concatenate([sim.qpos[:, 0:3] - goal, euler_zyx(quat), body_velocity(quat, sim.qvel[:, 0:3]),
                                  sim.qvel[:, 3:6]], 1)
-    np.testing.assert_array_equal(kinematics_now(sim.qpos, sim.qvel, goal), numpy_form)
+    exact = np.r_[0:3, 6:12]
+    kernel = kinematics_now(sim.qpos, sim.qvel, goal)
+    np.testing.assert_array_equal(kernel[:, exact], numpy_form[:, exact])
+    np.testing.assert_array_max_ulp(kernel[:, 3:6], numpy_form[:, 3:6], maxulp=4)
     rows = np.array([31, 0, 7])
-    np.testing.assert_array_equal(kinematics_now(sim.qpos, sim.qvel, goal, rows), numpy_form[rows])
+    np.testing.assert_array_equal(kinematics_now(sim.qpos, sim.qvel, goal, rows), kernel[rows])
     with pytest.raises(IndexError, match="rows"):
         kinematics_now(sim.qpos, sim.qvel, goal, np.array([32]))
 
