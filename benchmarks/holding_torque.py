@@ -21,16 +21,12 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from quad_mj.airframe import Airframe
+from quad_mj.envs.conditions import plant_draw_of
 from quad_mj.envs.core import QuadTaskCore
 from quad_mj.rl.evaluate import ROBUST_SEED
 from quad_mj.sim2real import ROBUST_SUITE, SIM2REAL_PLANT, torque_share_to_hold
 from quad_mj.tasks import get_task
 
-PLANT_LAYOUT = {"mass": slice(0, 1), "inertia": slice(1, 4), "arm_length": slice(4, 5), "ct": slice(5, 6),
-                "cq": slice(6, 7), "motor_time_constant": slice(7, 8), "motor_time_constant_down": slice(8, 9),
-                "rpm_min": slice(9, 10), "rpm_max": slice(10, 11), "com_offset": slice(11, 14),
-                "rotor_mismatch": slice(14, 18)}
-"""The columns of ``QuadTaskCore.conditions.plant_state``."""
 RECIPE_BOUND = (1.0, 0.8, 0.8, 0.3)
 """``network.action_limit`` of experiments/recipes/robust3d_ramp.sh."""
 
@@ -39,8 +35,7 @@ def suite_draws() -> list[dict]:
     """The robustness suite's 100 plant draws, as its flights get them (the core of seed ROBUST_SEED)."""
     core = QuadTaskCore(get_task("goal3d").with_options(sim2real=ROBUST_SUITE), 100, seed=ROBUST_SEED)
     core.reset()
-    return [{name: row[cols] if cols.stop - cols.start > 1 else row[cols][0] for name, cols in PLANT_LAYOUT.items()}
-            for row in core.conditions.plant_state]
+    return [plant_draw_of(row) for row in core.conditions.plant_state]
 
 
 def main(argv: list[str]) -> int:

@@ -136,13 +136,12 @@ class Airframe:
         Thrust ct w_i^2 along +z at r_i gives r_i x F = (y_i, -x_i, 0) ct w_i^2; the drag
         reaction on the body is -s_i cq w_i^2 about z.
         """
-        r = self.rotor_positions
-        return np.stack([self.ct * r[:, 1], -self.ct * r[:, 0], -self.spin_directions * self.cq])
+        return self.allocation_matrix[1:]
 
     @property
     def allocation_matrix(self) -> np.ndarray:
         """M of (27): (T, tau_x, tau_y, tau_z) = M w^2, (4, 4)."""
-        return np.vstack([np.full((1, 4), self.ct), self.moment_matrix])
+        return allocation_matrix(np.full(4, self.ct), np.full(4, self.cq), self.rotor_positions, self.spin_directions)
 
     @property
     def allocation_pinv(self) -> np.ndarray:
@@ -168,6 +167,13 @@ class Airframe:
         ty = self.ct * headroom * np.abs(r[:, 0]).sum()
         tz = self.cq * headroom * 4
         return np.array([tx, ty, tz])
+
+
+def allocation_matrix(ct: np.ndarray, cq: np.ndarray, lever: np.ndarray, spin: np.ndarray) -> np.ndarray:
+    """M of (27) from each rotor's own c_t, c_q, lever arm r_i from the centre of mass (4, 3) and
+    spin s_i: (T, tau_x, tau_y, tau_z) = M w^2. Thrust c_t,i w_i^2 along +z at r_i gives
+    r_i x F = (y_i, -x_i, 0) c_t,i w_i^2 (19); the drag reaction is -s_i c_q,i w_i^2 about z."""
+    return np.stack([ct, ct * lever[:, 1], -ct * lever[:, 0], -spin * cq])
 
 
 def _pinv(matrix: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from typing import Mapping
 
 import numpy as np
 
-from quad_mj.airframe import Airframe
+from quad_mj.airframe import Airframe, allocation_matrix
 
 Range = tuple[float, float]
 
@@ -308,8 +308,7 @@ def plant_allocation(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> np.nd
     rotor i gives (y_i - c_y, -(x_i - c_x), 0) c_t,i w_i^2, as in (19).
     """
     ct, cq, rotor = drawn_rotors(nominal, draw)
-    lever = rotor - np.asarray(draw["com_offset"])
-    return np.stack([ct, ct * lever[:, 1], -ct * lever[:, 0], -nominal.spin_directions * cq])
+    return allocation_matrix(ct, cq, rotor - np.asarray(draw["com_offset"]), nominal.spin_directions)
 
 
 def holding_command(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> np.ndarray:

@@ -10,6 +10,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from quad_mj.airframe import Airframe
+from quad_mj.envs.conditions import FlightConditions, plant_draw_of
 from quad_mj.envs.core import PRIVILEGED_DIM, ConditionsCurriculum, QuadTaskCore
 from quad_mj.physics import BatchSimulator
 from quad_mj.rl.config import load_config, train_task
@@ -98,6 +99,17 @@ def nominal_draw(**changes):
     draw = PlantRandomization().sample(np.random.default_rng(0))
     draw.update({k: np.asarray(v, dtype=float) for k, v in changes.items()})
     return draw
+
+
+def test_plant_state_rows_read_back_into_their_draws():
+    rng = np.random.default_rng(3)
+    draws = [SIM2REAL.plant.sample(rng) for _ in range(3)]
+    for draw in draws:
+        back = plant_draw_of(FlightConditions._plant_vector(draw))
+        assert back.keys() == draw.keys()
+        for name, value in draw.items():
+            np.testing.assert_array_equal(back[name], value)
+            assert np.shape(back[name]) == np.shape(value)
 
 
 def test_holding_command_against_hand_derived_torques():

@@ -22,6 +22,19 @@ PLANT_STATE_DIM = 1 + 3 + 1 + 1 + 1 + 1 + 1 + 1 + 1 + 3 + 4
 """The plant draw as the privileged state shows it: every multiplier, and the com offset [m]."""
 
 
+def plant_draw_of(vector: np.ndarray) -> dict[str, np.ndarray]:
+    """A row of :attr:`FlightConditions.plant_state` back into the draw it came from (the dict of
+    :meth:`quad_mj.sim2real.PlantRandomization.sample`)."""
+    shapes = PlantRandomization().sample(np.random.default_rng(0))
+    draw, start = {}, 0
+    for name in PLANT_STATE:
+        size = np.size(shapes[name])
+        value = np.asarray(vector[start:start + size], dtype=float)
+        draw[name] = value.reshape(np.shape(shapes[name]))
+        start += size
+    return draw
+
+
 def unit_vectors(rng: np.random.Generator, n: int, horizontal: bool = False) -> np.ndarray:
     v = rng.standard_normal((n, 3))
     if horizontal:
