@@ -1,9 +1,9 @@
-"""Builds quad_mj's two C libraries: the rotor plugin (quad_mj/rotor/rotor.c), against the pinned
-MuJoCo's headers, and the env kernels (quad_mj/kernels/: Action2RPM and the per-period
+"""Builds quad_mj's two C libraries: the rotor plugin (quad_mj/sim/rotor/rotor.c), against the pinned
+MuJoCo's headers, and the env kernels (quad_mj/sim/kernels/: Action2RPM and the per-period
 bookkeeping), which need no MuJoCo.
 
 Everything else about the package is in pyproject.toml. The plugin is a plain shared library
-(loaded by quad_mj.rotor through ctypes, not imported as a Python module); it links against the
+(loaded by quad_mj.sim.rotor through ctypes, not imported as a Python module); it links against the
 libmujoco of the build environment's mujoco-core wheel and, at run time, binds to the libmujoco
 that ``import mujoco`` has already loaded (same soname).
 """
@@ -39,13 +39,13 @@ class BuildNative(build_ext):
         return EXPORTS[ext.name]   # plain C libraries, loaded with ctypes: no PyInit_
 
 
-ROTOR, KERNELS = "quad_mj.rotor._rotor", "quad_mj.kernels._kernels"
+ROTOR, KERNELS = "quad_mj.sim.rotor._rotor", "quad_mj.sim.kernels._kernels"
 EXPORTS = {ROTOR: ["quad_mj_rotor_abi", "quad_mj_rotor_register", "quad_mj_rotor_last_error"],
            KERNELS: ["quad_mj_mix", "quad_mj_periods"]}
 
 setup(
-    ext_modules=[Extension(ROTOR, sources=["quad_mj/rotor/rotor.c"], extra_compile_args=["-O2"]),
-                 Extension(KERNELS, sources=["quad_mj/kernels/mixer.c", "quad_mj/kernels/periods.c"],
+    ext_modules=[Extension(ROTOR, sources=["quad_mj/sim/rotor/rotor.c"], extra_compile_args=["-O2"]),
+                 Extension(KERNELS, sources=["quad_mj/sim/kernels/mixer.c", "quad_mj/sim/kernels/periods.c"],
                            extra_compile_args=["-O2"], libraries=["m"])],
     cmdclass={"build_ext": BuildNative},
 )

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/accuracy.py [--quick] [--no-plot]
 
 Prints a markdown table: for each open-loop command sequence (``small``: +-5 % sinusoids about
-hover; ``large``: rpm_min <-> rpm_max bang-bang, see quad_mj.validation), each pairing of a
+hover; ``large``: rpm_min <-> rpm_max bang-bang, see validation), each pairing of a
 MuJoCo motor model with an ODE motor model, and each timestep/integrator, the max position,
 attitude, body-rate and rotor-RPM error over 2 s, and the throughput of a BatchSimulator with
 that setting (control steps of Ts = 5 ms per second; for N = 1024, drone-steps per second),
@@ -23,12 +23,15 @@ import statistics
 import time
 from pathlib import Path
 
+import sys
+
 import numpy as np
 
-from quad_mj import reference_ode
-from quad_mj.airframe import Airframe
-from quad_mj.physics import CONTROL_PERIOD, BatchSimulator, Simulator
-from quad_mj.validation import attitude_error, large_sequence, run_mujoco, small_sequence
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))   # the ODE oracle and its comparison
+import reference_ode  # noqa: E402
+from quad_mj.sim.airframe import Airframe  # noqa: E402
+from quad_mj.sim.physics import CONTROL_PERIOD, BatchSimulator, Simulator  # noqa: E402
+from validation import attitude_error  # noqa: E402, large_sequence, run_mujoco, small_sequence
 
 ROOT = Path(__file__).resolve().parent.parent
 

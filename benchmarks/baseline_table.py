@@ -8,7 +8,7 @@
    (path length / mean speed = 3.058 / 0.102 = 30 s), for the mean speed.
 2. For hover, pitch and goal3d: the aggregate over ``--episodes`` starts (and goals) drawn from
    the task's samplers exactly as the env draws its first episodes for ``--seed``
-   (:func:`quad_mj.rollouts.sample_starts`), each flown for ``--seconds``.
+   (:func:`quad_mj.eval.rollouts.sample_starts`), each flown for ``--seconds``.
 
 3. ``--sweep``: the pitch-stage pole sweep behind the default poles (four poles at -w, the
    tilt-rate limit at the torque's angular acceleration): failures (final error > 0.10 m or
@@ -27,11 +27,11 @@ import time
 
 import numpy as np
 
-from quad_mj.airframe import Airframe
-from quad_mj.control import CascadedController
-from quad_mj.metrics import PAPER_SAC_STAGE2, aggregate, format_table, table2_metrics
-from quad_mj.rollouts import dwelt_in_goal, episodes, fly, fly_batch, sample_starts
-from quad_mj.tasks import get_task
+from quad_mj.sim.airframe import Airframe
+from quad_mj.eval.control import CascadedController
+from quad_mj.eval.metrics import PAPER_SAC_STAGE2, aggregate, format_table, table2_metrics
+from quad_mj.eval.rollouts import dwelt_in_goal, episodes, fly, fly_batch, sample_starts
+from quad_mj.tasks.task import get_task
 
 
 def episode_metrics(ep: dict, task) -> dict:

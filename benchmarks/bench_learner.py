@@ -6,7 +6,7 @@ training decisions/s of the Stage 2 and Stage 3 recipes against ``mujoco.rollout
     .venv/bin/python benchmarks/bench_learner.py                     # ~6 min on 2 cores
     .venv/bin/python benchmarks/bench_learner.py sections=learner repeats=3 out=learner.md
 
-The same as ``quad-mj bench`` (quad_mj/bench.py holds the measurements; this script is its
+The same as ``quad-mj bench`` (benchmarks/bench.py holds the measurements; this script is its
 entry point under benchmarks/, next to bench_updates.py, which breaks the learner's speed-ups
 down one by one). Every number is a ratio to a baseline run round-robin in the same process:
 numbers from a loaded machine are upper bounds, so note what else ran.
@@ -14,7 +14,7 @@ numbers from a loaded machine are upper bounds, so note what else ran.
 
 import sys
 
-from quad_mj.bench import main
+from bench import main
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))

@@ -21,7 +21,7 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer
 from quad_mj.envs.core import PRIVILEGED_DIM
 from quad_mj.rl.agents import make_agent
 from quad_mj.rl.config import load_config, train_task
-from quad_mj.rl.reference import collector_like
+from reference_learners import collector_like
 from quad_mj.rl.updates import OffPolicyLearner
 
 VARIANTS = {
@@ -38,7 +38,7 @@ UPDATES_PER_CALL = 32
 
 
 def replay(obs: int, act: int, n: int = 100_000) -> ReplayBuffer:
-    """``n`` transitions as the collector writes them (:func:`quad_mj.rl.reference.collector_like`),
+    """``n`` transitions as the collector writes them (:func:`benchmarks.reference_learners.collector_like`),
     with the privileged state an asymmetric critic reads and the 3-step returns' spacing."""
     gen = torch.Generator().manual_seed(0)
     data = collector_like(n, obs, act, gen)

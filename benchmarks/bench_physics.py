@@ -28,8 +28,8 @@ import mujoco
 import numpy as np
 from mujoco import batch as mj_batch
 
-from quad_mj.airframe import Airframe
-from quad_mj.physics import BatchSimulator, Simulator
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.physics import BatchSimulator, Simulator
 
 
 def timed(fn: Callable[[], None], per_call: int):

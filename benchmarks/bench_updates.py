@@ -42,10 +42,10 @@ import time
 import torch
 
 from quad_mj.envs.core import PRIVILEGED_DIM
-from quad_mj.rl.reference import (HandBuffer, HandPPO, HandSAC, HandTD3, collector_like, hand_ppo_inputs,
+from reference_learners import (HandBuffer, HandPPO, HandSAC, HandTD3, collector_like, hand_ppo_inputs,
                                   ppo_data)
-from quad_mj.rl.reference import torchrl_off_policy_update as off_policy_update
-from quad_mj.rl.reference import torchrl_ppo_update as ppo_update
+from reference_learners import torchrl_off_policy_update as off_policy_update
+from reference_learners import torchrl_ppo_update as ppo_update
 
 OFF_POLICY = ("ddpg", "td3", "sac")
 UPDATES_PER_CALL = 64

@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_mj.evaluation import fly
+from quad_mj.eval.evaluation import fly
 from quad_mj.rl.checkpoint import load_policy, run_airframe, run_task
 from quad_mj.rl.evaluate import ROBUST_SEED
-from quad_mj.sim2real import ROBUST_SUITE
+from quad_mj.tasks.sim2real import ROBUST_SUITE
 from robust_ablation import LAST_SECOND, suite_row      # the sibling benchmark's suite summary
 
 

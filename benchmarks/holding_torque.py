@@ -1,5 +1,5 @@
 """Which plant draws a policy's torque bound cannot hold level: the steady roll, pitch and yaw
-torque each drawn plant needs with the nominal mixer (:func:`quad_mj.sim2real.holding_command`:
+torque each drawn plant needs with the nominal mixer (:func:`quad_mj.tasks.sim2real.holding_command`:
 a centre-of-mass offset and a rotor mismatch), as a share of the task's torque scale, over the
 held-out robustness suite's 100 draws and over 20000 draws of the sim2real preset.
 
@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from quad_mj.airframe import Airframe
+from quad_mj.sim.airframe import Airframe
 from quad_mj.envs.conditions import plant_draw_of
 from quad_mj.envs.core import QuadTaskCore
 from quad_mj.rl.evaluate import ROBUST_SEED
-from quad_mj.sim2real import ROBUST_SUITE, SIM2REAL_PLANT, torque_share_to_hold
-from quad_mj.tasks import get_task
+from quad_mj.tasks.sim2real import ROBUST_SUITE, SIM2REAL_PLANT, torque_share_to_hold
+from quad_mj.tasks.task import get_task
 
 RECIPE_BOUND = (1.0, 0.8, 0.8, 0.3)
 """``network.action_limit`` of experiments/recipes/robust3d_ramp.sh."""

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_mj.evaluation import beats_table2, fly, goal_reaching, nominal_pitch_flight
+from quad_mj.eval.evaluation import beats_table2, fly, goal_reaching, nominal_pitch_flight
 from quad_mj.rl.checkpoint import load_policy, run_airframe, run_config, run_task
 
 STAGES = {"hover": 1, "pitch": 2, "goal3d": 3}

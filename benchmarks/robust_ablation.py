@@ -1,6 +1,6 @@
 """Which sim-to-real condition costs a policy the most: the held-out robustness suite flown in
 full and with one family of its conditions switched off at a time
-(:func:`quad_mj.sim2real.leave_one_out`), the same 100 draws each time.
+(:func:`quad_mj.tasks.sim2real.leave_one_out`), the same 100 draws each time.
 
     python benchmarks/robust_ablation.py RUN_DIR            # a trained policy (its best_policy.pt)
     python benchmarks/robust_ablation.py pid_integral 0.5   # a built-in policy at alpha_T 0.5
@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_mj.evaluation import BASELINE_NAMES, fly, make_policy
+from quad_mj.eval.evaluation import BASELINE_NAMES, fly, make_policy
 from quad_mj.rl.checkpoint import load_policy, run_task
 from quad_mj.rl.evaluate import ROBUST_SEED
-from quad_mj.sim2real import NOMINAL, ROBUST_SUITE, SensorModel, leave_one_out
-from quad_mj.tasks import get_task
+from quad_mj.tasks.sim2real import NOMINAL, ROBUST_SUITE, SensorModel, leave_one_out
+from quad_mj.tasks.task import get_task
 
 LAST_SECOND = 200   # control periods
 

@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from quad_mj.control import CascadedController
-from quad_mj.evaluation import TABLE2_TARGETS, beats_table2, nominal_pitch_flight
-from quad_mj.metrics import PAPER_SAC_STAGE2, format_table
+from quad_mj.eval.control import CascadedController
+from quad_mj.eval.evaluation import TABLE2_TARGETS, beats_table2, nominal_pitch_flight
+from quad_mj.eval.metrics import PAPER_SAC_STAGE2, format_table
 from quad_mj.rl import checkpoint as ckpt
-from quad_mj.tasks import get_task
+from quad_mj.tasks.task import get_task
 
 
 def run_dirs(campaign: Path) -> list[Path]:
@@ -53,7 +53,7 @@ def plot_flights(picks: dict, seconds: float, out: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from quad_mj.evaluation import fly
+    from quad_mj.eval.evaluation import fly
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     for name, source in picks.items():

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from quad_mj.control import CascadedController
-from quad_mj.evaluation import goal_reaching
+from quad_mj.eval.control import CascadedController
+from quad_mj.eval.evaluation import goal_reaching
 from quad_mj.rl import checkpoint as ckpt
 
 

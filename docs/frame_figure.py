@@ -2,7 +2,7 @@
 
     .venv/bin/python docs/frame_figure.py
 
-Positions and spins are read from quad_mj.airframe.Airframe, so the picture is the model.
+Positions and spins are read from quad_mj.sim.airframe.Airframe, so the picture is the model.
 Page layout: body x (forward) points up the page, body y (left) to the left, z out of the page
 (towards the viewer, i.e. we look down from above); this is a rotation of the xy plane, so a
 counter-clockwise arrow on the page is counter-clockwise seen from +z.
@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, FancyArrowPatch  # noqa: E402
 
-from quad_mj.airframe import Airframe  # noqa: E402
+from quad_mj.sim.airframe import Airframe  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "img" / "frame.png"
 

@@ -15,8 +15,8 @@ import math
 import mujoco
 import numpy as np
 
-from quad_mj.airframe import RPM_TO_RAD_S, Airframe
-from quad_mj.physics import initial_state_arrays, rotation_matrix
+from quad_mj.sim.airframe import RPM_TO_RAD_S, Airframe
+from quad_mj.sim.physics import initial_state_arrays, rotation_matrix
 
 
 def gyroscopic_torque(body_rates: np.ndarray, rotor_rpm: np.ndarray, rotor_inertia: float) -> np.ndarray:

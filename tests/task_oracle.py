@@ -13,9 +13,9 @@ import dataclasses
 
 import numpy as np
 
-from quad_mj.physics import Periods, body_velocity, euler_zyx
-from quad_mj.reward import PAPER_WEIGHTS, RewardWeights
-from quad_mj.tasks import EndReason, Task, observation
+from quad_mj.sim.physics import Periods, body_velocity, euler_zyx
+from quad_mj.tasks.reward import PAPER_WEIGHTS, RewardWeights
+from quad_mj.tasks.task import EndReason, Task, observation
 
 
 # ---- reward (31)-(32) ---------------------------------------------------------------------------
@@ -91,7 +91,7 @@ def task_reward(task: Task, position_error, euler, body_velocity, body_rates, re
     the step that ends out of bounds or diverged (0 by default: the paper's reward).
 
     A diverged drone's shaped terms are 0 (its state is meaningless). Returns (total, terms);
-    the terms are those of :func:`quad_mj.reward.shaped_reward` and ``crash``.
+    the terms are those of :func:`quad_mj.tasks.reward.shaped_reward` and ``crash``.
     """
     total, terms = shaped_reward(position_error, euler, body_velocity, body_rates, task.reward_weights)
     ended_badly = (reason == EndReason.OUT_OF_BOUNDS) | (reason == EndReason.NON_FINITE)

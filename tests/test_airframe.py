@@ -13,8 +13,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from quad_mj.airframe import Airframe
-from quad_mj.model import asset_path, build_model
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.model import asset_path, build_model
 
 CT, CQ, D = 1.4865e-7, 2.9250e-9, 0.2223
 L = D / math.sqrt(2.0)          # x/y offset of a rotor in the 'x' layout
@@ -174,7 +174,7 @@ def test_default_gear_and_ctrlrange_by_hand():
     np.testing.assert_allclose(m.actuator_dynprm[:, 0], 0.076)
     assert all(m.actuator_dyntype == mujoco.mjtDyn.mjDYN_FILTEREXACT)
     np.testing.assert_allclose(m.actuator_gainprm[:, :3], [[1.4865e-7, 3.7882e-6, s] for s in (1, -1, 1, -1)])
-    assert all(m.actuator_plugin == 0) and m.nplugin == 1    # the quad_mj.rotor instance drives all four
+    assert all(m.actuator_plugin == 0) and m.nplugin == 1    # the quad_mj.sim.rotor instance drives all four
     np.testing.assert_allclose(m.key_act[0], math.sqrt(1.023 * 9.81 / (4 * 1.4865e-7)), rtol=1e-12)
 
 
@@ -202,10 +202,10 @@ def test_missing_template_raises(monkeypatch, tmp_path):
 
 
 def test_crazyflie_airframe_by_hand_and_flown_by_the_baseline():
-    from quad_mj.airframe import AIRFRAMES, CRAZYFLIE, get_airframe
-    from quad_mj.control import CascadedController
-    from quad_mj.evaluation import fly
-    from quad_mj.tasks import get_task
+    from quad_mj.sim.airframe import AIRFRAMES, CRAZYFLIE, get_airframe
+    from quad_mj.eval.control import CascadedController
+    from quad_mj.eval.evaluation import fly
+    from quad_mj.tasks.task import get_task
     assert get_airframe("crazyflie") is CRAZYFLIE and set(AIRFRAMES) == {"table1", "crazyflie"}
     hover = math.sqrt(0.027 * 9.81 / (4 * 3.16e-10))                # 14,476 RPM
     assert CRAZYFLIE.hover_rpm == pytest.approx(hover)

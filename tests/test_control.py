@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from quad_mj.airframe import Airframe
-from quad_mj.control import CascadedController, chain_poles, nested_poles, place_chain
-from quad_mj.physics import Simulator
-from quad_mj.rollouts import episodes, fly, fly_batch, sample_starts
-from quad_mj.tasks import GOAL3D, HOVER, PITCH, observation
+from quad_mj.sim.airframe import Airframe
+from quad_mj.eval.control import CascadedController, chain_poles, nested_poles, place_chain
+from quad_mj.sim.physics import Simulator
+from quad_mj.eval.rollouts import episodes, fly, fly_batch, sample_starts
+from quad_mj.tasks.task import GOAL3D, HOVER, PITCH, observation
 
 TM = Airframe().motor_time_constant
 

@@ -16,9 +16,9 @@ import pytest
 
 from quad_mj.envs.core import QuadTaskCore, booked_observation, decision_result
 from quad_mj.envs.periods import PERIOD_TERMS, PeriodKernel
-from quad_mj.mixer import expand_action
-from quad_mj.physics import Periods, body_velocity, euler_zyx
-from quad_mj.tasks import Bounds, EndReason, get_task, observation
+from quad_mj.sim.mixer import expand_action
+from quad_mj.sim.physics import Periods, body_velocity, euler_zyx
+from quad_mj.tasks.task import Bounds, EndReason, get_task, observation
 from task_oracle import (decision_outcome, diverged_periods, dwell_counts, episode_end, period_outcomes,
                          position_distance, task_reward)
 

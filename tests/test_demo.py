@@ -5,7 +5,7 @@ import json
 import matplotlib.image as mpimg
 import pytest
 
-from quad_mj import demo
+from quad_mj.cli import demo
 
 
 def test_demo_writes_run_metrics_recordings_and_figures(tmp_path):

@@ -15,10 +15,10 @@ from quad_mj import suite
 from quad_mj.envs.core import QuadTaskCore
 from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
 from quad_mj.envs.periods import kinematics_now
-from quad_mj.physics import BatchSimulator, body_velocity, euler_zyx
+from quad_mj.sim.physics import BatchSimulator, body_velocity, euler_zyx
 from quad_mj.rl.config import load_config, train_task
-from quad_mj.sim2real import SIM2REAL
-from quad_mj.tasks import EndReason, FixedGoal, InitialStateSampler, get_task
+from quad_mj.tasks.sim2real import SIM2REAL
+from quad_mj.tasks.task import EndReason, FixedGoal, InitialStateSampler, get_task
 
 TASKS = ("hover", "pitch", "goal3d")
 
@@ -452,7 +452,7 @@ def test_action_repeat_flights_are_recorded_per_control_period():
         calls.append(obs.copy())
         return np.full((obs.shape[0], 2), 0.1 * len(calls))
 
-    from quad_mj.rollouts import fly_batch
+    from quad_mj.eval.rollouts import fly_batch
     rec = fly_batch(policy, task, [np.zeros(3)], np.array([1.0, 0, 1.0]), 0.5)
     assert rec["action"].shape[0] == 100 and len(calls) == 20
     np.testing.assert_allclose(rec["action"][:5, 0], 0.1)     # held for 5 periods

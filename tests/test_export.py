@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from quad_mj.export import export, exported_policy
-from quad_mj.mixer import Mixer
+from quad_mj.deploy.export import export, exported_policy
+from quad_mj.sim.mixer import Mixer
 from quad_mj.rl.agents import numpy_policy
 from quad_mj.rl.checkpoint import load_actor, run_task
 from quad_mj.rl.config import load_config
@@ -106,8 +106,8 @@ def test_exported_module_is_the_deterministic_actor(run):
 
 
 def test_the_layout_tells_a_firmware_how_the_error_integral_grows():
-    from quad_mj.export import layout_lines
-    from quad_mj.tasks import get_task
+    from quad_mj.deploy.export import layout_lines
+    from quad_mj.tasks.task import get_task
     line = layout_lines(get_task("goal3d").with_options(error_integral=0.5, error_integral_radius=0.3))[-1]
     assert line.startswith("obs[16:19]  error_integral") and "+-0.5" in line and "<= 0.3 m" in line
     assert "norm" not in layout_lines(get_task("goal3d").with_options(error_integral=0.5))[-1]

@@ -115,7 +115,7 @@ def test_ablation_report_lists_finished_variants_in_order_with_their_numbers(tmp
 def test_integral_use_reads_the_integral_gain_of_a_linear_actor_and_the_suite_offsets(tmp_path):
     """benchmarks/integral_use.py on an actor whose answer is known: a linear map whose integral
     columns are k_axis times its position-error columns on the channel of each axis."""
-    from quad_mj.tasks import get_task
+    from quad_mj.tasks.task import get_task
     use = load("integral_use")
     task = get_task("goal3d").with_options(error_integral=0.5)
     layout = task.observation_layout

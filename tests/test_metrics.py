@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from quad_mj.metrics import (METRIC_KEYS, PAPER_SAC_STAGE2, aggregate, format_table,
+from quad_mj.eval.metrics import (METRIC_KEYS, PAPER_SAC_STAGE2, aggregate, format_table,
                              settle_time, table2_metrics)
 
 DT = 0.01

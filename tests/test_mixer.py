@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from quad_mj.airframe import Airframe
-from quad_mj.mixer import Mixer
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.mixer import Mixer
 
 CT, CQ = 1.4865e-7, 2.9250e-9
 L = 0.2223 / math.sqrt(2.0)

@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from quad_mj.airframe import Airframe
-from quad_mj.model import build_spec
-from quad_mj.physics import (BatchSimulator, Simulator, body_velocity, euler_zyx, quat_from_euler_zyx,
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.model import build_spec
+from quad_mj.sim.physics import (BatchSimulator, Simulator, body_velocity, euler_zyx, quat_from_euler_zyx,
                              rotation_matrix)
-from quad_mj.validation import compare, large_sequence, small_sequence
+from validation import compare, large_sequence, small_sequence
 from rotor_oracle import NumpyRotorSimulator, gyroscopic_torque
 
 M, G = 1.023, 9.81
@@ -208,7 +208,7 @@ def test_gyroscopic_torque_against_ode():
     sim.reset(**init)
     n = 100
     mj = np.array([s.body_rates for s in run(sim, [a, b, a, b], n)])
-    from quad_mj import reference_ode
+    import reference_ode
     ref = reference_ode.simulate(np.tile([a, b, a, b], (n, 1)), af, motor="rpm", **init)
     p_ref = ref["body_rates"][:, 0]
     assert np.abs(p_ref).max() > 0.05                        # the gyro moves the roll rate ...
@@ -461,7 +461,7 @@ def test_rotor_parameters_are_model_fields():
 
 
 def test_plugin_abi_mismatch_is_refused(monkeypatch):
-    from quad_mj import rotor
+    from quad_mj.sim import rotor
     monkeypatch.setattr(rotor, "_loaded", None)
     monkeypatch.setattr(rotor.mujoco, "mj_version", lambda: 3012001)
     with pytest.raises(rotor.PluginError, match=r"built against MuJoCo 4\.0\.1 headers, but MuJoCo 3\.12\.1"):
@@ -469,7 +469,7 @@ def test_plugin_abi_mismatch_is_refused(monkeypatch):
 
 
 def test_plugin_missing_library_says_how_to_build(monkeypatch, tmp_path):
-    from quad_mj import rotor
+    from quad_mj.sim import rotor
     monkeypatch.setattr(rotor, "_loaded", None)
     monkeypatch.setenv(rotor.LIBRARY_ENV, str(tmp_path / "nope.so"))
     with pytest.raises(rotor.PluginError, match="nope.so is not a file"):
@@ -493,10 +493,10 @@ def _drop_keyframe(spec):
      "gyroscopic torque (18)"),
 ])
 def test_plugin_rejects_a_model_it_cannot_drive(edit, message):
-    from quad_mj import rotor
+    from quad_mj.sim import rotor
     spec = build_spec()
     edit(spec)
-    with pytest.raises(ValueError, match="quad_mj.rotor refused the model") as info:
+    with pytest.raises(ValueError, match="quad_mj.sim.rotor refused the model") as info:
         rotor.compile_spec(spec)
     assert message in str(info.value)
 

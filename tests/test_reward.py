@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from quad_mj.envs.periods import PERIOD_TERMS, PeriodKernel
-from quad_mj.physics import Periods, quat_from_euler_zyx, rotation_matrix
-from quad_mj.reward import RewardWeights
-from quad_mj.tasks import get_task
+from quad_mj.sim.physics import Periods, quat_from_euler_zyx, rotation_matrix
+from quad_mj.tasks.reward import RewardWeights
+from quad_mj.tasks.task import get_task
 from task_oracle import shaped_reward
 
 KAPPA = 2 * 180 / math.pi

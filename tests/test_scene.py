@@ -1,4 +1,4 @@
-"""The visual scene (quad_mj.model.add_scene): what a dm_control render shows, and that it is
+"""The visual scene (quad_mj.sim.model.add_scene): what a dm_control render shows, and that it is
 visual only (no contacts, the dynamics bit for bit unchanged).
 
 The render tests run in one child process with ``MUJOCO_GL`` set to a software GL backend that
@@ -19,11 +19,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from quad_mj import model as qm
-from quad_mj import rotor, suite
-from quad_mj.airframe import Airframe
+from quad_mj.sim import model as qm
+from quad_mj import suite
+from quad_mj.sim import rotor
+from quad_mj.sim.airframe import Airframe
 from quad_mj.envs.gym_env import QuadEnv
-from quad_mj.tasks import get_task
+from quad_mj.tasks.task import get_task
 from quad_mj.viz import video
 
 TASKS = ("hover", "pitch", "goal3d")

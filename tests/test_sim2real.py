@@ -1,4 +1,4 @@
-"""Sim-to-real conditions (quad_mj.sim2real) as the batched core applies them, against hand values."""
+"""Sim-to-real conditions (quad_mj.tasks.sim2real) as the batched core applies them, against hand values."""
 
 from __future__ import annotations
 
@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from quad_mj.airframe import Airframe
+from quad_mj.sim.airframe import Airframe
 from quad_mj.envs.conditions import FlightConditions, plant_draw_of
 from quad_mj.envs.core import PRIVILEGED_DIM, ConditionsCurriculum, QuadTaskCore
-from quad_mj.physics import BatchSimulator
+from quad_mj.sim.physics import BatchSimulator
 from quad_mj.rl.config import load_config, train_task
 from quad_mj.rl.curriculum import conditions_curriculum_of
 from quad_mj.rl.train import warn_unholdable_plants
-from quad_mj.sim2real import (NOMINAL, PRESETS, SIM2REAL, PlantRandomization, SensorModel, Sim2Real, WindModel,
+from quad_mj.tasks.sim2real import (NOMINAL, PRESETS, SIM2REAL, PlantRandomization, SensorModel, Sim2Real, WindModel,
                               from_config, holding_command, leave_one_out, torque_bound_shortfall, toward_nominal)
-from quad_mj.tasks import InitialStateSampler, get_task
+from quad_mj.tasks.task import InitialStateSampler, get_task
 
 H, G = 0.005, 9.81
 
@@ -230,7 +230,7 @@ def test_observation_latency_shows_the_state_some_periods_old(repeat):
 
 def _period_kinematics(core):
     """Every period's kinematics of the last decision, from its recorded states (numpy)."""
-    from quad_mj.physics import body_velocity, euler_zyx
+    from quad_mj.sim.physics import body_velocity, euler_zyx
     p = core.periods
     quat = p.qpos[..., 3:7]
     return np.concatenate([p.qpos[..., 0:3] - core.goal[:, None], euler_zyx(quat), body_velocity(quat, p.qvel[..., 0:3]),
@@ -452,8 +452,8 @@ def test_conditions_curriculum_config_is_checked():
 # ---- the evaluation suites --------------------------------------------------------------------
 
 def test_nominal_suite_turns_off_the_training_conditions_and_robust_suite_sets_its_own():
-    from quad_mj.evaluation import suite_task
-    from quad_mj.sim2real import ROBUST_SUITE
+    from quad_mj.eval.evaluation import suite_task
+    from quad_mj.tasks.sim2real import ROBUST_SUITE
     trained = get_task("goal3d").with_options(sim2real=SIM2REAL, alpha_thrust=0.5)
     nominal = suite_task(trained, "nominal")
     assert nominal.sim2real == NOMINAL and not nominal.sim2real.active
@@ -467,7 +467,7 @@ def test_nominal_suite_turns_off_the_training_conditions_and_robust_suite_sets_i
 def test_robust_suite_writes_each_flights_draw_and_a_breakdown(tmp_path):
     import json
 
-    from quad_mj.rl.evaluate import main as eval_main
+    from quad_mj.cli.evaluate import main as eval_main
     assert eval_main(["policy=pid", "suite=robust", "episodes=6", f"out={tmp_path}", "record=false"]) == 0
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     draws = [m["perturbation"] for m in metrics["episodes"]]

@@ -19,7 +19,7 @@ from quad_mj.envs.core import GoalCurriculum, QuadTaskCore
 from quad_mj.rl.train import set_threads, train
 from quad_mj.rl.updates import OffPolicyLearner
 from quad_mj.rl.train_env import make_train_env
-from quad_mj.tasks import get_task
+from quad_mj.tasks.task import get_task
 
 TINY = ["env.num_envs=4", "env.horizon=0.25", "collector.frames_per_batch=64",
         "collector.init_random_frames=128", "optim.batch_size=32", "optim.utd_ratio=0.25",

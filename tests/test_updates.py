@@ -1,5 +1,5 @@
 """One update of the trainer's learners (quad_mj.rl.updates) changes the parameters as TorchRL's
-objectives called as they are do (quad_mj.rl.reference; same start, same batch, same seed), for
+objectives called as they are do (benchmarks.reference_learners; same start, same batch, same seed), for
 each algorithm and option."""
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from quad_mj.rl.agents import make_agent
 from quad_mj.rl.config import load_config
 from quad_mj.rl.updates import OffPolicyLearner, PPOLearner, _use_fused_adam
 
-from quad_mj.rl.reference import torchrl_off_policy_update as off_policy_update
-from quad_mj.rl.reference import torchrl_ppo_update as ppo_update
+from reference_learners import torchrl_off_policy_update as off_policy_update
+from reference_learners import torchrl_ppo_update as ppo_update
 
 PITCH = {"obs": 16, "act": 2, "overrides": ["task=pitch", "profile=fast_pitch"]}
 GOAL3D = {"obs": 20, "act": 4, "overrides": ["task=goal3d", "profile=fast3d"]}

@@ -15,9 +15,11 @@ pytest.importorskip("matplotlib")
 import matplotlib.image as mpimg  # noqa: E402
 
 from quad_mj.cli import main as cli_main  # noqa: E402
-from quad_mj.metrics import table2_metrics  # noqa: E402
-from quad_mj.physics import quat_from_euler_zyx  # noqa: E402
-from quad_mj.viz import plots, recording, replay, video  # noqa: E402
+from quad_mj.cli import replay as replay_command  # noqa: E402
+from quad_mj.eval.metrics import table2_metrics  # noqa: E402
+from quad_mj.sim.physics import quat_from_euler_zyx  # noqa: E402
+from quad_mj.eval import recording  # noqa: E402
+from quad_mj.viz import plots, replay, video  # noqa: E402
 
 TS = 0.005
 
@@ -288,7 +290,7 @@ def test_replay_without_a_display_defaults_to_a_report_beside_the_file(recorded,
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     ok, why = replay.viewer_available()
     assert not ok and "display" in why
-    assert replay.main([str(path)]) == 0
+    assert replay_command.main([str(path)]) == 0
     assert (path.parent / "flight_report" / "metrics.json").is_file()
 
 
@@ -400,4 +402,4 @@ def test_frame_indices_follow_the_frame_rate():
 def test_the_viewer_is_not_started_headless(recorded, monkeypatch):
     monkeypatch.setattr(replay, "open_in_viewer", lambda p: pytest.fail("viewer started headless"))
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    assert replay.main([str(recorded[1]), "--report", str(recorded[1].parent / "r2")]) == 0
+    assert replay_command.main([str(recorded[1]), "--report", str(recorded[1].parent / "r2")]) == 0

@@ -13,7 +13,7 @@
 #                   mass x 1.2 and c_t x 0.9 needs 1.33 x the nominal hover thrust; at +- 0.5 the
 #                   channel left it 1.5), 80 % of the roll and pitch and 30 % of the yaw torque
 #                   scale (the preset's draws need up to 0.53 and 0.22 of it to hold level,
-#                   quad_mj.sim2real.holding_command; at 0.4 two of the suite's plants could not be
+#                   quad_mj.tasks.sim2real.holding_command; at 0.4 two of the suite's plants could not be
 #                   held), the warm-started actor's mean rows scaled so that it first commands
 #                   what the nominal one did (train.init_rescale), and PPO's learning rate at 3e-4
 #                   (optim.lr; the nominal phase keeps fast3d's 1e-3). docs/sim2real.md, run (J):

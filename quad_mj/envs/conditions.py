@@ -1,4 +1,4 @@
-"""A task's sim-to-real conditions (:class:`quad_mj.sim2real.Sim2Real`) applied to N drones.
+"""A task's sim-to-real conditions (:class:`quad_mj.tasks.sim2real.Sim2Real`) applied to N drones.
 
 :class:`FlightConditions` is the part of :class:`~quad_mj.envs.core.QuadTaskCore` that draws each
 drone's plant, sensor bias, wind and pushes at its resets (from the drone's own random stream,
@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from quad_mj.airframe import Airframe
-from quad_mj.model import CONTROL_PERIOD
-from quad_mj.physics import BatchSimulator
-from quad_mj.sim2real import PlantRandomization, Sim2Real, plant_draw_fields, toward_nominal
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.model import CONTROL_PERIOD
+from quad_mj.sim.physics import BatchSimulator
+from quad_mj.tasks.sim2real import PlantRandomization, Sim2Real, plant_draw_fields, toward_nominal
 
 PLANT_STATE = ("mass", "inertia", "arm_length", "ct", "cq", "motor_time_constant", "motor_time_constant_down",
                "rpm_min", "rpm_max", "com_offset", "rotor_mismatch")
@@ -24,7 +24,7 @@ PLANT_STATE_DIM = 1 + 3 + 1 + 1 + 1 + 1 + 1 + 1 + 1 + 3 + 4
 
 def plant_draw_of(vector: np.ndarray) -> dict[str, np.ndarray]:
     """A row of :attr:`FlightConditions.plant_state` back into the draw it came from (the dict of
-    :meth:`quad_mj.sim2real.PlantRandomization.sample`)."""
+    :meth:`quad_mj.tasks.sim2real.PlantRandomization.sample`)."""
     shapes = PlantRandomization().sample(np.random.default_rng(0))
     draw, start = {}, 0
     for name in PLANT_STATE:
@@ -69,7 +69,7 @@ class FlightConditions:
         self.noise_sigma = conditions.sensors.per_component("noise")
         self.scale = 1.0
         """How much of the conditions new episodes and decisions get (a curriculum's ramp): plant
-        draws moved toward the nominal plant (:func:`~quad_mj.sim2real.toward_nominal`), sensor
+        draws moved toward the nominal plant (:func:`~quad_mj.tasks.sim2real.toward_nominal`), sensor
         noise and bias, motor noise, wind and pushes times this; latencies are not scaled."""
         self.noise_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31 - 1,)))
 

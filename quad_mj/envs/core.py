@@ -19,12 +19,12 @@ import dataclasses
 
 import numpy as np
 
-from quad_mj.airframe import Airframe
+from quad_mj.sim.airframe import Airframe
 from quad_mj.envs.conditions import PLANT_STATE_DIM, FlightConditions
 from quad_mj.envs.periods import PERIOD_TERMS, DecisionBook, PeriodKernel, kinematics_now
-from quad_mj.model import CONTROL_PERIOD
-from quad_mj.physics import BatchSimulator, Periods
-from quad_mj.tasks import EndReason, Task, get_task, integrate_error, observation
+from quad_mj.sim.model import CONTROL_PERIOD
+from quad_mj.sim.physics import BatchSimulator, Periods
+from quad_mj.tasks.task import EndReason, Task, get_task, integrate_error, observation
 
 
 @dataclasses.dataclass(frozen=True)

@@ -25,9 +25,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from quad_mj.envs.core import QuadTaskCore
-from quad_mj.model import GOAL_BODY, build_model
+from quad_mj.sim.model import GOAL_BODY, build_model
 from quad_mj.envs.periods import PERIOD_TERMS
-from quad_mj.tasks import EndReason, Task, get_task
+from quad_mj.tasks.task import EndReason, Task, get_task
 
 GYM_IDS = {"hover": "quad_mj/Hover-v0", "pitch": "quad_mj/Pitch-v0", "goal3d": "quad_mj/Goal3D-v0"}
 
@@ -81,7 +81,7 @@ class QuadEnv(gym.Env):
 
     def render(self):
         """A 480 x 640 frame from the chase camera, in the shared scene (sky, floor, goal marker):
-        the drone's state copied into a model built with :func:`quad_mj.model.add_scene`."""
+        the drone's state copied into a model built with :func:`quad_mj.sim.model.add_scene`."""
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:

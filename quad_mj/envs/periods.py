@@ -1,7 +1,7 @@
-"""The per-period bookkeeping of a decision (``quad_mj/kernels/periods.c``), called through ctypes.
+"""The per-period bookkeeping of a decision (``quad_mj/sim/kernels/periods.c``), called through ctypes.
 
 :class:`PeriodKernel` runs the task's reward (31)-(32), goal dwell, bounds, non-finite checks
-and episode ends over the (N, k) states one :meth:`~quad_mj.physics.BatchSimulator.advance`
+and episode ends over the (N, k) states one :meth:`~quad_mj.sim.physics.BatchSimulator.advance`
 returns, in one C call for all drones and periods. Every front end books its decisions here:
 the batched core (:class:`~quad_mj.envs.core.QuadTaskCore`), hence the gymnasium and TorchRL
 envs, and the dm_control task. The numpy reference it is tested against is
@@ -16,10 +16,10 @@ import math
 
 import numpy as np
 
-from quad_mj.kernels import LIB, pointer
-from quad_mj.physics import Periods
-from quad_mj.reward import TERM_NAMES
-from quad_mj.tasks import Task
+from quad_mj.sim.kernels import LIB, pointer
+from quad_mj.sim.physics import Periods
+from quad_mj.tasks.reward import TERM_NAMES
+from quad_mj.tasks.task import Task
 
 PERIOD_TERMS = TERM_NAMES + ("crash",)
 """The reward terms the kernel sums: those of (32), with their signs, and the crash penalty."""

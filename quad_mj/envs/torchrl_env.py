@@ -18,7 +18,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from quad_mj.envs.core import QuadTaskCore, privileged_dim
-from quad_mj.tasks import Task, get_task
+from quad_mj.tasks.task import Task, get_task
 
 
 class QuadTorchEnv(EnvBase):

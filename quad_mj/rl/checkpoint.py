@@ -28,7 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 from quad_mj.envs.core import privileged_layout
 from quad_mj.rl.agents import Agent, action_limit, make_deterministic_actor, make_stochastic_actor, numpy_policy
 from quad_mj.rl.config import airframe_of, train_task
-from quad_mj.tasks import Task, get_task
+from quad_mj.tasks.task import Task, get_task
 
 FORMAT_VERSION = 1
 CHECKPOINT = "checkpoint.pt"

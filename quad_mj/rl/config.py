@@ -20,11 +20,11 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
-from quad_mj.airframe import Airframe, get_airframe
+from quad_mj.sim.airframe import Airframe, get_airframe
 from quad_mj.rl.agents import ALGOS
-from quad_mj.sim2real import Sim2Real
-from quad_mj.sim2real import from_config as sim2real_from_config
-from quad_mj.tasks import Task, get_task
+from quad_mj.tasks.sim2real import Sim2Real
+from quad_mj.tasks.sim2real import from_config as sim2real_from_config
+from quad_mj.tasks.task import Task, get_task
 
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 GROUPS = ("algo", "profile")

@@ -3,7 +3,7 @@
     quad-mj eval policy=pid task=pitch episodes=5 seed=0 start=0,0,0 horizon=20 out=DIR
     quad-mj eval checkpoint=RUN_DIR task=goal3d episodes=100 seed=777 out=DIR
 
-Both fly through :func:`quad_mj.evaluation.fly` (the same physics and episode ends as training);
+Both fly through :func:`quad_mj.eval.evaluation.fly` (the same physics and episode ends as training);
 this module turns a checkpoint into a policy and hands it over.
 """
 
@@ -15,18 +15,12 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
-from quad_mj.overrides import parse_overrides
-from quad_mj.evaluation import (TABLE2_TARGETS, beats_table2, evaluate, fly, make_policy, nominal_pitch_flight,
-                                parse_start, record_flights, suite_task)
-from quad_mj.metrics import format_table
+from quad_mj.eval.evaluation import (TABLE2_TARGETS, beats_table2, fly, nominal_pitch_flight,
+                                record_flights)
 from quad_mj.rl.agents import Agent, numpy_policy
-from quad_mj.airframe import get_airframe
-from quad_mj.rl.checkpoint import load_policy, run_airframe, run_task
 from quad_mj.rl.config import airframe_of, criterion_of, usable_cores
-from quad_mj.tasks import Task, get_task
+from quad_mj.tasks.task import Task
 
-EVAL_OPTIONS = ("policy", "checkpoint", "task", "episodes", "seed", "start", "horizon", "out", "record", "suite",
-                "alpha_thrust", "airframe")
 ROBUST_SEED = 20251215
 """The robustness suite's seed: no training run or in-training evaluation draws it."""
 
@@ -77,7 +71,7 @@ def stage_criterion(cfg: DictConfig, final_errors: np.ndarray, success: np.ndarr
     ``final_error`` (Stage 1): every rollout ends within ``train.success_final_error``;
     ``held_goals`` (Stage 3): at least ``train.success_rate`` of the rollouts reached the goal
     ball and held it over the last dwell time; ``table2`` (Stage 2): the Table II flight from
-    (0, 0, 0) beats all three of the paper's numbers (:func:`quad_mj.evaluation.beats_table2`)."""
+    (0, 0, 0) beats all three of the paper's numbers (:func:`quad_mj.eval.evaluation.beats_table2`)."""
     if crashed.any():
         return False
     name = criterion_of(cfg)
@@ -100,56 +94,3 @@ def evaluation_score(result: dict, cfg: DictConfig) -> tuple:
         beaten = beats_table2({k: result[f"table2_{k}"] for k in TABLE2_TARGETS} | {"crashed": False})
         return (sum(beaten[k] for k in TABLE2_TARGETS), result["eval_return_mean"])
     return (result["eval_return_mean"],)
-
-
-def _int_option(pairs: dict, key: str, default: int, minimum: int) -> int:
-    raw = pairs.get(key, default)
-    try:
-        value = int(raw)
-    except (TypeError, ValueError):
-        raise ValueError(f"{key} must be an integer, got {raw!r}") from None
-    if value < minimum:
-        raise ValueError(f"{key} must be at least {minimum}, got {value}")
-    return value
-
-
-def main(args: list[str]) -> int:
-    """``quad-mj eval``: Table II metrics, metrics.json and one .rrd per flight under ``out``."""
-    pairs, rest = parse_overrides(args)
-    unknown = set(pairs) - set(EVAL_OPTIONS)
-    if unknown or rest:
-        raise ValueError(f"unknown eval option(s) {sorted(unknown) + rest}; known: {sorted(EVAL_OPTIONS)}")
-    checkpoint = pairs.get("checkpoint")
-    if not checkpoint and "policy" not in pairs:
-        raise ValueError("give policy=pid (the baseline controller) or checkpoint=RUN_DIR")
-    suite = pairs.get("suite", "nominal")
-    robust = suite == "robust"
-    episodes = _int_option(pairs, "episodes", 100 if robust else 5, 1)
-    seed = _int_option(pairs, "seed", ROBUST_SEED if robust else 0, 0)
-    if checkpoint and ("alpha_thrust" in pairs or "airframe" in pairs):
-        raise ValueError("alpha_thrust= and airframe= apply to built-in policies; a trained policy keeps its run's")
-    if checkpoint:   # the task the run trained on: its observation, action repeat, variants, airframe
-        task = suite_task(run_task(checkpoint, pairs.get("task") or ("goal3d" if robust else None)), suite)
-        airframe = run_airframe(checkpoint)
-        policy, reset = load_policy(checkpoint, task), None
-    else:
-        airframe = get_airframe(pairs.get("airframe"))
-        task = suite_task(get_task(pairs.get("task") or ("goal3d" if robust else "hover")), suite)
-        if "airframe" in pairs and pairs["airframe"] != "table1":
-            task = task.for_airframe(airframe)
-        if "alpha_thrust" in pairs:                # a built-in policy may fly a wider thrust channel
-            task = task.with_options(alpha_thrust=float(pairs["alpha_thrust"]))
-        policy, reset = make_policy(pairs["policy"], task, airframe)
-    out = pairs.get("out", f"eval_{task.name}")
-    result = evaluate(policy, task, episodes, out=out, record=pairs.get("record", "true").lower() != "false",
-                      seed=seed, start=parse_start(pairs.get("start")),
-                      horizon=float(pairs["horizon"]) if "horizon" in pairs else None, reset_policy=reset,
-                      airframe=airframe)
-    print(format_table(result["aggregate"]))
-    for name, bins in result.get("breakdown", {}).items():
-        print(f"  {name}: " + "; ".join(f"{label}: {b['success_rate']:.0%} held, {b['crash_rate']:.0%} crashed "
-                                        f"({b['flights']})" for label, b in bins.items()))
-    print(f"wrote {Path(out) / 'metrics.json'}")
-    for p in result.get("recordings", []):
-        print(f"wrote {p}")
-    return 0

@@ -8,7 +8,7 @@ losses, exploration), :mod:`~quad_mj.rl.train_env` and :mod:`~quad_mj.rl.collect
 (collection), :mod:`~quad_mj.rl.curriculum`, :mod:`~quad_mj.rl.runlog` (CSV and TensorBoard),
 :mod:`~quad_mj.rl.checkpoint` (save, resume, warm start) and :mod:`~quad_mj.rl.evaluate`.
 Evaluation follows the paper: every ``eval.every_episodes`` training episodes,
-``eval.rollouts`` noise-free rollouts through :func:`quad_mj.evaluation.fly` (the same path as
+``eval.rollouts`` noise-free rollouts through :func:`quad_mj.eval.evaluation.fly` (the same path as
 ``quad-mj eval``).
 """
 
@@ -36,7 +36,7 @@ from quad_mj.rl.agents import action_limit, make_agent
 from quad_mj.rl.checkpoint import (BEST_POLICY, CHECKPOINT, restore, save_best_policy, save_checkpoint,
                                    warm_start)
 from quad_mj.rl.collectors import make_collector
-from quad_mj.rl.config import airframe_of, episode_budget, load_config, run_dir_of, train_task, usable_cores
+from quad_mj.rl.config import airframe_of, episode_budget, run_dir_of, train_task, usable_cores
 from quad_mj.rl.curriculum import conditions_curriculum_of, curriculum_of
 from quad_mj.rl.evaluate import evaluate_agent, evaluation_score
 from quad_mj.rl.normalization import update_observation_norms
@@ -44,7 +44,7 @@ from quad_mj.rl.nstep import n_step_transitions
 from quad_mj.rl.runlog import RunLog
 from quad_mj.rl.train_env import TrainEnvFactory
 from quad_mj.rl.updates import OffPolicyLearner, PPOLearner, n_steps_of
-from quad_mj.sim2real import torque_bound_shortfall
+from quad_mj.tasks.sim2real import torque_bound_shortfall
 
 
 # ---- the loop --------------------------------------------------------------------------------
@@ -141,7 +141,7 @@ def warn_unholdable_plants(task, cfg: DictConfig) -> None:
         wanted = ", ".join(f"{max(b, n):.2f}" if c else f"{b:g}" for c, b, n in zip(task.channels, bound, needed))
         print(f"quad-mj train: warning: {share:.1%} of env.randomization's plant draws need a steady torque "
               f"beyond network.action_limit ({', '.join(f'{b:g}' for b in bound)}) to hold level, and cannot be "
-              f"flown; a bound of at least [{wanted}] holds every draw (quad_mj.sim2real.holding_command)",
+              f"flown; a bound of at least [{wanted}] holds every draw (quad_mj.tasks.sim2real.holding_command)",
               file=sys.stderr)
 
 
@@ -291,17 +291,3 @@ def train(cfg: DictConfig) -> dict:
     print(f"quad-mj train: {stop_reason}; {counters['episodes']} episodes, {counters['env_steps']} env steps, "
           f"{counters['wall_time']:.0f} s; solved at {counters['solved_at']}; run in {run_dir}")
     return summary
-
-
-def main(args: list[str]) -> int:
-    """``quad-mj train [--quiet] key=value ...`` (``--quiet``: ``train.quiet=true``)."""
-    overrides = [a for a in args if "=" in a and not a.startswith("-")]
-    flags = [a for a in args if a not in overrides]
-    unknown = [f for f in flags if f not in ("--quiet", "-q")]
-    if unknown:
-        raise ValueError(f"unexpected argument(s) {unknown}; use key=value overrides (e.g. algo=sac task=pitch) "
-                         "or --quiet")
-    if flags:
-        overrides.append("train.quiet=true")
-    train(load_config(overrides))
-    return 0

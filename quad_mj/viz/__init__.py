@@ -1,7 +1,7 @@
 """Rerun recordings of flights, their offline replay and report, and matplotlib figures.
 
 * :func:`record_flight` / :func:`safe_record_flight` write one flight to a ``.rrd`` file
-  (:mod:`quad_mj.viz.recording`); :func:`collect_flight` flies one episode to record.
+  (:mod:`quad_mj.eval.recording`); :func:`collect_flight` flies one episode to record.
 * :func:`read_flight` reads it back with Rerun's own reader, :func:`write_report` recomputes
   the Table II metrics and draws the paper's Fig. 4/5-style figures (:mod:`quad_mj.viz.replay`).
 * :func:`plot_training` draws Fig. 2/3-style training curves of run directories
@@ -17,10 +17,10 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "record_flight": "quad_mj.viz.recording",
-    "safe_record_flight": "quad_mj.viz.recording",
-    "collect_flight": "quad_mj.viz.recording",
-    "default_blueprint": "quad_mj.viz.recording",
+    "record_flight": "quad_mj.eval.recording",
+    "safe_record_flight": "quad_mj.eval.recording",
+    "collect_flight": "quad_mj.eval.recording",
+    "default_blueprint": "quad_mj.eval.recording",
     "read_flight": "quad_mj.viz.replay",
     "write_report": "quad_mj.viz.replay",
     "plot_position": "quad_mj.viz.replay",

@@ -6,7 +6,7 @@
   it opens the recording in the viewer, laid out by the blueprint stored in the file.
 * Headless (no ``DISPLAY``/``WAYLAND_DISPLAY`` on Linux), or with ``--report DIR``, it reads the
   recording back with Rerun's reader (``rerun.chunk.RrdReader``), recomputes the Table II
-  metrics from the recorded trajectory (:func:`quad_mj.metrics.table2_metrics`), prints them and
+  metrics from the recorded trajectory (:func:`quad_mj.eval.metrics.table2_metrics`), prints them and
   writes ``metrics.json`` and the figures ``position.png`` (Fig. 4 style: X, Y, Z against their
   references), ``trajectory.png`` (Fig. 5 style: XY, XZ, YZ projections and the 3D path) and
   ``states.png`` (attitude, rates, rotor speeds, reward) to DIR (default: ``<stem>_report``
@@ -28,9 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_mj.metrics import format_table, table2_metrics
-from quad_mj.overrides import parse_overrides
-from quad_mj.viz.recording import APPLICATION_ID, AXES, FORMAT_VERSION
+from quad_mj.eval.metrics import table2_metrics
+from quad_mj.eval.recording import APPLICATION_ID, AXES, FORMAT_VERSION
 
 SERIES = "/series"
 
@@ -339,7 +338,7 @@ def plot_states(flight: dict, out) -> Path | None:
 # ---- the report ---------------------------------------------------------------------------------
 
 def flight_metrics(flight: dict) -> dict:
-    """Table II metrics of a flight (read back or in memory), via quad_mj.metrics."""
+    """Table II metrics of a flight (read back or in memory), via quad_mj.eval.metrics."""
 
     return table2_metrics(flight["time"], flight["position"], flight["goal"],
                           crashed=bool(flight.get("crashed", False)))
@@ -408,53 +407,3 @@ def open_in_viewer(path) -> int:
     if cmd is None:
         raise FileNotFoundError("the rerun viewer binary is not on PATH (pip install rerun-sdk)")
     return subprocess.call(cmd + [str(path)])
-
-
-def _print_report(report: dict) -> None:
-    print(f"{report['file']}: task {report['task'] or '?'}, {report['num_samples']} samples "
-          f"({report['duration']:.3f} s), success {report['success']}, crashed {report['crashed']}")
-    print(format_table(report["metrics"], names=("value",)))
-    print("wrote " + ", ".join(report["figures"] + [str(Path(report["figures"][0]).parent / "metrics.json")]))
-
-
-USAGE = "usage: quad-mj replay FILE.rrd [--report DIR]"
-
-
-def main(args: list[str]) -> int:
-    """``quad-mj replay FILE.rrd [--report DIR]`` (also ``report=DIR``)."""
-
-    pairs, rest = parse_overrides(list(args))
-    report_dir = pairs.pop("report", None)
-    if pairs:
-        raise ValueError(f"unknown option(s) {sorted(pairs)}; {USAGE}")
-    files, want_report = [], report_dir is not None
-    it = iter(rest)
-    for arg in it:
-        if arg in ("-h", "--help"):
-            print(USAGE)
-            print(__doc__.split("\n\n", 2)[1])
-            return 0
-        if arg == "--report":
-            want_report = True
-            nxt = next(it, None)
-            if nxt is not None and not nxt.endswith(".rrd"):
-                report_dir = nxt
-            elif nxt is not None:
-                files.append(nxt)
-        elif arg.startswith("--report="):
-            want_report, report_dir = True, arg.split("=", 1)[1]
-        elif arg.startswith("-"):
-            raise ValueError(f"unknown flag {arg!r}; {USAGE}")
-        else:
-            files.append(arg)
-    if len(files) != 1:
-        raise ValueError(f"expected one recording, got {len(files)}; {USAGE}")
-    path = Path(files[0])
-    if not want_report:
-        ok, why = viewer_available()
-        if ok:
-            read_flight(path)  # a clear error for a broken file before the viewer starts
-            return open_in_viewer(path)
-        print(f"quad-mj replay: not opening the viewer: {why}; writing the report instead")
-    _print_report(write_report(path, report_dir))
-    return 0

@@ -7,9 +7,9 @@ found working: the one in ``MUJOCO_GL`` if set, else ``egl`` then ``osmesa`` (he
 ``glfw`` where there is a display. Nothing here is required by the rest of quad_mj: without a
 backend :func:`render_video` and :func:`render_frames` return None and say why.
 
-The scene is the flight's airframe model (:func:`quad_mj.model.build_spec`) posed from each
+The scene is the flight's airframe model (:func:`quad_mj.sim.model.build_spec`) posed from each
 sample's position and quaternion, with the visual scene the dm_control domain uses too
-(:func:`quad_mj.model.add_scene`: skybox, a chequered floor, here below the lowest point of the
+(:func:`quad_mj.sim.model.add_scene`: skybox, a chequered floor, here below the lowest point of the
 flight, and the goal's 0.10 m ball), plus the flown path. Cameras: ``chase`` (in the
 model, follows the drone) and ``side`` (fixed, looking along +Y at the middle of the flight,
 the view of the paper's XZ plots).
@@ -36,9 +36,9 @@ from typing import Mapping
 import mujoco
 import numpy as np
 
-from quad_mj.airframe import Airframe
-from quad_mj.model import add_scene, build_spec
-from quad_mj.viz.recording import normalize_flight, record_flight
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.model import add_scene, build_spec
+from quad_mj.eval.recording import normalize_flight, record_flight
 
 log = logging.getLogger(__name__)
 
@@ -113,7 +113,7 @@ def build_scene(airframe: Airframe, position: np.ndarray, goal: np.ndarray, *, g
     """The airframe's model with the shared visual scene, the flown path and a ``side`` camera.
 
     The scene (skybox, visual-only chequered floor, the goal's translucent ball, lights) is
-    :func:`quad_mj.model.add_scene`'s, the dm_control domain's too; here its floor sits below the
+    :func:`quad_mj.sim.model.add_scene`'s, the dm_control domain's too; here its floor sits below the
     lowest point of the flight and its goal marker at the flight's goal.
     """
 

@@ -22,14 +22,14 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from quad_mj.airframe import Airframe
-from quad_mj.control import CascadedController
-from quad_mj.metrics import PAPER_SAC_STAGE2, aggregate, table2_metrics
-from quad_mj.rollouts import episodes as split_episodes
-from quad_mj.rollouts import fly_batch, sample_starts
-from quad_mj.sim2real import NOMINAL, ROBUST_SUITE
-from quad_mj.tasks import InitialStateSampler, Task, get_task
-from quad_mj.viz.recording import safe_record_flight
+from quad_mj.sim.airframe import Airframe
+from quad_mj.eval.control import CascadedController
+from quad_mj.eval.metrics import PAPER_SAC_STAGE2, aggregate, table2_metrics
+from quad_mj.eval.rollouts import episodes as split_episodes
+from quad_mj.eval.rollouts import fly_batch, sample_starts
+from quad_mj.tasks.sim2real import NOMINAL, ROBUST_SUITE
+from quad_mj.tasks.task import InitialStateSampler, Task, get_task
+from quad_mj.eval.recording import safe_record_flight
 
 Policy = Callable[[np.ndarray], np.ndarray]
 """A policy maps (N, obs_dim) float32 observations to (N, k) actions in [-1, 1]."""
@@ -227,7 +227,7 @@ SUITES = ("nominal", "robust")
 def suite_task(task: Task, suite: str = "nominal") -> Task:
     """The task of an evaluation suite: ``nominal`` (the paper's exact plant, noise-free: any
     sim-to-real conditions a run trained under are off) or ``robust`` (the held-out robustness
-    suite: goal3d flights under :data:`quad_mj.sim2real.ROBUST_SUITE`, whatever the task's own
+    suite: goal3d flights under :data:`quad_mj.tasks.sim2real.ROBUST_SUITE`, whatever the task's own
     sim-to-real conditions). Both keep the policy's observation and action scaling."""
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; known: {', '.join(SUITES)}")

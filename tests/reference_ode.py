@@ -18,7 +18,7 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from quad_mj.airframe import Airframe
+from quad_mj.sim.airframe import Airframe
 
 
 def _rotation_ib(phi: float, theta: float, psi: float) -> np.ndarray:

@@ -1,4 +1,8 @@
-"""The ``quad-mj`` command: one sub-command per job, each implemented in its own module.
+"""The ``quad-mj`` command: one sub-command per job, each in its own module of this package.
+
+This is the top layer: a command turns its arguments into calls of the layers below
+(:mod:`quad_mj.rl`, :mod:`quad_mj.eval`, :mod:`quad_mj.viz`, :mod:`quad_mj.deploy`, ...), which
+never parse a command line themselves.
 
 Arguments after the sub-command are ``key=value`` pairs (Hydra style, e.g.
 ``quad-mj eval policy=pid task=pitch episodes=5``), plus ``--flags`` where a command has them.
@@ -9,18 +13,18 @@ from __future__ import annotations
 import importlib
 import sys
 
-from quad_mj.overrides import parse_overrides  # noqa: F401  (re-exported for scripts)
+from quad_mj.cli.args import parse_overrides  # noqa: F401  (re-exported for scripts)
 
 COMMANDS = {
-    "demo": ("quad_mj.demo", "main", "the main job: train PPO on Stage 3, evaluate it, .rrd records and figures"),
-    "bench": ("quad_mj.bench", "main", "env, learner and training speed, each as a ratio to its baseline"),
-    "eval": ("quad_mj.rl.evaluate", "main", "evaluate a policy (pid or checkpoint=RUN_DIR), Table II metrics"),
-    "train": ("quad_mj.rl.train", "main", "train ddpg|td3|sac|ppo with TorchRL"),
+    "demo": ("quad_mj.cli.demo", "main", "the main job: train PPO on Stage 3, evaluate it, .rrd records and figures"),
+    "train": ("quad_mj.cli.train", "main", "train ddpg|td3|sac|ppo with TorchRL"),
+    "eval": ("quad_mj.cli.evaluate", "main", "evaluate a policy (pid or checkpoint=RUN_DIR), Table II metrics"),
+    "replay": ("quad_mj.cli.replay", "main", "replay a .rrd recording, or write its report"),
+    "plot": ("quad_mj.cli.plot", "main", "training curves of one or more runs as PNG"),
     "sweep": ("quad_mj.rl.sweep", "main", "Hydra multirun of train over seeds/algos/tasks into sweeps/NAME"),
-    "replay": ("quad_mj.viz.replay", "main", "replay a .rrd recording, or write its report"),
-    "plot": ("quad_mj.viz.plots", "main", "training curves of one or more runs as PNG"),
-    "export-mjcf": ("quad_mj.model", "export_main", "write the MJCF of an airframe to a file"),
-    "export": ("quad_mj.export", "main", "a trained policy as ONNX or one C99 file (checkpoint=RUN format=onnx|c)"),
+    "export": ("quad_mj.cli.export", "main", "a trained policy as ONNX or one C99 file (checkpoint=RUN format=onnx|c)"),
+    "export-mjcf": ("quad_mj.cli.export", "mjcf_main", "write the MJCF of an airframe to a file"),
+    "bench": ("quad_mj.cli.bench", "main", "env, learner and training speed, each as a ratio to its baseline"),
 }
 
 

@@ -1,7 +1,7 @@
 """The physics core: kinematics, state readers and the batched simulator every front end steps.
 
 The rotor model (motor lag (30), thrust (16), drag reaction, gyroscopic torque (18)) is MuJoCo's
-own: the ``quad_mj.rotor`` plugin (:mod:`quad_mj.rotor`) runs it inside ``mj_step``. Every front
+own: the ``quad_mj.sim.rotor`` plugin (:mod:`quad_mj.sim.rotor`) runs it inside ``mj_step``. Every front
 end (Simulator, dm_control task, gymnasium env, batched TorchRL env) commands rotor speeds
 through :meth:`BatchSimulator.apply_rotor_command` and flies k control periods with one
 :meth:`BatchSimulator.advance`, which returns the k states. All functions are batched over
@@ -22,10 +22,14 @@ import mujoco
 import numpy as np
 from mujoco import batch as mj_batch
 
-from quad_mj.airframe import Airframe
-from quad_mj.mixer import Mixer, check_action
-from quad_mj.model import BODY_NAME, CONTROL_PERIOD, DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, build_model
-from quad_mj.sim2real import PLANT_FIELDS
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.mixer import Mixer, check_action
+from quad_mj.sim.model import BODY_NAME, CONTROL_PERIOD, DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, build_model
+
+PLANT_FIELDS = ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_gainprm", "actuator_gear",
+                "actuator_dynprm", "actuator_ctrlrange")
+"""The model fields a plant draw writes (:meth:`BatchSimulator.set_plant`; made per-simulation by
+``Batch.expand``)."""
 
 MOTOR_MODELS = ("rpm", "thrust")
 """'rpm': the paper's lag (30) on rotor speed (default); 'thrust': the same lag on thrust."""
@@ -83,7 +87,7 @@ def body_velocity(quat: np.ndarray, world_velocity: np.ndarray) -> np.ndarray:
 
 # ---- rotors -----------------------------------------------------------------------------------
 # The rotor model itself (lag (30), thrust (16), drag reaction, gyroscopic torque (18)) runs in
-# C inside MuJoCo's step: quad_mj/rotor/rotor.c. Python only converts commands and reads state.
+# C inside MuJoCo's step: quad_mj/sim/rotor/rotor.c. Python only converts commands and reads state.
 
 def thrust_from_rpm(rpm: np.ndarray, ct: float) -> np.ndarray:
     """Per-rotor thrust ct w^2 of (16) [N]."""
@@ -260,7 +264,7 @@ class SingleBatch:
 class BatchSimulator:
     """N quadcopters of one airframe, stepped together in C by ``mujoco.batch``.
 
-    The rotor model is MuJoCo's own (the ``quad_mj.rotor`` plugin): the commanded rotor speeds
+    The rotor model is MuJoCo's own (the ``quad_mj.sim.rotor`` plugin): the commanded rotor speeds
     are the actuators' ctrl, held until changed, and :meth:`advance` runs k control periods for
     all drones in one multi-threaded call, returning every period's state. Results are
     bit-identical whatever ``nthread`` is (mujoco.batch guarantees it).
@@ -352,7 +356,7 @@ class BatchSimulator:
 
     def set_plant(self, ids, values: dict) -> None:
         """Give drones ``ids`` their own plant: ``values`` from
-        :func:`quad_mj.sim2real.plant_draw_fields`, one dict per drone, written into per-drone
+        :func:`quad_mj.tasks.sim2real.plant_draw_fields`, one dict per drone, written into per-drone
         copies of the model fields (``mujoco.batch.Batch.expand``), then ``mj_setConst``."""
         if self._plant is None:
             self._plant = {name: self.batch.expand(name) for name in PLANT_FIELDS}

@@ -19,12 +19,12 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from quad_mj.airframe import Airframe
+from quad_mj.sim.airframe import Airframe
 from quad_mj.envs.core import QuadTaskCore, row_generators
 from quad_mj.envs.periods import PERIOD_TERMS
-from quad_mj.mixer import check_action
-from quad_mj.physics import CONTROL_PERIOD, QuadState, read_state
-from quad_mj.tasks import EndReason, Task, get_task
+from quad_mj.sim.mixer import check_action
+from quad_mj.sim.physics import CONTROL_PERIOD, QuadState, read_state
+from quad_mj.tasks.task import EndReason, Task, get_task
 
 START_KEYS = ("position", "euler", "velocity", "body_rates", "rotor_rpm")
 

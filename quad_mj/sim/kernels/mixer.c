@@ -2,7 +2,7 @@
 // [-1, 1] and placed in the full (a_T, a_tau_x, a_tau_y, a_tau_z) action (locked channels 0);
 // the body wrench T = T_hover (1 + alpha_T a_1), tau = diag(tau_scale) (a_2, a_3, a_4) (25)-(26);
 // the squared rotor speeds w^2 = M^+ u (28); and w = sqrt(max(w^2, 0)) clamped to
-// [rpm_min, rpm_max] (29). quad_mj.mixer.Mixer calls it through ctypes; tests/test_mixer.py holds
+// [rpm_min, rpm_max] (29). quad_mj.sim.mixer.Mixer calls it through ctypes; tests/test_mixer.py holds
 // it to hand-derived values and to the numpy reference.
 
 #include <math.h>

@@ -1,6 +1,6 @@
 """The env's hot-path kernels in C: Action2RPM (``mixer.c``) and a decision's per-period
 bookkeeping (``periods.c``). ``pip install -e .`` compiles them (setup.py) into one plain shared
-library with no MuJoCo dependency, loaded here with ctypes; :mod:`quad_mj.mixer` and
+library with no MuJoCo dependency, loaded here with ctypes; :mod:`quad_mj.sim.mixer` and
 :mod:`quad_mj.envs.periods` wrap them. Their numpy references are the test oracles
 (tests/test_mixer.py, tests/task_oracle.py).
 """

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from quad_mj import reference_ode
-from quad_mj.airframe import Airframe
-from quad_mj.physics import CONTROL_PERIOD, Simulator, rotation_matrix
-from quad_mj.reference_ode import _rotation_ib
+import reference_ode
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.physics import CONTROL_PERIOD, Simulator, rotation_matrix
+from reference_ode import _rotation_ib
 
 
 def small_sequence(af: Airframe, seconds: float = 2.0) -> np.ndarray:

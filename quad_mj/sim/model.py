@@ -1,4 +1,4 @@
-"""The MJCF model, built from an :class:`~quad_mj.airframe.Airframe` with MjSpec.
+"""The MJCF model, built from an :class:`~quad_mj.sim.airframe.Airframe` with MjSpec.
 
 ``assets/mjcf/quadcopter.xml`` is the template (readable, Menagerie style); :func:`build_spec`
 rewrites every number the airframe determines, so the compiled model and the airframe agree by
@@ -10,14 +10,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import dataclasses
 
 import mujoco
 import numpy as np
 
-from quad_mj import rotor
-from quad_mj.airframe import Airframe
-from quad_mj.overrides import parse_overrides
+from quad_mj.sim import rotor
+from quad_mj.sim.airframe import Airframe
 
 ROTOR_NAMES = ("rotor1", "rotor2", "rotor3", "rotor4")
 BODY_NAME = "quad"
@@ -53,7 +51,7 @@ def asset_path() -> Path:
     override = os.environ.get("QUAD_MJ_MJCF")
     if override:
         return Path(override)
-    return Path(__file__).resolve().parent.parent / "assets" / "mjcf" / "quadcopter.xml"
+    return Path(__file__).resolve().parents[2] / "assets" / "mjcf" / "quadcopter.xml"
 
 
 def load_template(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
@@ -63,7 +61,7 @@ def load_template(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
             f"quad_mj MJCF template not found at {path}. Install quad_mj from its source tree "
             "(pip install -e .), which keeps assets/mjcf/ beside the package, or point the "
             "QUAD_MJ_MJCF environment variable at a copy of quadcopter.xml.")
-    rotor.load()   # the template names the quad_mj.rotor plugin
+    rotor.load()   # the template names the quad_mj.sim.rotor plugin
     return mujoco.MjSpec.from_file(str(path))
 
 
@@ -124,7 +122,7 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
         spec.plugins[0].config = {"lag": "thrust"}
     if action_latency:
         # MuJoCo's own actuator delay: the rotors see each command action_latency periods late
-        # (quad_mj.physics.BatchSimulator fills the history of a reset with the reset's command)
+        # (quad_mj.sim.physics.BatchSimulator fills the history of a reset with the reset's command)
         steps = int(round(action_latency * CONTROL_PERIOD / timestep))
         for name in ROTOR_NAMES:
             spec.actuator(name).delay = steps * timestep
@@ -202,23 +200,3 @@ def build_model(airframe: Airframe | None = None, **kwargs) -> mujoco.MjModel:
 def to_xml(airframe: Airframe | None = None, **kwargs) -> str:
     """The MJCF text of the model for ``airframe`` (e.g. to open it in MuJoCo's viewer)."""
     return build_spec(airframe, **kwargs).to_xml()
-
-
-def export_main(args: list[str]) -> int:
-    """``quad-mj export-mjcf out=FILE [mass=.. arm_length=.. layout=x|+ ...]``."""
-    pairs, _ = parse_overrides(args)
-    out = pairs.pop("out", "quadcopter.xml")
-    fields = {f.name: f for f in dataclasses.fields(Airframe)}
-    values = {}
-    for key, raw in pairs.items():
-        if key not in fields:
-            raise ValueError(f"unknown Airframe field {key!r}; fields: {sorted(fields)}")
-        if key == "layout":
-            values[key] = raw
-        elif key == "inertia":
-            values[key] = tuple(float(v) for v in raw.strip("()[]").split(","))
-        else:
-            values[key] = float(raw)
-    Path(out).write_text(to_xml(Airframe(**values)))
-    print(f"wrote {out}")
-    return 0

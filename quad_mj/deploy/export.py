@@ -20,11 +20,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from quad_mj.mixer import CHANNEL_NAMES
-from quad_mj.overrides import parse_overrides
+from quad_mj.sim.mixer import CHANNEL_NAMES
 from quad_mj.rl.checkpoint import load_actor, run_airframe, run_task
 from quad_mj.rl.normalization import norms_of
-from quad_mj.tasks import Task
+from quad_mj.tasks.task import Task
 
 FORMATS = ("onnx", "c")
 _ACTIVATIONS = {nn.ReLU: "relu", nn.Tanh: "tanh", nn.ELU: "elu", nn.SiLU: "silu"}
@@ -230,17 +229,3 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path, task_name: str | N
     else:
         out.write_text(to_c(policy, task, run_airframe(checkpoint), str(Path(checkpoint).name)))
     return out
-
-
-def main(args: list[str]) -> int:
-    pairs, rest = parse_overrides(args)
-    known = {"checkpoint", "format", "out", "task"}
-    if rest or set(pairs) - known:
-        raise ValueError(f"unknown export option(s) {sorted(set(pairs) - known) + rest}; known: {sorted(known)}")
-    if "checkpoint" not in pairs:
-        raise ValueError("give checkpoint=RUN_DIR (a quad-mj train run directory)")
-    fmt = pairs.get("format", "onnx")
-    out = pairs.get("out", f"policy.{fmt}")
-    path = export(pairs["checkpoint"], fmt, out, pairs.get("task"))
-    print(f"wrote {path}")
-    return 0

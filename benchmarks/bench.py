@@ -14,7 +14,7 @@ timed block of each in turn, the median of ``repeats`` blocks), never an absolut
   project's exported MJCF (``do_simulation``, observation = qpos and qvel, a one-line reward),
   each wrapped like the row it is compared with.
 * ``learner``: gradient updates/s of each algorithm's update as the trainer runs it, against a
-  hand-written PyTorch update of the same networks and batch (:mod:`quad_mj.rl.reference`).
+  hand-written PyTorch update of the same networks and batch (:mod:`benchmarks.reference_learners`).
 * ``training``: whole training runs of the Stage 2 (TD3 ``fast_pitch``) and Stage 3 (PPO
   ``fast3d``) recipes for ``training_s`` seconds each: decisions/s against ``mujoco.rollout``
   (N = 128, nstep = 10, 2 threads) measured in the same run, before and after each training
@@ -42,11 +42,11 @@ from mujoco import rollout
 from torchrl._utils import logger as torchrl_logger
 
 from quad_mj import suite
-from quad_mj.overrides import parse_overrides
+from quad_mj.cli.args import parse_overrides
 from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
-from quad_mj.model import build_model, to_xml
+from quad_mj.sim.model import build_model, to_xml
 from quad_mj.rl.config import load_config
-from quad_mj.rl.reference import collector_policy_rows, learner_rows
+from reference_learners import collector_policy_rows, learner_rows
 from quad_mj.rl.train import train
 
 SECTIONS = ("env", "single", "learner", "training")

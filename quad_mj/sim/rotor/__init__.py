@@ -1,11 +1,11 @@
-"""The rotor model as a MuJoCo engine plugin (``quad_mj.rotor``, source in ``rotor.c``).
+"""The rotor model as a MuJoCo engine plugin (``quad_mj.sim.rotor``, source in ``rotor.c``).
 
 The plugin puts the paper's rotor inside ``mj_step``: the motor lag (30) on rotor speed (the
 actuator's ``filterexact`` activation), the thrust ct w^2 (16) and drag reaction through the
 rotor site's gear, and the gyroscopic torque (18) as a passive force. ``pip install -e .``
 compiles it against the pinned MuJoCo's headers (``setup.py``); :func:`load` registers it in this
 process, once, after checking that those headers match the running MuJoCo. Every process must
-call it before it compiles or unpickles a model that uses the plugin; :mod:`quad_mj.model` does
+call it before it compiles or unpickles a model that uses the plugin; :mod:`quad_mj.sim.model` does
 so whenever it builds one, collector workers included.
 """
 
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import mujoco
 
-PLUGIN_NAME = "quad_mj.rotor"
+PLUGIN_NAME = "quad_mj.sim.rotor"
 LIBRARY_ENV = "QUAD_MJ_ROTOR_LIBRARY"
 """Environment variable: the path of a plugin library built by hand (instead of the package's)."""
 

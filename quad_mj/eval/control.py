@@ -69,9 +69,9 @@ from typing import Sequence
 
 import numpy as np
 
-from quad_mj.airframe import Airframe
-from quad_mj.physics import quat_from_euler_zyx, rotation_matrix
-from quad_mj.tasks import OBSERVATION_LAYOUT, Task, get_task
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.physics import quat_from_euler_zyx, rotation_matrix
+from quad_mj.tasks.task import OBSERVATION_LAYOUT, Task, get_task
 
 _BASE_OBS_DIM = sum(n for _, n in OBSERVATION_LAYOUT)
 

@@ -24,7 +24,7 @@ from typing import Mapping
 
 import numpy as np
 
-from quad_mj.airframe import Airframe, allocation_matrix
+from quad_mj.sim.airframe import Airframe, allocation_matrix
 
 Range = tuple[float, float]
 
@@ -357,13 +357,8 @@ def torque_bound_shortfall(plant: PlantRandomization, nominal: Airframe, tau_sca
 
 # ---- applying a plant draw to a batch's per-simulation model fields ----------------------------
 
-PLANT_FIELDS = ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_gainprm", "actuator_gear",
-                "actuator_dynprm", "actuator_ctrlrange")
-"""The model fields a plant draw writes (made per-simulation by ``Batch.expand``)."""
-
-
 def plant_draw_fields(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The values of :data:`PLANT_FIELDS` for the quad's body, rotor sites and rotor actuators
+    """The values of :data:`~quad_mj.sim.physics.PLANT_FIELDS` for the quad's body, rotor sites and rotor actuators
     for one drone's draw (the rotor sites' x and y scaled by the arm-length multiplier)."""
     ct, cq, rotor = drawn_rotors(nominal, draw)
     spin = nominal.spin_directions

@@ -1,4 +1,4 @@
-// quad_mj.rotor: the paper's rotor model inside MuJoCo's own step.
+// quad_mj.sim.rotor: the paper's rotor model inside MuJoCo's own step.
 //
 // One plugin instance drives the rotor actuators that name it (<actuator><plugin
 // instance="rotors" .../>) and has two capabilities:
@@ -104,7 +104,7 @@ static int fail(const char* message, int actuator) {
   } else {
     snprintf(last_error, sizeof(last_error), "%s", message);
   }
-  mju_warning("quad_mj.rotor: %s", last_error);
+  mju_warning("quad_mj.sim.rotor: %s", last_error);
   return -1;
 }
 
@@ -210,7 +210,7 @@ static void rotor_compute(const mjModel* m, mjData* d, int instance, int capabil
   }
 }
 
-// ---- library interface (called from quad_mj.rotor through ctypes) ---------------------------
+// ---- library interface (called from quad_mj.sim.rotor through ctypes) ---------------------------
 
 int quad_mj_rotor_abi(void) {
   return mjVERSION_HEADER;
@@ -226,7 +226,7 @@ static const char* const kAttributes[] = {"lag"};
 int quad_mj_rotor_register(void) {
   mjpPlugin plugin;
   mjp_defaultPlugin(&plugin);
-  plugin.name = "quad_mj.rotor";
+  plugin.name = "quad_mj.sim.rotor";
   plugin.capabilityflags = mjPLUGIN_ACTUATOR | mjPLUGIN_PASSIVE;
   plugin.nattribute = 1;
   plugin.attributes = kAttributes;

@@ -1,6 +1,6 @@
 """Action2RPM, eqs. (25)-(29): normalized action -> body wrench -> rotor speeds.
 
-The mixer is one C function (``quad_mj/kernels/mixer.c``, through :class:`Mixer`), batched over
+The mixer is one C function (``quad_mj/sim/kernels/mixer.c``, through :class:`Mixer`), batched over
 any leading axes: expand and clip the action, (25)-(26), (28)-(29). The tests hold it to a
 hand-written allocation matrix and an exact solve.
 
@@ -21,8 +21,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from quad_mj.airframe import Airframe
-from quad_mj.kernels import LIB, Pointers, pointer
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.kernels import LIB, Pointers, pointer
 
 CHANNEL_NAMES = ("thrust", "tau_x", "tau_y", "tau_z")
 

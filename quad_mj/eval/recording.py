@@ -54,12 +54,12 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from quad_mj.airframe import Airframe
-from quad_mj.control import CascadedController
+from quad_mj.sim.airframe import Airframe
+from quad_mj.eval.control import CascadedController
 from quad_mj.envs.core import QuadTaskCore
-from quad_mj.metrics import table2_metrics
-from quad_mj.physics import euler_zyx, quat_from_euler_zyx
-from quad_mj.tasks import EndReason, get_task
+from quad_mj.eval.metrics import table2_metrics
+from quad_mj.sim.physics import euler_zyx, quat_from_euler_zyx
+from quad_mj.tasks.task import EndReason, get_task
 
 TS = 0.005
 """The sample period of a flight, Ts [s]."""
@@ -267,7 +267,7 @@ def panel_ranges(flight: Mapping | None, airframe: Airframe | None = None) -> di
     """The y range of each time-series panel of :func:`default_blueprint`, keyed by entity origin.
 
     ``flight`` is a normalized flight (:func:`normalize_flight`) or None; ``airframe`` (else
-    ``flight["airframe"]`` when that is an :class:`~quad_mj.airframe.Airframe`, else the Table I
+    ``flight["airframe"]`` when that is an :class:`~quad_mj.sim.airframe.Airframe`, else the Table I
     airframe) gives the rotor-speed limits. Positions get at least +-5 cm around the goal, the
     distance [0, 0.1 m], Euler angles +-0.01 rad, body rates +-0.05 rad/s, the rotors the
     airframe's [rpm_min, rpm_max], the actions [-1, 1] and the rewards (and extras) +-0.05
@@ -590,7 +590,7 @@ def collect_flight(task="pitch", policy: Callable | None = None, *, seed: int | 
     """Fly one episode of ``task`` on :class:`quad_mj.envs.core.QuadTaskCore`; a flight dict.
 
     ``policy`` maps the (1, obs_dim) observation to a (1, k) action (default: the cascaded
-    baseline controller, :class:`quad_mj.control.CascadedController`). The episode ends when the
+    baseline controller, :class:`quad_mj.eval.control.CascadedController`). The episode ends when the
     env ends it (crash, success after the dwell, time limit) if ``stop_at_end``, else it runs
     ``seconds`` (default: the task's horizon) regardless of success. The flight has every key of
     the module docstring plus ``velocity``, ``success``, ``crashed``, ``end_reason`` and

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from quad_mj.overrides import parse_overrides
+from quad_mj.cli.args import parse_overrides
 from quad_mj.rl.config import load_config
-from quad_mj.rl.evaluate import main as eval_main
+from quad_mj.cli.evaluate import main as eval_main
 from quad_mj.rl.train import train
 from quad_mj.viz import plots, replay
 

@@ -24,10 +24,10 @@ import math
 
 import numpy as np
 
-from quad_mj.airframe import Airframe
-from quad_mj.mixer import Mixer
-from quad_mj.reward import PAPER_WEIGHTS, RewardWeights
-from quad_mj.sim2real import NOMINAL, Sim2Real
+from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.mixer import Mixer
+from quad_mj.tasks.reward import PAPER_WEIGHTS, RewardWeights
+from quad_mj.tasks.sim2real import NOMINAL, Sim2Real
 
 OBSERVATION_LAYOUT = (
     ("position_error", 3), ("euler", 3), ("body_velocity", 3), ("body_rates", 3),
@@ -202,7 +202,7 @@ class Task:
     so a far goal's approach does not wind it up; inf (the default) integrates always."""
     sim2real: Sim2Real = NOMINAL
     """Randomized plant, noisy and late sensors, action latency, motor noise, wind
-    (:mod:`quad_mj.sim2real`); the default is the paper's exact plant."""
+    (:mod:`quad_mj.tasks.sim2real`); the default is the paper's exact plant."""
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -231,7 +231,7 @@ class Task:
             raise ValueError(f"Task.error_integral_radius is the error norm [m] within which the error integral "
                              f"grows, > 0 (inf: always), got {self.error_integral_radius!r}")
         if not isinstance(self.sim2real, Sim2Real):
-            raise ValueError(f"Task.sim2real must be a quad_mj.sim2real.Sim2Real, got {type(self.sim2real).__name__}")
+            raise ValueError(f"Task.sim2real must be a quad_mj.tasks.sim2real.Sim2Real, got {type(self.sim2real).__name__}")
         if not self.position_error_clip > 0:
             raise ValueError(f"Task.position_error_clip must be > 0 [m] (inf = no clipping, the paper), "
                              f"got {self.position_error_clip!r}")
