@@ -20,10 +20,9 @@ import argparse
 import math
 import os
 import statistics
+import sys
 import time
 from pathlib import Path
-
-import sys
 
 import numpy as np
 
@@ -31,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))   # the O
 import reference_ode  # noqa: E402
 from quad_mj.sim.airframe import Airframe  # noqa: E402
 from quad_mj.sim.physics import CONTROL_PERIOD, BatchSimulator, Simulator  # noqa: E402
-from validation import attitude_error  # noqa: E402, large_sequence, run_mujoco, small_sequence
+from validation import attitude_error, large_sequence, run_mujoco, small_sequence  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 

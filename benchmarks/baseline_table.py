@@ -30,7 +30,7 @@ import numpy as np
 from quad_mj.sim.airframe import Airframe
 from quad_mj.eval.control import CascadedController
 from quad_mj.eval.metrics import PAPER_SAC_STAGE2, aggregate, format_table, table2_metrics
-from quad_mj.eval.rollouts import dwelt_in_goal, episodes, fly, fly_batch, sample_starts
+from quad_mj.eval.rollouts import dwelt_in_goal, episodes, fly_batch, fly_to_goal, sample_starts
 from quad_mj.tasks.task import get_task
 
 
@@ -44,7 +44,7 @@ def episode_metrics(ep: dict, task) -> dict:
 
 def nominal_pitch(seconds: float) -> dict:
     task = get_task("pitch")
-    ep = fly(CascadedController(task), task, (0.0, 0.0, 0.0), (1.0, 0.0, 1.0), seconds)
+    ep = fly_to_goal(CascadedController(task), task, (0.0, 0.0, 0.0), (1.0, 0.0, 1.0), seconds)
     return episode_metrics(ep, task)
 
 

@@ -2,6 +2,7 @@
 
     quad-mj bench [sections=env,single,learner,training] [min_s=0.5] [repeats=5] [sizes=32,128,1024]
                   [repeat=10] [threads=1,2] [training_s=30] [out=bench.md]
+    python benchmarks/bench.py ...            (the same, from a checkout)
 
 Every number is a ratio to a baseline measured in the same process, round-robin with it (one
 timed block of each in turn, the median of ``repeats`` blocks), never an absolute time:
@@ -39,10 +40,10 @@ import torch
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from mujoco import rollout
-from torchrl._utils import logger as torchrl_logger
+from torchrl import torchrl_logger
 
 from quad_mj import suite
-from quad_mj.cli.args import parse_overrides
+from quad_mj.cli.args import UsageError
 from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
 from quad_mj.sim.model import build_model, to_xml
 from quad_mj.rl.config import load_config
@@ -269,37 +270,38 @@ def to_markdown(rows: list[dict]) -> str:
     return "\n".join(head + body + ([""] + notes if notes else [])) + "\n"
 
 
-OPTIONS = ("sections", "min_s", "repeats", "sizes", "repeat", "threads", "training_s", "out")
-
-
 def main(args: list[str]) -> int:
-    pairs, rest = parse_overrides(args)
-    unknown = sorted(set(pairs) - set(OPTIONS)) + rest
-    if unknown:
-        raise ValueError(f"unknown bench option(s) {unknown}; known: {', '.join(OPTIONS)}")
-    sections = pairs.get("sections", ",".join(SECTIONS)).split(",")
+    from quad_mj.cli.bench import SPEC       # the options, their defaults and --help: one declaration
+
+    o = SPEC.parse(args).values
+    sections = o["sections"].split(",")
     bad = [s for s in sections if s not in SECTIONS]
     if bad:
-        raise ValueError(f"unknown bench section(s) {bad}; known: {', '.join(SECTIONS)}")
-    min_s, repeats = float(pairs.get("min_s", 0.5)), int(pairs.get("repeats", 5))
+        raise UsageError(f"unknown bench section(s) {bad}; known: {', '.join(SECTIONS)}")
+    min_s, repeats = o["min_s"], o["repeats"]
     torch.set_num_threads(1)
     torchrl_logger.setLevel(logging.WARNING)     # the buffers' INFO lines are not results
     rows: list[dict] = []
     print("quad-mj bench (ratios to baselines measured round-robin in this run)")
     if "env" in sections:
-        rows += env_section([int(s) for s in pairs.get("sizes", "32,128,1024").split(",")],
-                            int(pairs.get("repeat", 10)), [int(t) for t in pairs.get("threads", "1,2").split(",")],
-                            min_s, repeats)
+        rows += env_section([int(s) for s in o["sizes"].split(",")], o["repeat"],
+                            [int(t) for t in o["threads"].split(",")], min_s, repeats)
     if "single" in sections:
         rows += single_section(min_s, repeats)
     if "learner" in sections:
         rows += learner_section(min_s, repeats)
     if "training" in sections:
-        rows += training_section(float(pairs.get("training_s", 30)), min_s, repeats)
+        rows += training_section(o["training_s"], min_s, repeats)
     table = to_markdown(rows)
     print()
     print(table)
-    if "out" in pairs:
-        Path(pairs["out"]).write_text(table)
-        print(f"wrote {pairs['out']}")
+    if o["out"]:
+        Path(o["out"]).write_text(table)
+        print(f"wrote {o['out']}")
     return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main(sys.argv[1:]))

@@ -31,7 +31,7 @@ def integral_gains(policy, layout) -> np.ndarray:
     columns = spans(layout)
     if "error_integral" not in columns:
         raise SystemExit("integral_use: this run does not observe env.error_integral")
-    zero = np.zeros((1, sum(size for _, size in layout)))
+    zero = np.zeros((1, layout.size))
     base = policy(zero)[0]
 
     def answer(name: str, axis: int) -> np.ndarray:

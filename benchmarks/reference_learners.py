@@ -97,7 +97,7 @@ def torchrl_off_policy_update(agent, batch, cfg, update_index: int) -> dict:
         agent.target_updater.step()
     else:
         update_actor = agent.algo == "ddpg" or update_index % cfg.algo.policy_delay == 0
-        l2 = cfg.optim.get("actor_preactivation_l2", 0.0)
+        l2 = cfg.optim.actor_preactivation_l2
         if update_actor and l2:
             param = agent.actor(batch.select("observation").clone())["param"]
             losses["loss_actor"] = losses["loss_actor"] + l2 * param.pow(2).mean()
@@ -350,7 +350,7 @@ def learner_rows(min_s: float = 0.5, repeats: int = 5, algos=("ddpg", "td3", "sa
             data = ppo_data(agent, int(cfg.env.num_envs), int(cfg.algo.steps_per_env), obs, gen)
             critic_obs = PRIVILEGED_DIM if "state" in data.keys() else None
             learner, hand = PPOLearner(agent, cfg), HandPPO(obs, act, cfg, critic_obs)
-            hand_in = hand_ppo_inputs(data, float(cfg.network.action_limit[-1]) if cfg.network.get("action_limit") else 1.0)
+            hand_in = hand_ppo_inputs(data, float(cfg.network.action_limit[-1]) if cfg.network.action_limit else 1.0)
             fns = {"hand": lambda: hand.update(*hand_in), "learner": lambda: learner.update(data.clone()),
                    "torchrl": lambda: torchrl_ppo_update(plain, data.clone(), cfg)}
             per_call, unit = 1, "iterations/s"

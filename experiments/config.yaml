@@ -2,6 +2,8 @@
 #   quad-mj train algo=sac task=pitch profile=fast seed=1 optim.lr=1e-3 out=runs/sac_pitch
 # Groups: algo/{ddpg,td3,sac,ppo}.yaml and profile/{paper,fast}.yaml (the profile overrides
 # the shared defaults below; see docs/training.md for what each profile changes and why).
+# The defaults live here and in algo/*.yaml only: the code reads every key without one of its
+# own, and a config that lacks a key is an error naming it (quad_mj/rl/config_keys.py).
 defaults:
   - _self_
   - algo: td3
@@ -75,6 +77,7 @@ train:
                        # over their last dwell time, no crash (Stage 3: 0.9 with eval.rollouts 100)
   criterion: null      # final_error | held_goals | table2 (the Table II flight beats the paper's three
                        # numbers: Stage 2); null: held_goals when success_rate is set, else final_error
+                       # (held_goals with success_rate null holds 0.9 of the goals)
   curriculum: null     # e.g. {goal_scale_from: 0.25, episodes: 3000}: goals start at 1/4 of
                        # their distance from the start, growing to the task's over 3000 episodes
   conditions_curriculum: null   # e.g. {scale_from: 0.0, env_steps: 5000000}: the env.sim2real conditions

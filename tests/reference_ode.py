@@ -19,6 +19,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.model import CONTROL_PERIOD
 
 
 def _rotation_ib(phi: float, theta: float, psi: float) -> np.ndarray:
@@ -80,7 +81,7 @@ def derivative(t: float, x: np.ndarray, rpm_cmd: np.ndarray, af: Airframe, motor
 
 
 def simulate(rpm_commands: np.ndarray, af: Airframe | None = None, *, motor: str = "thrust",
-             dt: float = 0.005, position=(0.0, 0.0, 1.0), euler=(0.0, 0.0, 0.0),
+             dt: float = CONTROL_PERIOD, position=(0.0, 0.0, 1.0), euler=(0.0, 0.0, 0.0),
              body_velocity=(0.0, 0.0, 0.0), body_rates=(0.0, 0.0, 0.0), rotor_rpm=None,
              force_world=(0.0, 0.0, 0.0), torque_body=(0.0, 0.0, 0.0),
              rtol: float = 1e-10, atol: float = 1e-12) -> dict[str, np.ndarray]:

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from quad_mj.sim.airframe import RPM_TO_RAD_S, Airframe
+from quad_mj.sim.model import CONTROL_PERIOD, DEFAULT_TIMESTEP
 from quad_mj.sim.physics import initial_state_arrays, rotation_matrix
 
 
@@ -40,7 +41,7 @@ def rpm_lag_control(thrust: np.ndarray, rpm_command: np.ndarray, decay: float, c
     return (ct * w1 * w1 - thrust * decay) / (1.0 - decay)
 
 
-def oracle_model(af: Airframe, timestep: float = 0.005) -> mujoco.MjModel:
+def oracle_model(af: Airframe, timestep: float = DEFAULT_TIMESTEP) -> mujoco.MjModel:
     """The airframe with built-in thrust-filter actuators (no plugin)."""
     spec = mujoco.MjSpec()
     spec.option.timestep = timestep
@@ -64,11 +65,11 @@ def oracle_model(af: Airframe, timestep: float = 0.005) -> mujoco.MjModel:
 class NumpyRotorSimulator:
     """One drone stepped through the numpy rotor path (one control period per :meth:`step_rpm`)."""
 
-    def __init__(self, af: Airframe | None = None, timestep: float = 0.005, motor_model: str = "rpm"):
+    def __init__(self, af: Airframe | None = None, timestep: float = DEFAULT_TIMESTEP, motor_model: str = "rpm"):
         self.af = af or Airframe()
         self.model = oracle_model(self.af, timestep)
         self.data = mujoco.MjData(self.model)
-        self.n_substeps = int(round(0.005 / timestep))
+        self.n_substeps = int(round(CONTROL_PERIOD / timestep))
         self.decay = math.exp(-timestep / self.af.motor_time_constant)
         self.motor_model = motor_model
         self.command = np.full(4, self.af.hover_rpm)

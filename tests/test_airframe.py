@@ -174,7 +174,7 @@ def test_default_gear_and_ctrlrange_by_hand():
     np.testing.assert_allclose(m.actuator_dynprm[:, 0], 0.076)
     assert all(m.actuator_dyntype == mujoco.mjtDyn.mjDYN_FILTEREXACT)
     np.testing.assert_allclose(m.actuator_gainprm[:, :3], [[1.4865e-7, 3.7882e-6, s] for s in (1, -1, 1, -1)])
-    assert all(m.actuator_plugin == 0) and m.nplugin == 1    # the quad_mj.sim.rotor instance drives all four
+    assert all(m.actuator_plugin == 0) and m.nplugin == 1    # the quad_mj.rotor plugin instance drives all four
     np.testing.assert_allclose(m.key_act[0], math.sqrt(1.023 * 9.81 / (4 * 1.4865e-7)), rtol=1e-12)
 
 

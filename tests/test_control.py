@@ -6,7 +6,7 @@ import pytest
 from quad_mj.sim.airframe import Airframe
 from quad_mj.eval.control import CascadedController, chain_poles, nested_poles, place_chain
 from quad_mj.sim.physics import Simulator
-from quad_mj.eval.rollouts import episodes, fly, fly_batch, sample_starts
+from quad_mj.eval.rollouts import episodes, fly_batch, fly_to_goal, sample_starts
 from quad_mj.tasks.task import GOAL3D, HOVER, PITCH, observation
 
 TM = Airframe().motor_time_constant
@@ -129,10 +129,10 @@ def test_goal3d_random_pairs_with_initial_attitude_and_rates():
         assert abs(ep["euler"][-1, 2]) < 0.01   # heading brought back to 0
 
 
-def test_fly_matches_a_hand_loop_on_the_simulator():
-    """fly() is Simulator + task.mixer + tasks.observation, nothing else."""
+def test_fly_to_goal_matches_a_hand_loop_on_the_simulator():
+    """fly_to_goal() is Simulator + task.mixer + tasks.observation, nothing else."""
     c = CascadedController(PITCH)
-    ep = fly(c, PITCH, (0.0, 0.0, 0.0), (1.0, 0.0, 1.0), 1.0)
+    ep = fly_to_goal(c, PITCH, (0.0, 0.0, 0.0), (1.0, 0.0, 1.0), 1.0)
     sim = Simulator(mixer=PITCH.mixer())
     sim.reset(position=(0.0, 0.0, 0.0))
     previous = np.zeros(4)

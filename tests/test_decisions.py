@@ -14,9 +14,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quad_mj.envs.core import QuadTaskCore, booked_observation, decision_result
+from quad_mj.envs.core import QuadTaskCore, end_observation, decision_result
 from quad_mj.envs.periods import PERIOD_TERMS, PeriodKernel
 from quad_mj.sim.mixer import expand_action
+from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.sim.physics import Periods, body_velocity, euler_zyx
 from quad_mj.tasks.task import Bounds, EndReason, get_task, observation
 from task_oracle import (decision_outcome, diverged_periods, dwell_counts, episode_end, period_outcomes,
@@ -127,12 +128,12 @@ def test_episode_ends_inside_a_decision_at_its_own_period():
         obs, reward, terminated, truncated, info = core.step(action)
         if terminated.any():
             break
-    book = core.book
+    outcome = core.outcome
     i = int(np.flatnonzero(terminated)[0])
-    j = int(book.period_terminated[i].argmax())
-    assert book.last_period[i] == j and j < 9               # it did end inside the decision
-    np.testing.assert_array_equal(reward[i], np.add.accumulate(book.period_reward[i, :j + 1])[-1])
-    assert info["end_reason"][i] == book.period_reason[i, j] == EndReason.OUT_OF_BOUNDS
+    j = int(outcome.period_terminated[i].argmax())
+    assert outcome.last_period[i] == j and j < 9               # it did end inside the decision
+    np.testing.assert_array_equal(reward[i], np.add.accumulate(outcome.period_reward[i, :j + 1])[-1])
+    assert info["end_reason"][i] == outcome.period_reason[i, j] == EndReason.OUT_OF_BOUNDS
     np.testing.assert_allclose(obs[i, 3], euler_zyx(core.periods.qpos[i, j, 3:7])[0], rtol=1e-6)
 
 
@@ -156,27 +157,27 @@ def test_kernel_equals_the_numpy_reference_on_random_states(seed):
     qpos = np.concatenate([rng.normal(size=(n, k, 3)) * 2.0, quat], -1)
     qvel = rng.normal(size=(n, k, 6)) * [1, 1, 1, 6, 6, 6]
     start = rng.uniform(0, 5, n)
-    time = start[:, None] + np.arange(1, k + 1) * 0.005
+    time = start[:, None] + np.arange(1, k + 1) * CONTROL_PERIOD
     bad = np.logical_or.accumulate(rng.random((n, k)) < 0.04, axis=1)
     nan, stalled = bad & (np.arange(n) % 2 == 0)[:, None], bad & (np.arange(n) % 2 == 1)[:, None]
     qpos[nan] = np.nan                                  # non-finite state, or MuJoCo reset the drone:
-    time[stalled] = 0.005                               # its time stops following start + (j + 1) h
+    time[stalled] = CONTROL_PERIOD                      # its time stops following start + (j + 1) h
     rotor = rng.uniform(1500, 9000, (n, k, 4))
-    periods = Periods(qpos, qvel, rotor, rotor, time, start, 0.005)
+    periods = Periods(qpos, qvel, rotor, rotor, time, start, CONTROL_PERIOD)
     goal = rng.normal(size=(n, 3))
     steps_in_goal, step_count = rng.integers(0, 10, n), rng.integers(0, 60, n)
     previous_action = rng.uniform(-1, 1, (n, 4))
-    book = PeriodKernel(task, n)(periods, goal, steps_in_goal, step_count, per_period=True)
+    outcome = PeriodKernel(task, n)(periods, goal, steps_in_goal, step_count, per_period=True)
     out = period_outcomes(task, periods, goal, steps_in_goal, step_count)
     want = decision_outcome(task, out, rotor, previous_action, 4108.0)
-    got = decision_result(booked_observation(task, book, rotor, previous_action, 4108.0), book)
+    got = decision_result(end_observation(task, outcome, rotor, previous_action, 4108.0), outcome)
     assert_same_decision(got, want)
-    np.testing.assert_array_equal(book.period_reason, out.reason)
-    np.testing.assert_array_equal(book.period_terminated, out.terminated)
-    np.testing.assert_array_equal(book.steps_in_goal, out.steps_in_goal[:, -1])
-    np.testing.assert_allclose(book.period_reward, out.reward, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(outcome.period_reason, out.reason)
+    np.testing.assert_array_equal(outcome.period_terminated, out.terminated)
+    np.testing.assert_array_equal(outcome.steps_in_goal, out.steps_in_goal[:, -1])
+    np.testing.assert_allclose(outcome.period_reward, out.reward, rtol=1e-12, atol=1e-12)
     for t, name in enumerate(PERIOD_TERMS):
-        np.testing.assert_allclose(book.period_terms[..., t], out.terms[name], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(outcome.period_terms[..., t], out.terms[name], rtol=1e-12, atol=1e-12)
     assert (out.reason == EndReason.NON_FINITE)[stalled].all() and (out.reason == EndReason.NON_FINITE)[nan].all()
     reasons = set(out.reason.ravel().tolist())
     assert {EndReason.NON_FINITE, EndReason.OUT_OF_BOUNDS, EndReason.RUNNING} <= reasons   # all paths taken

@@ -317,10 +317,10 @@ def test_bad_actions_raise_and_lose_nothing():
     history.reset()
     history.step(np.full((3, 2), 0.3))
     history.step(np.full((3, 2), -0.2))
-    kept = history.action_history.copy(), history.previous_action.copy(), history.booked_observation()
+    kept = history.action_history.copy(), history.previous_action.copy(), history.end_observation()
     with pytest.raises(ValueError, match="NaN or inf"):
         history.step(np.array([[0.0, 0.0], [0.0, np.inf], [0.0, 0.0]], np.float32))
-    for before, now in zip(kept, (history.action_history, history.previous_action, history.booked_observation())):
+    for before, now in zip(kept, (history.action_history, history.previous_action, history.end_observation())):
         np.testing.assert_array_equal(now, before)
     assert np.any(kept[0] != 0)                # the history had moved before the refused action
     with pytest.raises(ValueError, match="unknown task"):

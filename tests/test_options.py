@@ -1,20 +1,32 @@
 """The off-policy options of issue 14, off by default: n-step returns, observation
 normalization, critic LayerNorm and width, asymmetric critics, against independent
-computations (a Python loop over the time steps, numpy moments) and end to end in training."""
+computations (a Python loop over the time steps, numpy moments) and end to end in training.
+Also how options are read: every default in experiments/ only, a missing key an error naming it,
+configs of older versions migrated by checkpoint.IMPLIED_BY_OLDER_CONFIGS."""
 
 from __future__ import annotations
+
+import ast
+import re
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+import yaml
+from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict
 
 from quad_mj.envs.core import PRIVILEGED_DIM
-from quad_mj.rl.agents import make_agent
-from quad_mj.rl.config import load_config
+from quad_mj.rl import checkpoint as ckpt
+from quad_mj.rl.agents import make_agent, numpy_policy
+from quad_mj.rl.config import airframe_of, load_config, train_task, validate
+from quad_mj.rl.config_keys import MissingConfigKey, reference_files, required_keys
 from quad_mj.rl.normalization import ObservationNorm, merge_moments, norms_of, update_observation_norms
 from quad_mj.rl.nstep import n_step_indices, n_step_transitions
-from quad_mj.rl.train import train
+from quad_mj.rl.train import set_threads, train
+from quad_mj.rl.updates import OffPolicyLearner, learner_options
 
 from test_training import tiny
 
@@ -160,3 +172,278 @@ def test_options_train_end_to_end_and_resume(tmp_path, algo, backend):
     saved = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
     key = [k for k in saved["loss"] if k.endswith("norm.observation_count")][0]
     assert saved["loss"][key].item() == resumed["env_steps"]
+
+
+# ---- config keys: defaults live in experiments/ only -----------------------------------------
+
+PACKAGE = Path(__file__).resolve().parents[1] / "quad_mj"
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+CONFIG_NAME = re.compile(r"^(cfg|\w+_cfg|\w*config)$")
+"""Variables that hold a training config by this code base's naming (cfg, src_cfg, src_config)."""
+
+
+def _root(node):
+    """The Name an attribute / subscript / method-call chain starts from, and whether a
+    ``["config"]`` subscript is on the way (a checkpoint's saved config)."""
+    saved = False
+    while True:
+        if isinstance(node, ast.Subscript):
+            saved |= isinstance(node.slice, ast.Constant) and node.slice.value == "config"
+            node = node.value
+        elif isinstance(node, ast.Attribute):
+            node = node.value
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            node = node.func.value
+        else:
+            return (node.id if isinstance(node, ast.Name) else None), saved
+
+
+def _is_dictconfig(annotation) -> bool:
+    return annotation is not None and "DictConfig" in ast.unparse(annotation)
+
+
+def config_aliases(func) -> dict[str, str | None]:
+    """{name: the config path it holds ('' for a whole config, None where unknown)} in a
+    function: its config parameters, and the names bound to a part of one (``c = cfg.collector``,
+    ``o, a = cfg.optim, cfg.algo``), to a fixed point."""
+    args = func.args.posonlyargs + func.args.args + func.args.kwonlyargs
+    names = {a.arg: ("" if CONFIG_NAME.match(a.arg) else a.arg) for a in args
+             if CONFIG_NAME.match(a.arg) or _is_dictconfig(a.annotation)}
+    pairs = []
+    for node in ast.walk(func):
+        if isinstance(node, ast.Assign):
+            for target in node.targets:
+                if isinstance(target, ast.Tuple) and isinstance(node.value, ast.Tuple):
+                    pairs += zip(target.elts, node.value.elts)
+                else:
+                    pairs.append((target, node.value))
+    while True:
+        new = {}
+        for target, value in pairs:
+            if not isinstance(target, ast.Name) or target.id in names:
+                continue
+            root, saved = _root(value)
+            if CONFIG_NAME.match(target.id) or saved:
+                new[target.id] = ""
+            elif root in names:
+                path = _dotted(value, names)
+                new[target.id] = path
+        if not new:
+            return names
+        names.update(new)
+
+
+def _dotted(node, names) -> str | None:
+    """``cfg.collector`` -> 'collector' where ``cfg`` is a whole config; None for anything else."""
+    parts = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    if not isinstance(node, ast.Name) or names.get(node.id) is None:
+        return None
+    return ".".join(p for p in [names[node.id], *reversed(parts)] if p)
+
+
+def _functions(tree):
+    return [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]
+
+
+def defaulted_config_reads(source: str, filename: str = "<src>") -> list[str]:
+    """Where ``source`` reads a config key with a default of its own: ``<config>.get("key"...)``
+    (with or without a default: OmegaConf's ``get`` returns one for a missing key even in struct
+    mode), ``getattr(<config>, "key", default)`` and ``OmegaConf.select(<config>, ..., default=)``."""
+    found = []
+    for func in _functions(ast.parse(source)):
+        names = config_aliases(func)
+        for node in ast.walk(func):
+            if not isinstance(node, ast.Call):
+                continue
+            f = node.func
+            literal = bool(node.args) and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str)
+            if isinstance(f, ast.Attribute) and f.attr == "get" and literal:
+                root, saved = _root(f.value)
+                if root in names or saved or (root and CONFIG_NAME.match(root)):
+                    found.append(f"{filename}:{node.lineno}: {ast.unparse(node)}")
+            elif isinstance(f, ast.Name) and f.id == "getattr" and len(node.args) == 3:
+                if _root(node.args[0])[0] in names:
+                    found.append(f"{filename}:{node.lineno}: {ast.unparse(node)}")
+            elif ast.unparse(f) == "OmegaConf.select" and any(k.arg == "default" for k in node.keywords):
+                found.append(f"{filename}:{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_the_check_for_defaulted_config_reads_finds_them():
+    """The source check below is not vacuous: it finds each way of restating a default."""
+    bad = '''
+def a(cfg):
+    return cfg.network.get("asymmetric_critic", False)
+def b(cfg):
+    o = cfg.optim
+    return o.get("fused_adam", True)
+def c(env: DictConfig):
+    return env.get("horizon")
+def d(cfg):
+    c, a = cfg.collector, cfg.algo
+    return c.get("workers", 2) + a.get("policy_delay", 1)
+def e(saved):
+    src_cfg = saved["config"]
+    return src_cfg["network"].get("critic_memory", False) or saved["config"]["env"].get("airframe")
+def f(cfg):
+    return getattr(cfg.train, "quiet", False)
+'''
+    assert len(defaulted_config_reads(bad)) == 8
+    fine = '''
+def g(cfg, pairs, meta, counters):
+    blocks = cfg.per_algo
+    return pairs.get("out", "x"), meta.get("task"), counters.get("eval_wall_time", 0.0), blocks.get(cfg.algo.name)
+'''
+    assert defaulted_config_reads(fine) == []
+
+
+def test_no_config_key_is_read_with_a_default_of_its_own():
+    """Defaults live in experiments/ only: quad_mj reads config keys by attribute, never with
+    ``.get("key", default)`` (which would state the default a second time, and silently apply it
+    to a config that lacks the key)."""
+    # viz/plots.py labels plots from the config.yaml of saved run directories of any version, a
+    # plain YAML dict that may be empty (a run without one still plots): not a config read
+    found = [hit for path in sorted(PACKAGE.rglob("*.py")) if path != PACKAGE / "viz" / "plots.py"
+             for hit in defaulted_config_reads(path.read_text(), str(path.relative_to(PACKAGE.parent)))]
+    assert found == [], "config keys read with a default in code:\n" + "\n".join(found)
+
+
+def config_reads(source: str) -> set[str]:
+    """The dotted config keys ``source`` reads by attribute (``cfg.network.asymmetric_critic``,
+    ``c.workers`` with ``c = cfg.collector``), two levels deep at most (deeper entries are maps)."""
+    methods = {"get", "items", "keys", "values", "merge_with", "pop"}
+    keys = set()
+    for func in _functions(ast.parse(source)):
+        names = config_aliases(func)
+        for node in ast.walk(func):
+            if isinstance(node, ast.Attribute) and not isinstance(node.ctx, ast.Store):
+                path = _dotted(node, names)
+                if path and path.split(".")[-1] not in methods:
+                    keys.add(".".join(path.split(".")[:2]))
+    return keys
+
+
+def test_every_config_key_the_code_reads_is_set_in_experiments():
+    algo_keys = {f"algo.{k}" for name, tree in reference_files(EXPERIMENTS).items() if name.startswith("algo/")
+                 for k in tree["algo"]}
+    known = set(required_keys(None, EXPERIMENTS)) | algo_keys
+    read = set().union(*(config_reads(p.read_text()) for p in (PACKAGE / "rl").glob("*.py")))
+    assert {"network.asymmetric_critic", "optim.fused_adam", "collector.workers", "algo.policy_delay",
+            "train.checkpoint_minutes"} <= read                     # the scan sees reads through aliases
+    read -= {"per_algo"}                                            # a profile's section, read where present
+    assert sorted(read - known) == []
+
+
+def test_every_key_of_experiments_is_required_by_name():
+    """Each key of config.yaml (two levels) and of the algorithm's YAML, taken out of a composed
+    config, is named by the error, with the file that sets it."""
+    for algo in ("ddpg", "td3", "sac", "ppo"):
+        cfg = load_config([f"algo={algo}"])
+        for key in required_keys(algo):
+            if key in ("algo", "algo.name"):
+                continue
+            broken = OmegaConf.create(OmegaConf.to_container(cfg))
+            parent, _, leaf = key.rpartition(".")
+            del (OmegaConf.select(broken, parent) if parent else broken)[leaf]
+            where = "config.yaml" if not key.startswith("algo.") else f"algo/{algo}.yaml"
+            with pytest.raises(MissingConfigKey, match=rf"config key {re.escape(key)} is missing: it is set in "
+                                                         rf"experiments/{re.escape(where)}"):
+                validate(broken)
+
+
+def test_a_config_that_drops_a_key_says_which_and_where_it_is_set(tmp_path):
+    with pytest.raises(ValueError, match=r"config key network.asymmetric_critic is missing: it is set in "
+                                         r"experiments/config.yaml \(asymmetric_critic: false\)"):
+        load_config(["algo=td3", "~network.asymmetric_critic"])
+    exp = tmp_path / "experiments"                                  # a user's experiments/ that dropped keys
+    shutil.copytree(EXPERIMENTS, exp)
+    config = exp / "config.yaml"
+    config.write_text("".join(l for l in config.read_text().splitlines(True) if "fused_adam:" not in l))
+    with pytest.raises(ValueError, match=r"config key optim.fused_adam is missing: it is set in "
+                                         r"experiments/config.yaml \(fused_adam: true\)"):
+        load_config(["algo=td3"], exp)
+    shutil.copy(EXPERIMENTS / "config.yaml", config)
+    td3 = exp / "algo" / "td3.yaml"
+    td3.write_text("".join(l for l in td3.read_text().splitlines(True) if not l.startswith("policy_delay:")))
+    with pytest.raises(ValueError, match=r"config key algo.policy_delay is missing: it is set in "
+                                         r"experiments/algo/td3.yaml \(policy_delay: 2\)"):
+        load_config(["algo=td3"], exp)
+    assert load_config(["algo=sac"], exp).algo.name == "sac"      # another algorithm does not read it
+
+
+def _without(cfg: DictConfig, key: str) -> DictConfig:
+    """``cfg`` built by hand (as OmegaConf.create of a dict) without ``key``."""
+    data = OmegaConf.to_container(cfg)
+    section, leaf = key.split(".")
+    del data[section][leaf]
+    return OmegaConf.create(data)
+
+
+@pytest.mark.parametrize("key,read", [
+    ("network.asymmetric_critic", lambda cfg: make_agent("td3", 16, 2, cfg)),
+    ("network.critic_layer_norm", lambda cfg: make_agent("sac", 16, 2, cfg)),
+    ("network.observation_norm", lambda cfg: make_agent("ppo", 16, 2, cfg)),
+    ("optim.fused_adam", learner_options),
+    ("optim.n_steps", lambda cfg: OffPolicyLearner(make_agent("td3", 16, 2, load_config(["algo=td3"])), cfg)),
+    ("algo.policy_delay", lambda cfg: OffPolicyLearner(make_agent("td3", 16, 2, load_config(["algo=td3"])), cfg)),
+    ("env.dwell_time", train_task),
+    ("env.wind", train_task),
+    ("collector.workers", lambda cfg: set_threads(OmegaConf.merge(cfg, {"collector": {"backend": "multisync"}}))),
+])
+def test_a_hand_built_config_without_a_key_names_it_not_an_omegaconf_error(key, read):
+    cfg = _without(load_config(["algo=td3", "task=pitch"]), key)
+    with pytest.raises(MissingConfigKey, match=rf"^config key {re.escape(key)} is missing: it is set in experiments/"):
+        read(cfg)
+
+
+def test_configs_saved_by_older_versions_still_load_resume_and_warm_start(tmp_path):
+    """A checkpoint whose config predates the keys of ckpt.IMPLIED_BY_OLDER_CONFIGS: the table
+    migrates it (the policy loads and acts as saved, the run's task and airframe are the same, a
+    resume's comparison passes, a warm start copies), and the table is no default of the current
+    run's config, whose missing keys are errors."""
+    cfg = load_config(["algo=td3", "task=pitch", "profile=paper", "network.hidden_sizes=[16,16]"])
+    current = OmegaConf.to_container(cfg, resolve=True)
+    implied = dict(ckpt.IMPLIED_BY_OLDER_CONFIGS)
+    maps = [implied.pop(k) for k in ("env.randomization", "env.sensors", "env.wind")]   # None: no entries
+    assert maps == [None] * 3 and {k: OmegaConf.select(cfg, k) for k in implied} == implied   # the paper's
+    assert all(v is None for k in ("randomization", "sensors", "wind") for v in cfg.env[k].values())
+    task = train_task(cfg)
+    torch.manual_seed(0)
+    agent = make_agent("td3", task.observation_dim, task.action_dim, cfg)
+    run = tmp_path / "old_run"
+    run.mkdir()
+    counters = {"env_steps": 0, "episodes": 0, "updates": 0}
+    ckpt.save_checkpoint(run, agent, None, counters, cfg, task)
+    ckpt.save_best_policy(run, agent, cfg, task, {}, counters)
+
+    def old(config: dict) -> dict:                  # as an older version wrote it: none of the newer keys
+        for dotted in ckpt.IMPLIED_BY_OLDER_CONFIGS:
+            section, leaf = dotted.split(".")
+            config[section].pop(leaf)
+        return config
+    for name in (ckpt.CHECKPOINT, ckpt.BEST_POLICY):
+        saved = torch.load(run / name, weights_only=False)
+        saved["config"] = old(saved["config"])
+        torch.save(saved, run / name)
+    (run / "config.yaml").write_text(yaml.safe_dump(old(OmegaConf.to_container(cfg, resolve=True))))
+    old_cfg = torch.load(run / ckpt.CHECKPOINT, weights_only=False)["config"]
+    assert "asymmetric_critic" not in old_cfg["network"] and "airframe" not in old_cfg["env"]
+
+    actor, _ = ckpt.load_actor(run, task)
+    obs = torch.randn(5, task.observation_dim).numpy()
+    np.testing.assert_array_equal(numpy_policy(actor)(obs), numpy_policy(agent.actor)(obs))
+    assert ckpt.run_task(run) == task
+    assert ckpt.run_airframe(run) == airframe_of(cfg)
+    ckpt.check_compatible(old_cfg, current, run / ckpt.CHECKPOINT)           # resume: the same run
+    ckpt.restore(run, make_agent("td3", task.observation_dim, task.action_dim, cfg), None, cfg)
+    assert ckpt.warm_start(make_agent("td3", task.observation_dim, task.action_dim, cfg), run, task, cfg)
+    with pytest.raises(ValueError, match="network.observation_norm: checkpoint has False, this run has True"):
+        ckpt.check_compatible(old_cfg, OmegaConf.to_container(load_config(
+            ["algo=td3", "task=pitch", "profile=paper", "network.hidden_sizes=[16,16]",
+             "network.observation_norm=true"]), resolve=True), run / ckpt.CHECKPOINT)
+    del current["network"]["critic_memory"]                # the current run's config gets no implied value
+    with pytest.raises(MissingConfigKey, match="config key network.critic_memory is missing"):
+        ckpt.check_compatible(old_cfg, current, run / ckpt.CHECKPOINT)

@@ -19,7 +19,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from quad_mj.sim.airframe import Airframe
-from quad_mj.sim.model import build_spec
+from quad_mj.sim.model import CONTROL_PERIOD, build_spec
 from quad_mj.sim.physics import (BatchSimulator, Simulator, body_velocity, euler_zyx, quat_from_euler_zyx,
                              rotation_matrix)
 from validation import compare, large_sequence, small_sequence
@@ -28,7 +28,7 @@ from rotor_oracle import NumpyRotorSimulator, gyroscopic_torque
 M, G = 1.023, 9.81
 JX, JY, JZ = 0.0095, 0.0095, 0.0186
 JM, CT, CQ = 3.7882e-6, 1.4865e-7, 2.9250e-9
-H = 0.005
+H = CONTROL_PERIOD
 RPM2RADS = 2 * math.pi / 60
 MOTOR_MODELS = ("rpm", "thrust")
 
@@ -496,7 +496,7 @@ def test_plugin_rejects_a_model_it_cannot_drive(edit, message):
     from quad_mj.sim import rotor
     spec = build_spec()
     edit(spec)
-    with pytest.raises(ValueError, match="quad_mj.sim.rotor refused the model") as info:
+    with pytest.raises(ValueError, match="quad_mj.rotor refused the model") as info:
         rotor.compile_spec(spec)
     assert message in str(info.value)
 

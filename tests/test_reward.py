@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from quad_mj.envs.periods import PERIOD_TERMS, PeriodKernel
+from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.sim.physics import Periods, quat_from_euler_zyx, rotation_matrix
 from quad_mj.tasks.reward import RewardWeights
 from quad_mj.tasks.task import get_task
@@ -21,10 +22,11 @@ def kernel_reward(position_error, euler, body_velocity, body_rates, weights=None
     quat = quat_from_euler_zyx(np.asarray(euler, float))
     qpos = np.concatenate([position_error, quat])[None, None]
     qvel = np.concatenate([rotation_matrix(quat) @ np.asarray(body_velocity, float), body_rates])[None, None]
-    periods = Periods(qpos, qvel, np.zeros((1, 1, 4)), np.zeros((1, 1, 4)), np.full((1, 1), 0.005), np.zeros(1))
-    book = PeriodKernel(task, 1)(periods, np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64))
-    terms = dict(zip(PERIOD_TERMS, book.terms[0]))
-    return float(book.reward[0]), terms
+    periods = Periods(qpos, qvel, np.zeros((1, 1, 4)), np.zeros((1, 1, 4)), np.full((1, 1), CONTROL_PERIOD),
+                      np.zeros(1))
+    outcome = PeriodKernel(task, 1)(periods, np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64))
+    terms = dict(zip(PERIOD_TERMS, outcome.terms[0]))
+    return float(outcome.reward[0]), terms
 
 
 IMPLEMENTATIONS = {"kernel": kernel_reward,

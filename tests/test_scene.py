@@ -21,14 +21,13 @@ import pytest
 
 from quad_mj.sim import model as qm
 from quad_mj import suite
-from quad_mj.sim import rotor
 from quad_mj.sim.airframe import Airframe
 from quad_mj.envs.gym_env import QuadEnv
 from quad_mj.tasks.task import get_task
 from quad_mj.viz import video
 
 TASKS = ("hover", "pitch", "goal3d")
-SEEDS = {"hover": 0, "pitch": 0, "goal3d": 0}
+SEEDS = {"hover": 0, "pitch": 5, "goal3d": 1}     # goal3d and pitch: the goal in the chase view, clear of the drone
 HEIGHT, WIDTH = 480, 640
 BACKENDS = ("egl", "osmesa")
 GREEN_MARGIN = 20          # [0..255]: "greener than red and blue" by at least this much

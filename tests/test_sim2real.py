@@ -7,11 +7,11 @@ import math
 
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
 
 from quad_mj.sim.airframe import Airframe
 from quad_mj.envs.conditions import FlightConditions, plant_draw_of
 from quad_mj.envs.core import PRIVILEGED_DIM, ConditionsCurriculum, QuadTaskCore
+from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.sim.physics import BatchSimulator
 from quad_mj.rl.config import load_config, train_task
 from quad_mj.rl.curriculum import conditions_curriculum_of
@@ -20,7 +20,7 @@ from quad_mj.tasks.sim2real import (NOMINAL, PRESETS, SIM2REAL, PlantRandomizati
                               from_config, holding_command, leave_one_out, torque_bound_shortfall, toward_nominal)
 from quad_mj.tasks.task import InitialStateSampler, get_task
 
-H, G = 0.005, 9.81
+H, G = CONTROL_PERIOD, 9.81
 
 
 def task_with(**sim2real):
@@ -309,7 +309,7 @@ def test_gusts_and_pushes():
     gust = np.array(forces[50:])
     assert gust.std() == pytest.approx(0.2, rel=0.1)                          # the stationary std
     lag = np.mean(gust[1:] * gust[:-1]) / np.mean(gust * gust)
-    assert lag == pytest.approx(math.exp(-0.005 / 0.05), abs=0.03)            # first-order correlation
+    assert lag == pytest.approx(math.exp(-H / 0.05), abs=0.03)                # first-order correlation
     np.testing.assert_array_equal(np.array(pushes).sum(0), 4)                 # 20 ms of 5 ms decisions, once
 
 
@@ -437,16 +437,14 @@ def test_conditions_curriculum_starts_at_the_nominal_plant_and_ends_at_the_full_
 
 
 def test_conditions_curriculum_config_is_checked():
-    cfg = OmegaConf.create({"env": {"sim2real": "sim2real"}, "train": {"conditions_curriculum": {"scale_from": 0.2,
-                                                                                                "env_steps": 100}}})
+    cfg = load_config(["env.sim2real=sim2real", "train.conditions_curriculum={scale_from:0.2,env_steps:100}"])
     c = conditions_curriculum_of(cfg, share=2, offset={"env_steps": 50})
     assert (c.scale_from, c.length, c.unit, c.share, c.offset) == (0.2, 100, "env_steps", 2, 50)
     with pytest.raises(ValueError, match="train.conditions_curriculum needs scale_from"):
-        conditions_curriculum_of(OmegaConf.create({"env": {"sim2real": "sim2real"},
-                                                   "train": {"conditions_curriculum": {"scale_from": 2, "env_steps": 1}}}))
+        conditions_curriculum_of(load_config(["env.sim2real=sim2real",
+                                              "train.conditions_curriculum={scale_from:2,env_steps:1}"]))
     with pytest.raises(ValueError, match="none are on; set env.sim2real=sim2real"):
-        conditions_curriculum_of(OmegaConf.create({"env": {}, "train": {"conditions_curriculum": {"scale_from": 0,
-                                                                                                  "env_steps": 1}}}))
+        conditions_curriculum_of(load_config(["train.conditions_curriculum={scale_from:0,env_steps:1}"]))
 
 
 # ---- the evaluation suites --------------------------------------------------------------------

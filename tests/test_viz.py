@@ -17,11 +17,12 @@ import matplotlib.image as mpimg  # noqa: E402
 from quad_mj.cli import main as cli_main  # noqa: E402
 from quad_mj.cli import replay as replay_command  # noqa: E402
 from quad_mj.eval.metrics import table2_metrics  # noqa: E402
+from quad_mj.sim.model import CONTROL_PERIOD  # noqa: E402
 from quad_mj.sim.physics import quat_from_euler_zyx  # noqa: E402
 from quad_mj.eval import recording  # noqa: E402
 from quad_mj.viz import plots, replay, video  # noqa: E402
 
-TS = 0.005
+TS = CONTROL_PERIOD
 
 
 def synthetic_flight(seconds: float = 4.0) -> dict:

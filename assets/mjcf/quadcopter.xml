@@ -12,7 +12,7 @@
   Rotors ('x' layout) 1 front-left, 2 rear-left, 3 rear-right, 4 front-right; rotors 1 and 3
   spin counter-clockwise seen from above, 2 and 4 clockwise (the convention of eq. (18)).
 
-  Actuators: one per rotor, driven by the quad_mj.rotor engine plugin (quad_mj/rotor/rotor.c,
+  Actuators: one per rotor, driven by the quad_mj.rotor engine plugin (quad_mj/sim/rotor/rotor.c,
   loaded by quad_mj before it compiles this file) along a site transmission on the rotor axis.
   The activation (act) is the rotor speed in RPM and follows the commanded speed (ctrl, clamped
   to [rpm_min, rpm_max] by ctrlrange) with the motor time constant Tm: dyntype filterexact,

@@ -13,25 +13,57 @@ from __future__ import annotations
 import importlib
 import sys
 
-from quad_mj.cli.args import parse_overrides  # noqa: F401  (re-exported for scripts)
+from quad_mj.cli.args import Spec, close_matches, parse_overrides  # noqa: F401  (parse_overrides: for scripts)
 
 COMMANDS = {
-    "demo": ("quad_mj.cli.demo", "main", "the main job: train PPO on Stage 3, evaluate it, .rrd records and figures"),
-    "train": ("quad_mj.cli.train", "main", "train ddpg|td3|sac|ppo with TorchRL"),
-    "eval": ("quad_mj.cli.evaluate", "main", "evaluate a policy (pid or checkpoint=RUN_DIR), Table II metrics"),
-    "replay": ("quad_mj.cli.replay", "main", "replay a .rrd recording, or write its report"),
-    "plot": ("quad_mj.cli.plot", "main", "training curves of one or more runs as PNG"),
-    "sweep": ("quad_mj.rl.sweep", "main", "Hydra multirun of train over seeds/algos/tasks into sweeps/NAME"),
-    "export": ("quad_mj.cli.export", "main", "a trained policy as ONNX or one C99 file (checkpoint=RUN format=onnx|c)"),
-    "export-mjcf": ("quad_mj.cli.export", "mjcf_main", "write the MJCF of an airframe to a file"),
-    "bench": ("quad_mj.cli.bench", "main", "env, learner and training speed, each as a ratio to its baseline"),
+    "demo": ("quad_mj.cli.demo", "main", "SPEC"),
+    "train": ("quad_mj.cli.train", "main", "spec"),
+    "eval": ("quad_mj.cli.evaluate", "main", "SPEC"),
+    "replay": ("quad_mj.cli.replay", "main", "SPEC"),
+    "plot": ("quad_mj.cli.plot", "main", "SPEC"),
+    "sweep": ("quad_mj.cli.sweep", "main", "SPEC"),
+    "export": ("quad_mj.cli.export", "main", "SPEC"),
+    "export-mjcf": ("quad_mj.cli.export", "mjcf_main", "mjcf_spec"),
+    "bench": ("quad_mj.cli.bench", "main", "SPEC"),
+}
+"""command -> (module, its entry point, its :class:`~quad_mj.cli.args.Spec` or a function returning it)."""
+
+SUMMARIES = {
+    "demo": "the main job: train PPO on Stage 3, evaluate it, .rrd records and figures",
+    "train": "train ddpg|td3|sac|ppo with TorchRL",
+    "eval": "evaluate a policy (pid or checkpoint=RUN_DIR), Table II metrics",
+    "replay": "replay a .rrd recording, or write its report",
+    "plot": "training curves of one or more runs as PNG",
+    "sweep": "Hydra multirun of train over seeds/algos/tasks into sweeps/NAME",
+    "export": "a trained policy as ONNX or one C99 file (checkpoint=RUN format=onnx|c)",
+    "export-mjcf": "write the MJCF of an airframe to a file",
+    "bench": "env, learner and training speed, each as a ratio to its baseline",
 }
 
 
 def usage() -> str:
-    lines = ["usage: quad-mj COMMAND [key=value ...]", "", "commands:"]
-    lines += [f"  {name:<12} {help_}" for name, (_, _, help_) in COMMANDS.items()]
+    lines = ["usage: quad-mj COMMAND [key=value ...]", "       quad-mj COMMAND --help", "       quad-mj --version",
+             "", "commands:"]
+    lines += [f"  {name:<12} {SUMMARIES[name]}" for name in COMMANDS]
     return "\n".join(lines)
+
+
+def command_spec(name: str) -> Spec:
+    """The :class:`~quad_mj.cli.args.Spec` of command ``name``."""
+    module_name, _, spec_name = COMMANDS[name]
+    spec = getattr(importlib.import_module(module_name), spec_name)
+    return spec if isinstance(spec, Spec) else spec()
+
+
+def version() -> str:
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("quad_mj")
+    except PackageNotFoundError:
+        import quad_mj
+        return quad_mj.__version__
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,10 +71,16 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(usage())
         return 0
+    if argv[0] in ("-V", "--version", "version"):
+        print(f"quad-mj {version()}")
+        return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
-        print(f"quad-mj: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
+        print(f"quad-mj: unknown command {name!r}{close_matches(name, COMMANDS)}\n\n{usage()}", file=sys.stderr)
         return 2
+    if any(arg in ("-h", "--help") for arg in rest):
+        print(command_spec(name).help())
+        return 0
     module_name, func_name, _ = COMMANDS[name]
     try:
         module = importlib.import_module(module_name)

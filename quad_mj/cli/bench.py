@@ -13,7 +13,28 @@ import os
 import sys
 from pathlib import Path
 
+from quad_mj.cli.args import Option, Spec
+
 ENV = "QUAD_MJ_BENCHMARKS"
+SECTIONS = "env,single,learner,training"
+
+SPEC = Spec(
+    "bench", "Env, learner and training speed, each rate a ratio to a baseline measured round-robin in the "
+             "same run: the batched env against mujoco.rollout, single envs against a bare gymnasium MujocoEnv, "
+             "each learner against a hand-written PyTorch update, training runs against raw stepping.",
+    options=(
+        Option("sections", "which sections to run, comma-separated", default=SECTIONS),
+        Option("min_s", "seconds per timed block", default=0.5, kind=float, minimum=0.01),
+        Option("repeats", "timed blocks per row (the median is reported)", default=5, kind=int, minimum=1),
+        Option("sizes", "env section: drones per batch, comma-separated", default="32,128,1024"),
+        Option("repeat", "env section: control periods per decision", default=10, kind=int, minimum=1),
+        Option("threads", "env section: MuJoCo threads, comma-separated", default="1,2"),
+        Option("training_s", "training section: seconds per training run", default=30.0, kind=float, minimum=1.0),
+        Option("out", "also write the table (markdown) to this file"),
+    ),
+    description="It needs the benchmarks/ folder of a source checkout (the baselines are not installed).",
+    examples=("quad-mj bench", "quad-mj bench sections=learner repeats=3 out=learner.md"),
+)
 
 
 def benchmarks_dir() -> Path:

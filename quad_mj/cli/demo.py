@@ -17,29 +17,41 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from quad_mj.cli.args import parse_overrides
-from quad_mj.rl.config import load_config
-from quad_mj.cli.evaluate import main as eval_main
-from quad_mj.rl.train import train
-from quad_mj.viz import plots, replay
+from quad_mj.cli.args import Option, Spec
 
 
 STAGE_PROFILES = {"hover": "fast", "pitch": "fast_pitch", "goal3d": "fast3d"}
 
 
+SPEC = Spec(
+    "demo", "The main job on an embedded default: train (PPO on Stage 3 by default) until the stage criterion "
+            "or a time cap, evaluate the best policy on held-out goals, write .rrd recordings and figures.",
+    options=(
+        Option("out", "where everything lands", default="demo_run"),
+        Option("algo", "the algorithm", default="ppo", choices=("ddpg", "td3", "sac", "ppo")),
+        Option("task", "the stage (each trains with its stage's profile)", default="goal3d",
+               choices=tuple(STAGE_PROFILES)),
+        Option("minutes", "training time cap [min]", default=3.0, kind=float, minimum=0.0),
+        Option("seed", "the training seed", default=0, kind=int, minimum=0),
+        Option("episodes", "evaluation flights (seed 777, held out)", default=10, kind=int, minimum=1),
+    ),
+    examples=("quad-mj demo", "quad-mj demo task=hover algo=td3 out=demo_hover"),
+)
+
+
 def main(args: list[str]) -> int:
-    pairs, _ = parse_overrides(args)
-    known = {"out", "algo", "task", "minutes", "seed", "episodes"}
-    if set(pairs) - known:
-        raise ValueError(f"unknown demo option(s) {sorted(set(pairs) - known)}; known: {sorted(known)}")
-    out = Path(pairs.get("out", "demo_run"))
-    algo, task = pairs.get("algo", "ppo"), pairs.get("task", "goal3d")
-    if task not in STAGE_PROFILES:
-        raise ValueError(f"demo: unknown task {task!r}; known: {', '.join(STAGE_PROFILES)}")
+    from quad_mj.cli.evaluate import main as eval_main
+    from quad_mj.rl.config import load_config
+    from quad_mj.rl.train import train
+    from quad_mj.viz import plots, replay
+
+    pairs = SPEC.parse(args).values
+    out = Path(pairs["out"])
+    algo, task = pairs["algo"], pairs["task"]
     profile = STAGE_PROFILES[task]
     run_dir = out / f"{algo}_{task}"
-    overrides = [f"algo={algo}", f"task={task}", f"profile={profile}", f"seed={pairs.get('seed', 0)}",
-                 f"out={run_dir}", f"train.max_minutes={pairs.get('minutes', 3)}",
+    overrides = [f"algo={algo}", f"task={task}", f"profile={profile}", f"seed={pairs['seed']}",
+                 f"out={run_dir}", f"train.max_minutes={pairs['minutes']:g}",
                  "train.stop_on_success=true"]
     if (run_dir / "checkpoint.pt").is_file():
         overrides.append("resume=true")
@@ -47,7 +59,7 @@ def main(args: list[str]) -> int:
     summary = train(load_config(overrides))
 
     eval_dir = out / "eval"
-    episodes = pairs.get("episodes", 10)
+    episodes = pairs["episodes"]
     print(f"\n[2/3] evaluating the best policy over {episodes} episodes (seed 777, held out) -> {eval_dir}")
     eval_main([f"checkpoint={run_dir}", f"task={task}", f"episodes={episodes}", "seed=777", f"out={eval_dir}"])
 

@@ -9,66 +9,78 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from quad_mj.cli.args import parse_overrides
-from quad_mj.eval.evaluation import evaluate, make_policy, parse_start, suite_task
-from quad_mj.eval.metrics import format_table
-from quad_mj.rl.checkpoint import load_policy, run_airframe, run_task
+from quad_mj.cli.args import Option, Spec, UsageError
+
 from quad_mj.rl.evaluate import ROBUST_SEED
-from quad_mj.sim.airframe import get_airframe
-from quad_mj.tasks.task import get_task
 
-EVAL_OPTIONS = ("policy", "checkpoint", "task", "episodes", "seed", "start", "horizon", "out", "record", "suite",
-                "alpha_thrust", "airframe")
-
-
-def _int_option(pairs: dict, key: str, default: int, minimum: int) -> int:
-    raw = pairs.get(key, default)
-    try:
-        value = int(raw)
-    except (TypeError, ValueError):
-        raise ValueError(f"{key} must be an integer, got {raw!r}") from None
-    if value < minimum:
-        raise ValueError(f"{key} must be at least {minimum}, got {value}")
-    return value
+SPEC = Spec(
+    "eval", "Fly a policy (the baseline controller, or a trained run's best policy) and report the paper's "
+            "Table II metrics; writes metrics.json and one .rrd recording per flight.",
+    options=(
+        Option("checkpoint", "a quad-mj train run directory: fly its best policy"),
+        Option("policy", "a built-in policy instead of a checkpoint (the cascaded baseline controller)",
+               choices=("pid", "baseline", "cascaded", "integral", "integral_speed", "rate_integral")),
+        Option("task", "the task", choices=("hover", "pitch", "goal3d"),
+               default_text="the run's (checkpoint), goal3d (suite=robust), else hover"),
+        Option("suite", "nominal: the task as it is; robust: the held-out robustness suite "
+                        "(perturbed plants, noise, latency, wind)", default="nominal", choices=("nominal", "robust")),
+        Option("episodes", "flights", kind=int, minimum=1, default_text="5 (100 with suite=robust)"),
+        Option("seed", "the seed of the starts, goals and conditions", kind=int, minimum=0,
+               default_text=f"0 ({ROBUST_SEED} with suite=robust)"),
+        Option("start", "a fixed start position x,y,z [m] instead of the task's sampler"),
+        Option("horizon", "flight length [s]", kind=float, minimum=0.0, default_text="the task's"),
+        Option("out", "the output directory", default_text="eval_TASK"),
+        Option("record", "write one .rrd per flight", default="true", choices=("true", "false")),
+        Option("alpha_thrust", "built-in policies: the thrust channel spans hover x (1 +- this)", kind=float,
+               default_text="the task's"),
+        Option("airframe", "built-in policies: the airframe to fly", choices=("table1", "crazyflie"),
+               default_text="table1"),
+    ),
+    examples=("quad-mj eval policy=pid task=pitch start=0,0,0 horizon=20 out=eval_pid",
+              "quad-mj eval checkpoint=runs/ppo_goal3d_fast3d_s0 episodes=100 seed=777 out=eval_ppo",
+              "quad-mj eval checkpoint=runs/ppo_goal3d_fast3d_s0 suite=robust out=eval_robust"),
+)
 
 
 def main(args: list[str]) -> int:
     """``quad-mj eval``: Table II metrics, metrics.json and one .rrd per flight under ``out``."""
-    pairs, rest = parse_overrides(args)
-    unknown = set(pairs) - set(EVAL_OPTIONS)
-    if unknown or rest:
-        raise ValueError(f"unknown eval option(s) {sorted(unknown) + rest}; known: {sorted(EVAL_OPTIONS)}")
-    checkpoint = pairs.get("checkpoint")
-    if not checkpoint and "policy" not in pairs:
-        raise ValueError("give policy=pid (the baseline controller) or checkpoint=RUN_DIR")
-    suite = pairs.get("suite", "nominal")
+    from quad_mj.eval.evaluation import evaluate, make_policy, parse_start, suite_task
+    from quad_mj.eval.metrics import format_table
+    from quad_mj.rl.checkpoint import load_policy, run_airframe, run_task
+    from quad_mj.sim.airframe import get_airframe
+    from quad_mj.tasks.task import get_task
+
+    p = SPEC.parse(args)
+    checkpoint = p["checkpoint"]
+    if not checkpoint and not p["policy"]:
+        raise UsageError("give policy=pid (the baseline controller) or checkpoint=RUN_DIR")
+    suite = p["suite"]
     robust = suite == "robust"
-    episodes = _int_option(pairs, "episodes", 100 if robust else 5, 1)
-    seed = _int_option(pairs, "seed", ROBUST_SEED if robust else 0, 0)
-    if checkpoint and ("alpha_thrust" in pairs or "airframe" in pairs):
-        raise ValueError("alpha_thrust= and airframe= apply to built-in policies; a trained policy keeps its run's")
+    episodes = p["episodes"] if "episodes" in p.given else (100 if robust else 5)
+    seed = p["seed"] if "seed" in p.given else (ROBUST_SEED if robust else 0)
+    if checkpoint and ({"alpha_thrust", "airframe"} & p.given):
+        raise UsageError("alpha_thrust= and airframe= apply to built-in policies; a trained policy keeps its run's")
     if checkpoint:   # the task the run trained on: its observation, action repeat, variants, airframe
-        task = suite_task(run_task(checkpoint, pairs.get("task") or ("goal3d" if robust else None)), suite)
+        task = suite_task(run_task(checkpoint, p["task"] or ("goal3d" if robust else None)), suite)
         airframe = run_airframe(checkpoint)
         policy, reset = load_policy(checkpoint, task), None
     else:
-        airframe = get_airframe(pairs.get("airframe"))
-        task = suite_task(get_task(pairs.get("task") or ("goal3d" if robust else "hover")), suite)
-        if "airframe" in pairs and pairs["airframe"] != "table1":
+        airframe = get_airframe(p["airframe"])
+        task = suite_task(get_task(p["task"] or ("goal3d" if robust else "hover")), suite)
+        if p["airframe"] not in (None, "table1"):
             task = task.for_airframe(airframe)
-        if "alpha_thrust" in pairs:                # a built-in policy may fly a wider thrust channel
-            task = task.with_options(alpha_thrust=float(pairs["alpha_thrust"]))
-        policy, reset = make_policy(pairs["policy"], task, airframe)
-    out = pairs.get("out", f"eval_{task.name}")
-    result = evaluate(policy, task, episodes, out=out, record=pairs.get("record", "true").lower() != "false",
-                      seed=seed, start=parse_start(pairs.get("start")),
-                      horizon=float(pairs["horizon"]) if "horizon" in pairs else None, reset_policy=reset,
+        if p["alpha_thrust"] is not None:         # a built-in policy may fly a wider thrust channel
+            task = task.with_options(alpha_thrust=p["alpha_thrust"])
+        policy, reset = make_policy(p["policy"], task, airframe)
+    out = p["out"] or f"eval_{task.name}"
+    result = evaluate(policy, task, episodes, out=out, record=p["record"] == "true",
+                      seed=seed, start=parse_start(p["start"]), horizon=p["horizon"], reset_policy=reset,
                       airframe=airframe)
     print(format_table(result["aggregate"]))
     for name, bins in result.get("breakdown", {}).items():
         print(f"  {name}: " + "; ".join(f"{label}: {b['success_rate']:.0%} held, {b['crash_rate']:.0%} crashed "
                                         f"({b['flights']})" for label, b in bins.items()))
     print(f"wrote {Path(out) / 'metrics.json'}")
-    for p in result.get("recordings", []):
-        print(f"wrote {p}")
+    for path in result.get("recordings", []):
+        print(f"wrote {path}")
     return 0

@@ -6,42 +6,68 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from quad_mj.cli.args import parse_overrides
-from quad_mj.deploy.export import export
-from quad_mj.sim.airframe import Airframe
-from quad_mj.sim.model import to_xml
+from quad_mj.cli.args import Option, Spec, UsageError
+
+SPEC = Spec(
+    "export", "A trained policy out of the simulator: ONNX, or one C99 file with Action2RPM.",
+    options=(
+        Option("checkpoint", "the quad-mj train run directory (required)"),
+        Option("format", "what to write", default="onnx", choices=("onnx", "c")),
+        Option("out", "the file to write", default_text="policy.FORMAT"),
+        Option("task", "the task the policy flies", default_text="the run's"),
+    ),
+    examples=("quad-mj export checkpoint=runs/ppo_goal3d_fast3d_s0 format=onnx out=policy.onnx",
+              "quad-mj export checkpoint=runs/ppo_goal3d_fast3d_s0 format=c out=policy.c"),
+)
+
+
+def _airframe_options() -> tuple[Option, ...]:
+    from quad_mj.sim.airframe import Airframe
+
+    nominal = Airframe()
+    return (Option("out", "the MJCF file to write", default="quadcopter.xml"),) + tuple(
+        Option(f.name, "Airframe." + f.name + (" (x or +)" if f.name == "layout" else
+                                              " (three numbers, e.g. 0.01,0.01,0.02)" if f.name == "inertia" else ""),
+               default=getattr(nominal, f.name))
+        for f in dataclasses.fields(Airframe))
+
+
+def mjcf_spec() -> Spec:
+    return Spec("export-mjcf", "The MJCF of an airframe (Table I by default), to open in MuJoCo's viewer.",
+                options=_airframe_options(),
+                examples=("quad-mj export-mjcf out=quadcopter.xml", "quad-mj export-mjcf out=heavy.xml mass=1.5"))
 
 
 def main(args: list[str]) -> int:
-    pairs, rest = parse_overrides(args)
-    known = {"checkpoint", "format", "out", "task"}
-    if rest or set(pairs) - known:
-        raise ValueError(f"unknown export option(s) {sorted(set(pairs) - known) + rest}; known: {sorted(known)}")
-    if "checkpoint" not in pairs:
-        raise ValueError("give checkpoint=RUN_DIR (a quad-mj train run directory)")
-    fmt = pairs.get("format", "onnx")
-    out = pairs.get("out", f"policy.{fmt}")
-    path = export(pairs["checkpoint"], fmt, out, pairs.get("task"))
+    from quad_mj.deploy.export import export
+
+    p = SPEC.parse(args)
+    if not p["checkpoint"]:
+        raise UsageError("give checkpoint=RUN_DIR (a quad-mj train run directory)")
+    out = p["out"] or f"policy.{p['format']}"
+    path = export(p["checkpoint"], p["format"], out, p["task"])
     print(f"wrote {path}")
     return 0
 
 
-
 def mjcf_main(args: list[str]) -> int:
     """``quad-mj export-mjcf out=FILE [mass=.. arm_length=.. layout=x|+ ...]``."""
-    pairs, _ = parse_overrides(args)
-    out = pairs.pop("out", "quadcopter.xml")
-    fields = {f.name: f for f in dataclasses.fields(Airframe)}
+    from quad_mj.sim.airframe import Airframe
+    from quad_mj.sim.model import to_xml
+
+    p = mjcf_spec().parse(args)
     values = {}
-    for key, raw in pairs.items():
-        if key not in fields:
-            raise ValueError(f"unknown Airframe field {key!r}; fields: {sorted(fields)}")
-        if key == "layout":
-            values[key] = raw
-        elif key == "inertia":
-            values[key] = tuple(float(v) for v in raw.strip("()[]").split(","))
-        else:
-            values[key] = float(raw)
-    Path(out).write_text(to_xml(Airframe(**values)))
-    print(f"wrote {out}")
+    for key in p.given - {"out"}:
+        raw = p.values[key]
+        try:
+            if key == "layout":
+                values[key] = raw
+            elif key == "inertia":
+                values[key] = tuple(float(v) for v in raw.strip("()[]").split(","))
+            else:
+                values[key] = float(raw)
+        except ValueError:
+            raise UsageError(f"{key}={raw!r}: expected a number" + (" triple" if key == "inertia" else "")) from None
+    Path(p["out"]).write_text(to_xml(Airframe(**values)))
+    print(f"wrote {p['out']}")
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from quad_mj.cli.args import parse_overrides
+from quad_mj.cli.args import Flag, Option, Spec, UsageError
 from quad_mj.eval.metrics import format_table
 from quad_mj.viz import replay as _replay
 
@@ -17,39 +17,38 @@ def _print_report(report: dict) -> None:
     print("wrote " + ", ".join(report["figures"] + [str(Path(report["figures"][0]).parent / "metrics.json")]))
 
 
-USAGE = "usage: quad-mj replay FILE.rrd [--report DIR]"
+SPEC = Spec(
+    "replay", "Open a flight recording (.rrd) in the Rerun viewer, or read it back and write its report: "
+              "the Table II metrics recomputed from the trajectory and the paper's Fig. 4/5-style figures.",
+    options=(Option("report", "write the report into this directory instead of opening the viewer",
+                    default_text="FILE_report beside the file, when there is no viewer or with --report"),),
+    flags=(Flag("--report", "write the report (optionally followed by its directory) instead of opening the viewer"),),
+    positionals="FILE.rrd",
+    description="Without a display (DISPLAY / WAYLAND_DISPLAY unset) or the rerun viewer binary, the report is "
+                "written instead of opening the viewer.",
+    examples=("quad-mj replay demo_run/eval/flight_00.rrd",
+              "quad-mj replay demo_run/eval/flight_00.rrd --report demo_run/flight_report"),
+)
 
 
 def main(args: list[str]) -> int:
     """``quad-mj replay FILE.rrd [--report DIR]`` (also ``report=DIR``)."""
-
-    pairs, rest = parse_overrides(list(args))
-    report_dir = pairs.pop("report", None)
-    if pairs:
-        raise ValueError(f"unknown option(s) {sorted(pairs)}; {USAGE}")
-    files, want_report = [], report_dir is not None
-    it = iter(rest)
-    for arg in it:
-        if arg in ("-h", "--help"):
-            print(USAGE)
-            print(_replay.__doc__.split("\n\n", 2)[1])
-            return 0
+    argv, it = [], iter(args)
+    for arg in it:                       # --report DIR and --report=DIR as report=DIR
         if arg == "--report":
-            want_report = True
+            argv.append(arg)
             nxt = next(it, None)
-            if nxt is not None and not nxt.endswith(".rrd"):
-                report_dir = nxt
-            elif nxt is not None:
-                files.append(nxt)
+            if nxt is not None:
+                argv.append(f"report={nxt}" if not nxt.endswith(".rrd") and "=" not in nxt else nxt)
         elif arg.startswith("--report="):
-            want_report, report_dir = True, arg.split("=", 1)[1]
-        elif arg.startswith("-"):
-            raise ValueError(f"unknown flag {arg!r}; {USAGE}")
+            argv += ["--report", "report=" + arg.split("=", 1)[1]]
         else:
-            files.append(arg)
-    if len(files) != 1:
-        raise ValueError(f"expected one recording, got {len(files)}; {USAGE}")
-    path = Path(files[0])
+            argv.append(arg)
+    p = SPEC.parse(argv)
+    report_dir, want_report = p["report"], "--report" in p.flags or "report" in p.given
+    if len(p.positionals) != 1:
+        raise UsageError(f"expected one recording, got {len(p.positionals)}; {SPEC.usage()}")
+    path = Path(p.positionals[0])
     if not want_report:
         ok, why = _replay.viewer_available()
         if ok:

@@ -88,7 +88,8 @@ def _action_bounds(actor) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def layout_lines(task: Task) -> list[str]:
-    """The observation layout as text: index range, name, units."""
+    """The observation layout as text: index range, name, units, each field read by name from
+    :attr:`Task.observation_layout`."""
     units = {"position_error": "p - p_goal [m], inertial frame" + (
                 f", scaled down to norm <= {task.position_error_clip} m" if math.isfinite(task.position_error_clip) else ""),
              "euler": "Z-Y-X Euler angles (phi, theta, psi) [rad]",
@@ -101,11 +102,8 @@ def layout_lines(task: Task) -> list[str]:
                                f"+-{task.error_integral}" + (
                 f", growing only while the error's norm is <= {task.error_integral_radius} m (held outside)"
                 if math.isfinite(task.error_integral_radius) else "")}
-    lines, at = [], 0
-    for name, size in task.observation_layout:
-        lines.append(f"obs[{at}:{at + size}]  {name}: {units[name]}")
-        at += size
-    return lines
+    return [f"obs[{part.start}:{part.stop}]  {name}: {units[name]}"
+            for name, part in task.observation_layout.slices.items()]
 
 
 def _c_float(value: float) -> str:
@@ -213,7 +211,7 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path, task_name: str | N
     if saved["obs_dim"] != task.observation_dim or saved["action_dim"] != task.action_dim:
         raise ValueError(f"checkpoint {checkpoint} holds an actor of observation size {saved['obs_dim']} and action size "
                          f"{saved['action_dim']}, but task {task.name!r} with this run's observation options has the "
-                         f"layout {[name for name, _ in task.observation_layout]} ({task.observation_dim} values) and "
+                         f"layout {list(task.observation_layout.names)} ({task.observation_dim} values) and "
                          f"{task.action_dim} actions; export with the task the run was trained on")
     policy = exported_policy(actor, task.action_dim)
     out = Path(out)

@@ -14,25 +14,19 @@ import numpy as np
 from quad_mj.sim.airframe import Airframe
 from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.sim.physics import BatchSimulator
-from quad_mj.tasks.sim2real import PlantRandomization, Sim2Real, plant_draw_fields, toward_nominal
+from quad_mj.tasks.sim2real import PLANT_STATE, PlantRandomization, Sim2Real, plant_draw_fields, toward_nominal
 
-PLANT_STATE = ("mass", "inertia", "arm_length", "ct", "cq", "motor_time_constant", "motor_time_constant_down",
-               "rpm_min", "rpm_max", "com_offset", "rotor_mismatch")
-PLANT_STATE_DIM = 1 + 3 + 1 + 1 + 1 + 1 + 1 + 1 + 1 + 3 + 4
-"""The plant draw as the privileged state shows it: every multiplier, and the com offset [m]."""
+PLANT_STATE_DIM = PLANT_STATE.size
+"""The plant draw as the privileged state shows it (:data:`~quad_mj.tasks.sim2real.PLANT_STATE`):
+every multiplier, and the com offset [m]."""
 
 
 def plant_draw_of(vector: np.ndarray) -> dict[str, np.ndarray]:
     """A row of :attr:`FlightConditions.plant_state` back into the draw it came from (the dict of
-    :meth:`quad_mj.tasks.sim2real.PlantRandomization.sample`)."""
-    shapes = PlantRandomization().sample(np.random.default_rng(0))
-    draw, start = {}, 0
-    for name in PLANT_STATE:
-        size = np.size(shapes[name])
-        value = np.asarray(vector[start:start + size], dtype=float)
-        draw[name] = value.reshape(np.shape(shapes[name]))
-        start += size
-    return draw
+    :meth:`quad_mj.tasks.sim2real.PlantRandomization.sample`), by the fields of
+    :data:`~quad_mj.tasks.sim2real.PLANT_STATE`: the one reader of the row (the inverse of
+    :meth:`FlightConditions._plant_vector`)."""
+    return {name: np.asarray(value, dtype=float) for name, value in PLANT_STATE.split(vector).items()}
 
 
 def unit_vectors(rng: np.random.Generator, n: int, horizontal: bool = False) -> np.ndarray:
@@ -71,11 +65,17 @@ class FlightConditions:
         """How much of the conditions new episodes and decisions get (a curriculum's ramp): plant
         draws moved toward the nominal plant (:func:`~quad_mj.tasks.sim2real.toward_nominal`), sensor
         noise and bias, motor noise, wind and pushes times this; latencies are not scaled."""
+        self.seed(seed)
+
+    def seed(self, seed: int | None) -> None:
+        """Restart the noise stream (sensor and motor noise, gusts) as ``seed`` starts it: a stream
+        of its own, apart from every drone's generator (a spawn key no drone row has)."""
         self.noise_rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2**31 - 1,)))
 
     @staticmethod
     def _plant_vector(draw: dict) -> np.ndarray:
-        return np.concatenate([np.atleast_1d(draw[name]) for name in PLANT_STATE])
+        """A plant draw as the row of :attr:`plant_state`: the one writer of the row."""
+        return PLANT_STATE.pack(draw)
 
     # ---- resets ---------------------------------------------------------------------------------
 

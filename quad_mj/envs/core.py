@@ -1,7 +1,7 @@
 """The batched task core: N drones of one task; one decision is one call into MuJoCo.
 
-The gymnasium envs (single and vector) and the TorchRL env are thin adapters over
-:class:`QuadTaskCore`; the dm_control task books its decisions with the same kernel. A decision
+The gymnasium envs (single and vector), the TorchRL env and the dm_control task are thin
+adapters over :class:`QuadTaskCore`. A decision
 holds the action for ``task.action_repeat`` control periods: the simulator flies them in one
 multi-threaded MuJoCo call and returns the k states, and one call of the periods kernel
 (:mod:`quad_mj.envs.periods`) computes every period's reward terms, goal dwell, bounds and
@@ -21,9 +21,10 @@ import numpy as np
 
 from quad_mj.sim.airframe import Airframe
 from quad_mj.envs.conditions import PLANT_STATE_DIM, FlightConditions
-from quad_mj.envs.periods import PERIOD_TERMS, DecisionBook, PeriodKernel, kinematics_now
+from quad_mj.envs.periods import PERIOD_TERMS, DecisionOutcome, PeriodKernel, kinematics_now
 from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.sim.physics import BatchSimulator, Periods
+from quad_mj.tasks.layout import Layout
 from quad_mj.tasks.task import EndReason, Task, get_task, integrate_error, observation
 
 
@@ -70,24 +71,38 @@ class ConditionsCurriculum(GoalCurriculum):
     :class:`GoalCurriculum`'s. Evaluations fly the conditions in full."""
 
 
-PRIVILEGED_DIM = 12 + 4 + 4 + PLANT_STATE_DIM + 3
+PRIVILEGED_STATE = Layout(("kinematics", 12), ("rotor_speed", 4), ("previous_action", 4), ("plant", PLANT_STATE_DIM),
+                          ("wind_force", 3))
+"""The true state an asymmetric critic sees (:meth:`QuadTaskCore.privileged_state`): the true
+position error, Euler angles, body velocity and body rates (:meth:`QuadTaskCore.kinematics`), the
+rotor speeds as ``w / w_hover - 1``, the previous full action, the plant draw (a row of
+:data:`~quad_mj.tasks.sim2real.PLANT_STATE`) and the wind force [N]."""
+PRIVILEGED_DIM = PRIVILEGED_STATE.size
 """Size of :meth:`QuadTaskCore.privileged_state` without the actor's memory."""
+ACTOR_MEMORY = ("action_history", "error_integral")
+"""The observation's fields that the true state does not hold (what the actor remembers)."""
 
 
-def privileged_layout(task: Task, memory: bool = False) -> tuple[tuple[str, int], ...]:
-    """(name, size) of each entry of :meth:`QuadTaskCore.privileged_state`: the true state
-    (``true_state``: kinematics, rotor speeds, previous action, plant draw, wind) and, with ``memory``,
-    what the actor remembers and the true state does not hold, in the observation's order: the
-    earlier actions (``task.action_history``) and the position-error integral (``task.error_integral``)."""
-    out = (("true_state", PRIVILEGED_DIM),)
-    if memory:
-        out += ((("action_history", 4 * task.action_history),) if task.action_history else ()) \
-            + ((("error_integral", 3),) if task.error_integral else ())
-    return out
+def privileged_layout(task: Task, memory: bool = False) -> Layout:
+    """The fields of :meth:`QuadTaskCore.privileged_state`: :data:`PRIVILEGED_STATE` and, with
+    ``memory``, what the actor remembers and the true state does not hold, as the observation
+    declares it (:attr:`Task.observation_layout`), in its order: the earlier actions
+    (``task.action_history``) and the position-error integral (``task.error_integral``)."""
+    if not memory:
+        return PRIVILEGED_STATE
+    observed = task.observation_layout
+    return PRIVILEGED_STATE + observed.select(*(name for name in ACTOR_MEMORY if name in observed))
 
 
 def privileged_dim(task: Task, memory: bool = False) -> int:
-    return sum(size for _, size in privileged_layout(task, memory))
+    return privileged_layout(task, memory).size
+
+
+def model_options(task: Task) -> dict:
+    """The :func:`~quad_mj.sim.model.build_model` options a model flying ``task`` needs (its
+    sim-to-real conditions': the actuator delay, a centre of mass the plant draws may move)."""
+    return {"action_latency": task.sim2real.action_latency,
+            "movable_com": task.sim2real.plant.com_offset is not None}
 
 
 def row_generators(seed: int | None, rows: range) -> list[np.random.Generator]:
@@ -102,22 +117,22 @@ def end_rotor_rpm(rotor_rpm: np.ndarray, last_period: np.ndarray) -> np.ndarray:
     return rotor_rpm[:, -1] if rotor_rpm.shape[1] == 1 else rotor_rpm[np.arange(len(last_period)), last_period]
 
 
-def booked_observation(task: Task, book: DecisionBook, rotor_rpm: np.ndarray, previous_action: np.ndarray,
+def end_observation(task: Task, outcome: DecisionOutcome, rotor_rpm: np.ndarray, previous_action: np.ndarray,
                        hover_rpm: float) -> np.ndarray:
     """The observation (:func:`quad_mj.tasks.observation`) of each drone's counted end period."""
-    kin = book.kinematics
-    rotor = end_rotor_rpm(rotor_rpm, book.last_period) if task.rotor_speed_observation else None
+    kin = outcome.kinematics
+    rotor = end_rotor_rpm(rotor_rpm, outcome.last_period) if task.rotor_speed_observation else None
     return observation(kin[:, 0:3], kin[:, 3:6], kin[:, 6:9], kin[:, 9:12], previous_action, rotor, hover_rpm,
                        task.position_error_clip)
 
 
-def decision_result(obs: np.ndarray, book: DecisionBook):
+def decision_result(obs: np.ndarray, outcome: DecisionOutcome):
     """(obs, reward, terminated, truncated, info) of a booked decision, with copies of the
     kernel's buffers (a caller may keep them)."""
-    reason = book.reason.copy()
-    info = {"end_reason": reason, "distance": book.distance.copy(), "success": reason == EndReason.SUCCESS,
-            **{f"reward/{name}": book.terms[:, i].copy() for i, name in enumerate(PERIOD_TERMS)}}
-    return obs, book.reward.copy(), book.terminated.copy(), book.truncated.copy(), info
+    reason = outcome.reason.copy()
+    info = {"end_reason": reason, "distance": outcome.distance.copy(), "success": reason == EndReason.SUCCESS,
+            **{f"reward/{name}": outcome.terms[:, i].copy() for i, name in enumerate(PERIOD_TERMS)}}
+    return obs, outcome.reward.copy(), outcome.terminated.copy(), outcome.truncated.copy(), info
 
 
 # ---- the core ----------------------------------------------------------------------------------
@@ -130,18 +145,21 @@ class QuadTaskCore:
     ``success`` and one ``reward/<term>`` array per reward term. A drone whose episode ends at
     period j < k of a decision reports period j's observation, flags and info, and the reward
     summed over periods 0..j; its later periods are flown but not counted (the front end resets
-    it). After a step, ``periods`` and ``book`` hold the decision's per-period states and what
+    it). After a step, ``periods`` and ``outcome`` hold the decision's per-period states and what
     the kernel booked (per period too when ``record_periods`` is set, for recorders).
+
+    ``model`` and ``data`` (one drone): fly an existing MuJoCo model and its MjData (the
+    dm_control Physics'), built with :func:`model_options` of the task; ``time_limit=False``:
+    no episode ends at the task's horizon (the front end keeps its own time limit).
     """
 
     def __init__(self, task: str | Task, num_envs: int = 1, *, airframe: Airframe | None = None,
                  seed: int | None = None, row_offset: int = 0, nthread: int | None = None,
-                 motor_model: str = "rpm"):
+                 motor_model: str = "rpm", model=None, data=None, time_limit: bool = True):
         self.task = get_task(task)
         self.num_envs = int(num_envs)
         self.sim = BatchSimulator(airframe, self.num_envs, nthread=nthread, motor_model=motor_model,
-                                  action_latency=self.task.sim2real.action_latency,
-                                  movable_com=self.task.sim2real.plant.com_offset is not None)
+                                  model=model, data=data, **model_options(self.task))
         self.airframe = self.sim.airframe
         self._hover_rpm = self.airframe.hover_rpm      # computed once, not per observation
         self.mixer = self.task.mixer(self.airframe)
@@ -151,12 +169,12 @@ class QuadTaskCore:
         self.previous_action = np.zeros((n, 4))
         self.step_count = np.zeros(n, dtype=np.int64)
         self.steps_in_goal = np.zeros(n, dtype=np.int64)
-        self.kernel = PeriodKernel(self.task, n)
+        self.kernel = PeriodKernel(self.task, n, time_limit)
         self._rpm = np.zeros((n, 4))
         self._action = np.zeros((n, self.action_dim))
         self._mix = self.mixer.bound(self._action, self.previous_action, self._rpm)
         self.periods: Periods | None = None
-        self.book: DecisionBook | None = None
+        self.outcome: DecisionOutcome | None = None
         self.record_periods = False
         self.goal_scale = 1.0
         """New goals are ``start + goal_scale (goal - start)`` (1 = the task's own goals);
@@ -174,7 +192,7 @@ class QuadTaskCore:
         self.error_integral = np.zeros((n, 3)) if self.task.error_integral else None
         self._measured: np.ndarray | None = None     # what the sensors showed at the last decision's end
         self._shown: np.ndarray | None = None        # the observation the front end was last given,
-        self._shown_version = -1                     # made at this sim.version
+        self._shown_at_version = -1                  # made at this sim.version
         self.seed(seed)
 
     @property
@@ -191,7 +209,11 @@ class QuadTaskCore:
         return self.sim.rpm_command
 
     def seed(self, seed: int | None) -> None:
+        """Seed every random stream as a core built with ``seed`` has it: each drone's generator
+        (starts, goals, condition draws) and the conditions' noise stream (sensor and motor noise,
+        gusts)."""
         self._rngs = row_generators(seed, range(self.row_offset, self.row_offset + self.num_envs))
+        self.conditions.seed(seed)
 
     def reset(self, ids=None, seed: int | None = None) -> np.ndarray:
         """Reset rows ``ids`` (all by default) with fresh samples; returns the full (N, d) obs:
@@ -200,7 +222,7 @@ class QuadTaskCore:
         if seed is not None:
             self.seed(seed)
         if self._measured is not None:
-            self._booked()                       # what the last decision showed: kept where not reset
+            self._end_observation()      # what the last decision showed: kept where not reset
         version = self.sim.version
         if ids is None:
             idx = np.arange(self.num_envs)
@@ -230,7 +252,7 @@ class QuadTaskCore:
             if self.error_integral is not None:
                 self.error_integral[idx] = 0.0
             self.conditions.reset(idx, self._rngs, self.kinematics(idx) if self.conditions.latency else None)
-        if idx.size == self.num_envs or self._shown is None or self._shown_version != version:
+        if idx.size == self.num_envs or self._shown is None or self._shown_at_version != version:
             obs = self.observe()
         else:
             # Only the reset rows are new: the others keep what the last decision showed (its
@@ -240,7 +262,7 @@ class QuadTaskCore:
                                          self.sim.rotor_rpm_of(idx) if self.task.rotor_speed_observation else None,
                                          idx)
         self._measured = None
-        self._shown, self._shown_version = obs, self.sim.version
+        self._shown, self._shown_at_version = obs, self.sim.version
         return obs.copy()                       # the caller's to keep or change
 
     def kinematics(self, rows: np.ndarray | None = None) -> np.ndarray:
@@ -263,14 +285,14 @@ class QuadTaskCore:
 
     def step(self, action, periods: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """One decision (:meth:`decide`) as (obs, reward, terminated, truncated, info) arrays."""
-        book = self.decide(action, periods)
-        return decision_result(self.booked_observation(), book)
+        outcome = self.decide(action, periods)
+        return decision_result(self.end_observation(), outcome)
 
-    def decide(self, action, periods: int | None = None) -> DecisionBook:
+    def decide(self, action, periods: int | None = None) -> DecisionOutcome:
         """One decision: Action2RPM, then the action held for ``task.action_repeat`` control
         periods (or ``periods``), flown in one call and booked in one kernel call; returns the
-        kernel's book (its buffers: the next decision overwrites them)."""
-        shape = np.shape(action)
+        kernel's outcome (its buffers: the next decision overwrites them)."""
+        shape = action.shape if type(action) is np.ndarray else np.shape(action)
         if shape != (self.num_envs, self.action_dim):
             raise ValueError(f"action must have shape ({self.num_envs}, {self.action_dim}) for "
                              f"task {self.task.name!r} (channels {self.task.channels}), got {shape}")
@@ -284,45 +306,51 @@ class QuadTaskCore:
             self.action_history[:, 1:] = self.action_history[:, :-1]
             self.action_history[:, 0] = before
         k = self.task.action_repeat if periods is None else int(periods)
-        conditions = self.conditions                # on the nominal plant each call returns at once
-        self.sim.command_clamped(conditions.command(self._rpm, k))
-        conditions.hold_wind(k)
+        conditions = self.conditions
+        active = conditions.active                  # on the nominal plant: none of its calls
+        if active:
+            self.sim.command_clamped(conditions.command(self._rpm, k))
+            conditions.hold_wind(k)
+        else:
+            self.sim.command_clamped(self._rpm)
         self.periods = self.sim.advance(k)
-        self.book = book = self.kernel(self.periods, self.goal, self.steps_in_goal, self.step_count,
+        self.outcome = outcome = self.kernel(self.periods, self.goal, self.steps_in_goal, self.step_count,
                                        self.record_periods, kinematics=conditions.latency > 0)
         self.step_count += k
         self.env_steps += self.num_envs
-        self.steps_in_goal[:] = book.steps_in_goal
-        self._measured = conditions.measure(book.kinematics, book.period_kinematics, book.last_period)
+        self.steps_in_goal[:] = outcome.steps_in_goal
+        self._measured = conditions.measure(outcome.kinematics, outcome.period_kinematics, outcome.last_period) \
+            if active else outcome.kinematics
         if self.error_integral is not None:
             self.error_integral[:] = integrate_error(self.error_integral, self._measured[:, 0:3], k * CONTROL_PERIOD,
                                                      self.task.error_integral, self.task.error_integral_radius)
-        return self.book
+        return self.outcome
 
-    def booked_observation(self) -> np.ndarray:
+    def end_observation(self) -> np.ndarray:
         """The observation that ends the last decision, as the sensors show it."""
-        return self._booked().copy()
+        return self._end_observation().copy()
 
-    def _booked(self) -> np.ndarray:
-        """:meth:`booked_observation`, computed once per decision and kept (not copied)."""
+    def _end_observation(self) -> np.ndarray:
+        """:meth:`end_observation`, computed once per decision and kept (not copied)."""
         if self._shown is None:
-            rotor = end_rotor_rpm(self.periods.rotor_rpm, self.book.last_period) \
+            rotor = end_rotor_rpm(self.periods.rotor_rpm, self.outcome.last_period) \
                 if self.task.rotor_speed_observation else None
-            self._shown, self._shown_version = self._observation(self._measured, rotor), self.sim.version
+            self._shown, self._shown_at_version = self._observation(self._measured, rotor), self.sim.version
         return self._shown
 
     def privileged_state(self, memory: bool = False) -> np.ndarray:
         """(N, :func:`privileged_dim`) float32 what an asymmetric critic may see: the true
         kinematics and rotor speeds (after the last decision, or the reset), the previous full
-        action, the plant draw (:data:`~quad_mj.envs.conditions.PLANT_STATE`) and the wind force;
-        with ``memory`` also the actor's memory (:func:`privileged_layout`), without which the
-        value of a state would not depend on, say, how far the error integral has wound up."""
-        kin = self.kinematics()
-        rotor = self.sim.rotor_rpm / self._hover_rpm - 1.0
-        parts = [kin, rotor, self.previous_action, self.conditions.plant_state, self.conditions.wind_force]
+        action, the plant draw (:data:`~quad_mj.tasks.sim2real.PLANT_STATE`) and the wind force
+        (:data:`PRIVILEGED_STATE`); with ``memory`` also the actor's memory (:func:`privileged_layout`),
+        without which the value of a state would not depend on, say, how far the error integral has wound up."""
+        layout = privileged_layout(self.task, memory)
+        parts = {"kinematics": self.kinematics(), "rotor_speed": self.sim.rotor_rpm / self._hover_rpm - 1.0,
+                 "previous_action": self.previous_action, "plant": self.conditions.plant_state,
+                 "wind_force": self.conditions.wind_force}
         held = {"action_history": self.action_history, "error_integral": self.error_integral}
-        parts += [held[name].reshape(self.num_envs, -1) for name, _ in privileged_layout(self.task, memory)[1:]]
-        return np.concatenate(parts, axis=1).astype(np.float32)
+        parts.update((name, held[name]) for name in layout.names if name in held)
+        return layout.pack(parts, dtype=np.float32)
 
     def state(self):
         return self.sim.state()

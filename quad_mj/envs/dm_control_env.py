@@ -5,10 +5,24 @@
 >>> timestep = env.reset()
 
 A third-party domain keeps its own registry (dm_control's ``suite._DOMAINS`` is private);
-:func:`load` mirrors ``dm_control.suite.load``. The physics is the same plugin model as every
-other front end's, one agent step is one decision of ``task.action_repeat`` control periods, and
-its observation, reward and episode end come from the batched env's own bookkeeping (the periods
-kernel, :mod:`quad_mj.envs.periods`).
+:func:`load` mirrors ``dm_control.suite.load``. :class:`QuadTask` is a thin adapter over the
+shared decision core: a one-drone :class:`~quad_mj.envs.core.QuadTaskCore` whose simulator
+flies the :class:`Physics`' own MjModel and MjData (the scene model, with its goal marker and
+cameras). The core resets each episode and takes each decision, so every task option flies here
+as in the gymnasium and TorchRL envs, to the bit: sim-to-real conditions (plant draws, sensor
+noise, bias and latency, action latency, motor noise, wind), action history and error integral.
+
+One agent step is one decision: ``before_step`` hands the action to the physics, whose
+``step(n_sub_steps)`` flies it through the core (``n_sub_steps`` is ``task.action_repeat``
+unless ``environment_kwargs`` set it), and ``after_step`` reads what the periods kernel booked.
+The time limit is dm_control's (the task horizon by default); ``get_termination`` is 0.0 on a
+crash (out of bounds, diverged), 1.0 on success (the episode ends, bootstrapping continues). At
+the time limit dm_control's Environment gives the discount 1.0 whatever the task says, so a crash
+in an episode's last step ends it with 1.0 there, where the gymnasium env reports it terminated.
+
+Randomness: with ``random`` an int, the core is seeded with it, so the episodes are those of
+``QuadEnv(task).reset(seed=random)`` and of the resets after it; with a ``RandomState`` or None
+the core's seed is drawn from dm_control's ``task.random``.
 """
 
 from __future__ import annotations
@@ -28,70 +42,70 @@ from dm_control.utils import containers
 from dm_env import specs
 
 from quad_mj.sim.airframe import Airframe
-from quad_mj.envs.core import booked_observation
-from quad_mj.envs.periods import PERIOD_TERMS, PeriodKernel
+from quad_mj.envs.core import QuadTaskCore, model_options
+from quad_mj.envs.periods import PERIOD_TERMS
 from quad_mj.sim.mixer import CHANNEL_NAMES
 from quad_mj.sim.model import GOAL_BODY, GOAL_GEOM, build_model
-from quad_mj.sim.physics import (_BAD_STATE_WARNINGS, Periods, act_from_rpm, body_velocity, euler_zyx,
-                             initial_state_arrays, rotor_rpm_from_act, thrust_from_rpm)
-from quad_mj.tasks.task import OBSERVATION_LAYOUT, ROTOR_OBSERVATION, EndReason, Task, get_task, observation
+from quad_mj.sim.physics import (_BAD_STATE_WARNINGS, PLANT_FIELDS, act_from_rpm, body_velocity, euler_zyx,
+                             initial_state_arrays, rotor_rpm_from_act)
+from quad_mj.tasks.task import EndReason, Task, crashed, get_task
 
 SUITE = containers.TaggedTasks()
 
 
 class Physics(dm_mujoco.Physics):
-    """Named accessors for the quadcopter, and a ``step`` that records each control period.
+    """Named accessors for the quadcopter, and a ``step`` that flies the task's pending decision.
 
-    The rotor model is MuJoCo's own (the ``quad_mj.sim.rotor`` plugin in the model), so a step is
-    plain ``mj_step``; :meth:`step` keeps the state after each of its ``nstep`` periods for the
-    task's per-period bookkeeping (the same periods kernel as the batched env).
+    The rotor model is MuJoCo's own (the ``quad_mj.rotor`` plugin in the model, :mod:`quad_mj.sim.rotor`). After
+    :meth:`QuadTask.before_step`, :meth:`step` flies that decision through the task's core: its
+    ``nstep`` control periods in one call, booked by the periods kernel. Without a pending
+    decision it is plain ``mj_step`` (e.g. after :meth:`set_rpm_command`).
     """
 
     airframe: Airframe
     motor_model: str
+    pending_decision: tuple | None = None
+    """(core, (1, action_dim) action) that the next :meth:`step` flies (:meth:`QuadTask.before_step`)."""
 
     @classmethod
-    def from_airframe(cls, airframe: Airframe | None = None, motor_model: str = "rpm") -> "Physics":
+    def from_airframe(cls, airframe: Airframe | None = None, motor_model: str = "rpm", *,
+                      action_latency: int = 0, movable_com: bool = False) -> "Physics":
         """The airframe's model with the visual scene (:func:`quad_mj.sim.model.add_scene`: skybox,
         visual-only floor, the goal marker that :class:`QuadTask` moves to each episode's goal,
-        the ``overview`` camera); its dynamics are the batched env's bit for bit."""
+        the ``overview`` camera); its dynamics are the batched env's bit for bit.
+        ``action_latency`` and ``movable_com``: the model options a task's sim-to-real conditions
+        need (:func:`quad_mj.envs.core.model_options`)."""
         airframe = airframe or Airframe()
+        options = {"action_latency": int(action_latency), "movable_com": bool(movable_com)}
         physics = cls.from_model(dm_mujoco.wrapper.MjModel(build_model(airframe, motor_model=motor_model,
-                                                                        scene=True)))
+                                                                        scene=True, **options)))
         physics.airframe = airframe
         physics.motor_model = motor_model
+        physics.model_options = options
         physics.rpm_command = np.full((1, 4), airframe.hover_rpm)
-        physics.periods = None
+        physics.nominal_plant = {name: getattr(physics.model.ptr, name).copy() for name in PLANT_FIELDS}
         return physics
 
     def step(self, nstep: int = 1) -> None:
-        m, d = self.model.ptr, self.data.ptr
-        periods = self._records(nstep)
-        periods.start_time[0] = d.time
-        views = self.__dict__.get("_state_views")
-        if views is None or views[0] is not d:       # MjData's arrays, viewed once per MjData
-            views = self.__dict__["_state_views"] = (d, d.qpos, d.qvel, d.act)
-        _, qpos, qvel, act = views
-        for j in range(nstep):
-            mujoco.mj_step(m, d)
-            periods.qpos[0, j], periods.qvel[0, j], periods.act[0, j] = qpos, qvel, act
-            periods.time[0, j] = d.time
-        if self.motor_model != "rpm":
-            periods.rotor_rpm[:] = rotor_rpm_from_act(periods.act, self.airframe.ct, self.motor_model)
-        self.periods = periods
+        """Fly the pending decision for ``nstep`` control periods, or ``nstep`` plain ``mj_step``s."""
+        pending, self.pending_decision = self.pending_decision, None
+        if pending is None:
+            mujoco.mj_step(self.model.ptr, self.data.ptr, nstep)
+        else:
+            core, action = pending
+            core.decide(action, nstep)
 
-    def _records(self, nstep: int) -> Periods:
-        """The buffers a step of ``nstep`` periods records into (the same ones every such step)."""
-        cache = self.__dict__.setdefault("_period_records", {})
-        if nstep not in cache:
-            m = self.model.ptr
-            act = np.empty((1, nstep, m.na))
-            cache[nstep] = Periods(np.empty((1, nstep, m.nq)), np.empty((1, nstep, m.nv)),
-                                   act if self.motor_model == "rpm" else np.empty_like(act), act,
-                                   np.empty((1, nstep)), np.zeros(1), m.opt.timestep)
-        return cache[nstep]
-
-
+    def restore_nominal_plant(self) -> None:
+        """Write the nominal airframe's values back into the model fields a plant draw changes
+        (a core flying sim-to-real conditions draws them into this model), keeping the state."""
+        m = self.model.ptr
+        changed = [name for name, value in self.nominal_plant.items() if not np.array_equal(getattr(m, name), value)]
+        if changed:
+            for name in changed:
+                getattr(m, name)[:] = self.nominal_plant[name]
+            qpos = self.data.qpos.copy()
+            mujoco.mj_setConst(m, self.data.ptr)
+            self.data.qpos[:] = qpos
 
     def set_rpm_command(self, rpm: np.ndarray) -> None:
         self.rpm_command[:] = np.clip(np.reshape(rpm, (1, 4)), self.airframe.rpm_min, self.airframe.rpm_max)
@@ -127,103 +141,143 @@ class Physics(dm_mujoco.Physics):
 
 
 class QuadTask(base.Task):
-    """A :class:`quad_mj.tasks.Task` as a dm_control task.
+    """A :class:`quad_mj.tasks.Task` as a dm_control task, over a one-drone
+    :class:`~quad_mj.envs.core.QuadTaskCore` (:attr:`core`).
 
-    One agent step is one decision of ``task.action_repeat`` control periods (the Environment's
-    ``n_sub_steps``), booked with the batched env's own functions; ``get_termination`` returns
-    0.0 (terminal) out of bounds or diverged, 1.0 (episode over, bootstrapping continues) on
-    success; the time limit is the Environment's.
+    The core is built at the first episode on the physics it is given and flies that physics' own
+    MjModel and MjData: :meth:`initialize_episode` is the core's reset, and one agent step is one
+    :meth:`~quad_mj.envs.core.QuadTaskCore.decide` of the Environment's ``n_sub_steps`` control
+    periods (:meth:`Physics.step`). ``get_termination`` returns 0.0 (terminal) on a crash (out of
+    bounds, diverged), 1.0 (episode over, bootstrapping continues) on success, None otherwise;
+    the time limit is the Environment's. ``time_limit_at_horizon``: the Environment's time limit is
+    the task's horizon, so the core ends an episode there as the gymnasium env does (counting the
+    reward up to the horizon's period); otherwise the core ends none at the horizon.
     """
 
-    def __init__(self, task: Task, random=None):
+    def __init__(self, task: Task, random=None, time_limit_at_horizon: bool = True):
+        integer = isinstance(random, (int, np.integer)) and not isinstance(random, bool)
+        self._seed = int(random) if integer else None
+        self._time_limit = bool(time_limit_at_horizon)
         self.task = task
         self._end_reason = EndReason.RUNNING
-        self._goal = np.zeros((1, 3))
-        self.previous_action = np.zeros((1, 4))
-        self.steps_in_goal = np.zeros(1, dtype=np.int64)
-        self._obs = None
-        self._terms = [0.0] * len(PERIOD_TERMS)
-        self.kernel = PeriodKernel(task, 1)
-        layout = list(OBSERVATION_LAYOUT) + ([ROTOR_OBSERVATION] if task.rotor_speed_observation else [])
-        ends = np.cumsum([size for _, size in layout])
-        self._parts = [(name, slice(end - size, end)) for (name, size), end in zip(layout, ends)]
-        self._no_time_limit = np.zeros(1, np.int64)   # the time limit is dm_control's
+        self._reward = 0.0
+        self._awaiting = False
+        self._decided = False              # a decision was booked since the episode began
         super().__init__(random=random)
+
+    @property
+    def task(self) -> Task:
+        return self._task
+
+    @task.setter
+    def task(self, task: Task) -> None:
+        """A new task: the next episode builds a core for it."""
+        self._task = get_task(task)
+        self._core: QuadTaskCore | None = None
+        self._pending: tuple | None = None     # (core, (1, action_dim) action buffer): a decision to fly
+        self._obs = None
+        self._action_shape = (self._task.action_dim,)
+        self._parts = list(self._task.observation_layout.slices.items())     # (name, slice), by field
+
+    @property
+    def core(self) -> QuadTaskCore | None:
+        """The decision core flying this task (None before the first episode)."""
+        return self._core
+
+    def core_for(self, physics) -> QuadTaskCore:
+        """The core flying ``physics``: this task's, built anew for another physics (or MjData,
+        airframe or motor model). Seeded with the int ``random`` the task was given, else with
+        a seed drawn from :attr:`random`."""
+        core = self._core
+        if (core is not None and core.sim.batch.data is physics.data.ptr and core.airframe is physics.airframe
+                and core.sim.motor_model == physics.motor_model):
+            return core
+        options = model_options(self.task)
+        built = getattr(physics, "model_options", options)
+        if built != options:
+            raise ValueError(f"task {self.task.name!r} needs a Physics built with {options} "
+                             f"(Physics.from_airframe(..., **quad_mj.envs.core.model_options(task))), not {built}")
+        if hasattr(physics, "nominal_plant"):
+            physics.restore_nominal_plant()        # an earlier core's plant draw
+        seed = self._seed if self._seed is not None else int(self.random.randint(0, 2**32, dtype=np.int64))
+        self._core = QuadTaskCore(self.task, 1, airframe=physics.airframe, seed=seed,
+                                  motor_model=physics.motor_model, model=physics.model.ptr, data=physics.data.ptr,
+                                  time_limit=self._time_limit)
+        self._pending = (self._core, np.zeros((1, self.task.action_dim)))
+        return self._core
 
     @property
     def goal(self) -> np.ndarray:
         """This episode's goal position [m]."""
-        return self._goal[0]
+        return np.zeros(3) if self._core is None else self._core.goal[0]
 
     @goal.setter
     def goal(self, value) -> None:
-        self._goal[0] = value
+        self._core.goal[0] = value
+
+    @property
+    def previous_action(self) -> np.ndarray:
+        """(1, 4) the last decision's full action (the observation's)."""
+        return np.zeros((1, 4)) if self._core is None else self._core.previous_action
+
+    @property
+    def steps_in_goal(self) -> np.ndarray:
+        return np.zeros(1, np.int64) if self._core is None else self._core.steps_in_goal
+
+    @property
+    def mixer(self):
+        return None if self._core is None else self._core.mixer
 
     def action_spec(self, physics):
         return specs.BoundedArray((self.task.action_dim,), np.float64, -1.0, 1.0,
                                   name=",".join(CHANNEL_NAMES[c] for c in self.task.channels))
 
     def initialize_episode(self, physics):
-        start = self.task.initial_state.sample(self.random)
-        self.goal = self.task.goal.sample(self.random, start["position"])
-        physics.set_state(**start)
-        _show_goal(physics, self.goal, self.task.goal_radius)
+        core = self.core_for(physics)
+        physics.pending_decision = None
+        self._obs = core.reset()[0]
+        _show_goal(physics, core.goal[0], self.task.goal_radius)
         physics.forward()  # keep dm_control's derived quantities current
-        mixed_for = getattr(self, "_mixed_for", (None, None))
-        if mixed_for[0] is not physics.airframe or mixed_for[1] is not physics.rpm_command:
-            self.mixer = self.task.mixer(physics.airframe)
-            self._action = np.zeros((1, self.task.action_dim))
-            self._mix = self.mixer.bound(self._action, self.previous_action, physics.rpm_command)
-            self._mixed_for = (physics.airframe, physics.rpm_command)
-            self._hover_rpm = physics.airframe.hover_rpm
-        self.previous_action[:] = 0.0
-        self.steps_in_goal[:] = 0
         self._end_reason = EndReason.RUNNING
         self._reward = 0.0
-        physics.periods = None            # base.Task.initialize_episode calls after_step: no step yet
-        self._observe(physics)
+        self._awaiting = self._decided = False     # base.Task.initialize_episode calls after_step: no step yet
         super().initialize_episode(physics)
 
     def before_step(self, action, physics):
-        if np.shape(action) != (self.task.action_dim,):
+        if (action.shape if type(action) is np.ndarray else np.shape(action)) != self._action_shape:
             raise ValueError(f"action must have shape ({self.task.action_dim},), got {np.shape(action)}")
-        self._action[0] = action
-        self._mix()                       # -> self.previous_action, physics.rpm_command
-        rpm = physics.rpm_command[0]
-        physics.data.ctrl[:] = rpm if physics.motor_model == "rpm" else thrust_from_rpm(rpm, physics.airframe.ct)
+        pending = self._pending
+        pending[1][0] = action            # the core's mixer refuses a NaN or inf action, naming it
+        physics.pending_decision = pending
+        self._awaiting = True
 
     def after_step(self, physics):
-        if physics.periods is None:
+        if not self._awaiting:
             return
-        book = self.kernel(physics.periods, self._goal, self.steps_in_goal, self._no_time_limit)
-        self.steps_in_goal[:] = book.steps_in_goal
-        self._obs = booked_observation(self.task, book, physics.periods.rotor_rpm, self.previous_action,
-                                       self._hover_rpm)[0]
-        self._reward, self._end_reason = float(book.reward[0]), int(book.reason[0])
-        self._terms = book.terms[0].tolist()
+        self._awaiting = False
+        core = self._core
+        outcome = core.outcome
+        self._obs = core.end_observation()[0]
+        self._reward, self._end_reason = outcome.reward.item(0), outcome.reason.item(0)
+        self._decided = True
 
     @property
     def reward_terms(self) -> dict[str, float]:
         """The last step's reward terms (summed over its periods), by name."""
-        return dict(zip(PERIOD_TERMS, self._terms))
-
-    def _observe(self, physics):
-        rotor = physics.rotor_rpm()[None] if self.task.rotor_speed_observation else None
-        self._obs = observation((physics.position() - self.goal)[None], physics.euler()[None],
-                                physics.body_velocity()[None], physics.body_rates()[None],
-                                self.previous_action, rotor, physics.airframe.hover_rpm,
-                                self.task.position_error_clip)[0]
+        terms = self._core.outcome.terms[0].tolist() if self._decided else [0.0] * len(PERIOD_TERMS)
+        return dict(zip(PERIOD_TERMS, terms))
 
     def get_observation(self, physics):
-        if self._obs is None:  # dm_control asks for the spec before the first episode
-            self._observe(physics)
-        return collections.OrderedDict((name, self._obs[part]) for name, part in self._parts)
+        obs = self._obs
+        if obs is None:  # dm_control asks for the spec before the first episode: zeros of the layout
+            obs = np.zeros(self.task.observation_dim, np.float32)    # float32, as every observation
+        return collections.OrderedDict([(name, obs[part]) for name, part in self._parts])
 
     def get_reward(self, physics):
         return self._reward
 
     def get_termination(self, physics):
-        if self._end_reason in (EndReason.OUT_OF_BOUNDS, EndReason.NON_FINITE):
+        if crashed(self._end_reason):
             return 0.0
         if self._end_reason == EndReason.SUCCESS:
             return 1.0
@@ -247,17 +301,13 @@ def _show_goal(physics, goal: np.ndarray, radius: float) -> None:
 
 def _make(task: Task, time_limit=None, random=None, environment_kwargs=None, airframe=None,
           motor_model="rpm"):
-    if task.sim2real.active or task.action_history or task.error_integral:
-        raise ValueError(f"task {task.name!r} has sim-to-real conditions or observation options (sim2real, "
-                         "action_history, error_integral) that the dm_control front end does not apply; use "
-                         "the gymnasium or TorchRL env, which do")
-    physics = Physics.from_airframe(airframe, motor_model)
+    physics = Physics.from_airframe(airframe, motor_model, **model_options(task))
     environment_kwargs = dict(environment_kwargs or {})
     if "control_timestep" not in environment_kwargs and "n_sub_steps" not in environment_kwargs:
         environment_kwargs["n_sub_steps"] = task.action_repeat   # one agent step = one decision
-    return control.Environment(physics, QuadTask(task, random=random),
-                               time_limit=task.horizon if time_limit is None else time_limit,
-                               **environment_kwargs)
+    time_limit = task.horizon if time_limit is None else time_limit
+    return control.Environment(physics, QuadTask(task, random, time_limit_at_horizon=time_limit == task.horizon),
+                               time_limit=time_limit, **environment_kwargs)
 
 
 @SUITE.add("benchmarking", "easy")

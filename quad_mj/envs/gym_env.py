@@ -72,12 +72,12 @@ class QuadEnv(gym.Env):
         if shape != (self.task.action_dim,):
             raise ValueError(f"action must have shape ({self.task.action_dim},) for task "
                              f"{self.task.name!r}, got {shape}")
-        book = self.core.decide(np.asarray(action).reshape(1, -1))
-        reason = int(book.reason[0])
-        info = dict(zip(self._info_keys, [reason, float(book.distance[0]), reason == EndReason.SUCCESS,
-                                          *book.terms[0].tolist()]))
-        return (self.core.booked_observation()[0], float(book.reward[0]), bool(book.terminated[0]),
-                bool(book.truncated[0]), info)
+        outcome = self.core.decide(np.asarray(action).reshape(1, -1))
+        reason = int(outcome.reason[0])
+        info = dict(zip(self._info_keys, [reason, float(outcome.distance[0]), reason == EndReason.SUCCESS,
+                                          *outcome.terms[0].tolist()]))
+        return (self.core.end_observation()[0], float(outcome.reward[0]), bool(outcome.terminated[0]),
+                bool(outcome.truncated[0]), info)
 
     def render(self):
         """A 480 x 640 frame from the chase camera, in the shared scene (sky, floor, goal marker):

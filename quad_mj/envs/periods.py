@@ -76,8 +76,9 @@ def kinematics_now(qpos: np.ndarray, qvel: np.ndarray, goal: np.ndarray,
 
 
 @dataclasses.dataclass
-class DecisionBook:
-    """What one decision booked, per drone; (N, k) arrays only when asked for per period.
+class DecisionOutcome:
+    """What one decision came to, per drone (reward, terms, ends, end kinematics); (N, k) arrays
+    only when asked for per period.
 
     The arrays are the kernel's buffers, overwritten by its next call."""
 
@@ -114,25 +115,27 @@ class DecisionBook:
 
 
 class PeriodKernel:
-    """The bookkeeping of ``task`` for ``num_envs`` drones; see periods.c for what it computes."""
+    """The bookkeeping of ``task`` for ``num_envs`` drones; see periods.c for what it computes.
+    ``time_limit=False``: no episode ends at the task's horizon (a front end that keeps its own
+    time limit)."""
 
-    def __init__(self, task: Task, num_envs: int):
+    def __init__(self, task: Task, num_envs: int, time_limit: bool = True):
         self.task, self.n = task, int(num_envs)
         w, b = task.reward_weights, task.bounds
         self._args = _Args(n=self.n, w_d=w.w_d, beta=w.beta, d_th=w.d_th, kappa=(_d * 3)(*w.kappa),
                            lambda_v=w.lambda_v, lambda_w=w.lambda_w, rho=w.rho, b_live=w.b_live,
                            far_slope=w.far_slope, crash_penalty=task.crash_penalty,
                            goal_radius=task.goal_radius, dwell_steps=task.dwell_steps,
-                           max_steps=task.max_steps if math.isfinite(task.horizon) else 0,
+                           max_steps=task.max_steps if time_limit and math.isfinite(task.horizon) else 0,
                            max_position_error=b.max_position_error, max_tilt=b.max_tilt, max_rate=b.max_rate)
         n, nt = self.n, len(PERIOD_TERMS)
-        self.book = DecisionBook(np.zeros((n, 12)), np.zeros(n), np.zeros((n, nt)), np.zeros(n, bool),
+        self.outcome = DecisionOutcome(np.zeros((n, 12)), np.zeros(n), np.zeros((n, nt)), np.zeros(n, bool),
                                  np.zeros(n, bool), np.zeros(n, np.int64), np.zeros(n), np.zeros(n, np.int64),
                                  np.zeros(n, np.int64))
         for name in ("kinematics", "reward", "terms", "terminated", "truncated", "reason", "distance",
                      "last_period"):
-            setattr(self._args, name, pointer(getattr(self.book, name)))
-        self._args.steps_in_goal_out = pointer(self.book.steps_in_goal)
+            setattr(self._args, name, pointer(getattr(self.outcome, name)))
+        self._args.steps_in_goal_out = pointer(self.outcome.steps_in_goal)
         self._per_period: dict[int, tuple] = {}
         self._kinematics: np.ndarray | None = None
         self._bound: tuple = ()
@@ -146,7 +149,7 @@ class PeriodKernel:
         return buffers
 
     def __call__(self, periods: Periods, goal: np.ndarray, steps_in_goal: np.ndarray,
-                 step_count: np.ndarray, per_period: bool = False, kinematics: bool = False) -> DecisionBook:
+                 step_count: np.ndarray, per_period: bool = False, kinematics: bool = False) -> DecisionOutcome:
         """Book one decision from its periods; ``steps_in_goal`` and ``step_count`` (N,) int64 are
         the counters before it, ``goal`` (N, 3). ``per_period``: also every period's reward, terms,
         reason and end; ``kinematics``: every period's kinematics."""
@@ -172,20 +175,20 @@ class PeriodKernel:
             a.qpos, a.qvel, a.act, a.time, a.start_time, a.goal = (pointer(x) for x in inputs)
             a.steps_in_goal, a.step_count = (pointer(x) for x in counters)
             self._bound = bound
-        book = self.book
+        outcome = self.outcome
         if per_period:
             buffers = self._period_buffers(int(a.k))
             a.period_reward, a.period_terms, a.period_reason, a.period_terminated = (pointer(x) for x in buffers)
-            book.period_reward, book.period_terms, book.period_reason, book.period_terminated = buffers
+            outcome.period_reward, outcome.period_terms, outcome.period_reason, outcome.period_terminated = buffers
         else:
             a.period_reward = a.period_terms = a.period_reason = a.period_terminated = None
-            book.period_reward = book.period_terms = book.period_reason = book.period_terminated = None
+            outcome.period_reward = outcome.period_terms = outcome.period_reason = outcome.period_terminated = None
         if kinematics:
             k = int(a.k)
             if self._kinematics is None or self._kinematics.shape[1] != k:
                 self._kinematics = np.zeros((self.n, k, 12))
-            a.period_kinematics, book.period_kinematics = pointer(self._kinematics), self._kinematics
+            a.period_kinematics, outcome.period_kinematics = pointer(self._kinematics), self._kinematics
         else:
-            a.period_kinematics, book.period_kinematics = None, None
+            a.period_kinematics, outcome.period_kinematics = None, None
         _periods(ctypes.byref(a))
-        return book
+        return outcome

@@ -71,9 +71,13 @@ import numpy as np
 
 from quad_mj.sim.airframe import Airframe
 from quad_mj.sim.physics import quat_from_euler_zyx, rotation_matrix
-from quad_mj.tasks.task import OBSERVATION_LAYOUT, Task, get_task
+from quad_mj.tasks.task import OBSERVATION_LAYOUT, Task, get_task, observation_layout_for
 
-_BASE_OBS_DIM = sum(n for _, n in OBSERVATION_LAYOUT)
+_BASE_OBS_DIM = OBSERVATION_LAYOUT.size
+_ROTOR_OBS_DIM = observation_layout_for(rotor_speed=True).size
+_KINEMATICS = ("position_error", "euler", "body_velocity", "body_rates")
+"""What the controller reads of the observation, by field (:data:`OBSERVATION_LAYOUT`, which
+every task's observation starts with)."""
 
 
 # ---- pole placement on a lagged chain of integrators ------------------------------------------
@@ -316,13 +320,15 @@ class CascadedController:
         single = obs.ndim == 1
         if single:
             obs = obs[None]
-        if obs.ndim != 2 or obs.shape[-1] not in (_BASE_OBS_DIM, _BASE_OBS_DIM + 4, self.task.observation_dim):
+        if obs.ndim != 2 or obs.shape[-1] not in (_BASE_OBS_DIM, _ROTOR_OBS_DIM, self.task.observation_dim):
             raise ValueError(f"observation must have shape (obs_dim,) or (N, obs_dim) with obs_dim "
-                             f"{_BASE_OBS_DIM}, {_BASE_OBS_DIM + 4} or the task's {self.task.observation_dim} "
+                             f"{_BASE_OBS_DIM}, {_ROTOR_OBS_DIM} or the task's {self.task.observation_dim} "
                              f"(quad_mj.tasks.observation), got {np.shape(observation)}")
-        if not np.all(np.isfinite(obs[:, :12])):
+        fields = OBSERVATION_LAYOUT.split(obs[:, :_BASE_OBS_DIM])
+        kinematics = [fields[name] for name in _KINEMATICS]
+        if not all(np.all(np.isfinite(part)) for part in kinematics):
             raise ValueError("observation contains NaN or inf")
-        full = self.full_action(obs[:, 0:3], obs[:, 3:6], obs[:, 6:9], obs[:, 9:12])
+        full = self.full_action(*kinematics)
         action = full[:, self._channels]
         return action[0] if single else action
 

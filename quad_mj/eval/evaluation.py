@@ -23,6 +23,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from quad_mj.sim.airframe import Airframe
+from quad_mj.envs.conditions import plant_draw_of
 from quad_mj.eval.control import CascadedController
 from quad_mj.eval.metrics import PAPER_SAC_STAGE2, aggregate, table2_metrics
 from quad_mj.eval.rollouts import episodes as split_episodes
@@ -99,12 +100,14 @@ def flight_metrics(flight: dict) -> dict:
 
 
 def perturbation(conditions: Mapping) -> dict:
-    """A flight's plant draw and wind in words (multipliers of the nominal plant)."""
-    plant = np.asarray(conditions["plant"])
-    named = {"mass": plant[0], "inertia_mean": plant[1:4].mean(), "arm_length": plant[4], "ct": plant[5],
-             "cq": plant[6], "motor_time_constant": plant[7], "motor_time_constant_down": plant[8],
-             "rpm_min": plant[9], "rpm_max": plant[10], "com_offset_m": float(np.linalg.norm(plant[11:14])),
-             "rotor_mismatch_max": float(np.abs(plant[14:18] - 1.0).max()),
+    """A flight's plant draw and wind in words (multipliers of the nominal plant); the plant row
+    read by field (:func:`~quad_mj.envs.conditions.plant_draw_of`)."""
+    plant = plant_draw_of(conditions["plant"])
+    named = {"mass": plant["mass"], "inertia_mean": plant["inertia"].mean(), "arm_length": plant["arm_length"],
+             "ct": plant["ct"], "cq": plant["cq"], "motor_time_constant": plant["motor_time_constant"],
+             "motor_time_constant_down": plant["motor_time_constant_down"], "rpm_min": plant["rpm_min"],
+             "rpm_max": plant["rpm_max"], "com_offset_m": float(np.linalg.norm(plant["com_offset"])),
+             "rotor_mismatch_max": float(np.abs(plant["rotor_mismatch"] - 1.0).max()),
              "wind_N": float(np.linalg.norm(conditions["wind"])), "pushed": bool(conditions["pushed"])}
     return {k: (float(v) if not isinstance(v, bool) else v) for k, v in named.items()}
 

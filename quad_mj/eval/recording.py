@@ -58,11 +58,12 @@ from quad_mj.sim.airframe import Airframe
 from quad_mj.eval.control import CascadedController
 from quad_mj.envs.core import QuadTaskCore
 from quad_mj.eval.metrics import table2_metrics
-from quad_mj.sim.physics import euler_zyx, quat_from_euler_zyx
+from quad_mj.eval.rollouts import control_periods, episodes, rollout
+from quad_mj.sim.physics import CONTROL_PERIOD, euler_zyx, quat_from_euler_zyx
 from quad_mj.tasks.task import EndReason, get_task
 
-TS = 0.005
-"""The sample period of a flight, Ts [s]."""
+TS = CONTROL_PERIOD
+"""The sample period of a flight, Ts [s]: the control period."""
 
 APPLICATION_ID = "quad_mj"
 FORMAT_VERSION = 1
@@ -589,62 +590,37 @@ def collect_flight(task="pitch", policy: Callable | None = None, *, seed: int | 
                    stop_at_end: bool = True, **core_kwargs) -> dict:
     """Fly one episode of ``task`` on :class:`quad_mj.envs.core.QuadTaskCore`; a flight dict.
 
-    ``policy`` maps the (1, obs_dim) observation to a (1, k) action (default: the cascaded
-    baseline controller, :class:`quad_mj.eval.control.CascadedController`). The episode ends when the
-    env ends it (crash, success after the dwell, time limit) if ``stop_at_end``, else it runs
-    ``seconds`` (default: the task's horizon) regardless of success. The flight has every key of
-    the module docstring plus ``velocity``, ``success``, ``crashed``, ``end_reason`` and
-    ``seed``.
+    The episode is the env's first for ``seed`` (the task's own start and goal draws), flown
+    by the rollout loop of evaluation, :func:`quad_mj.eval.rollouts.rollout`, so a crash is
+    the same as in evaluation. ``policy`` maps the (1, obs_dim) observation to a (1, k) action
+    (default: the cascaded baseline controller, :class:`quad_mj.eval.control.CascadedController`).
+    The episode ends when the env ends it (crash, success after the dwell, time limit) if
+    ``stop_at_end``, else it runs ``seconds`` (default: the task's horizon) regardless of
+    success (a crash still ends it). The flight has every key of the module docstring plus
+    ``velocity``, ``success``, ``crashed``, ``end_reason`` (the first end the env gave, a crash
+    overriding it) and ``seed``.
     """
-
     core = QuadTaskCore(task, 1, airframe=airframe, seed=seed, **core_kwargs)
     if policy is None:
-
         policy = CascadedController(core.task, core.airframe)
     horizon = core.task.horizon if seconds is None else float(seconds)
-    steps = int(round(horizon / TS))
     obs = core.reset()
+    ep = episodes(rollout(policy, core, control_periods(horizon), obs=obs, stop_at_end=stop_at_end))[0]
 
-    def sample():
-        qpos, qvel = core.sim.qpos[0], core.sim.qvel[0]
-        return (qpos[0:3].copy(), qpos[3:7].copy(), qvel[0:3].copy(), qvel[3:6].copy(),
-                core.sim.rotor_rpm[0])
+    def after_reset(a: np.ndarray) -> np.ndarray:       # a step's quantity: NaN at t = 0
+        return np.concatenate([np.full((1,) + a.shape[1:], np.nan), a])
 
-    rows = [sample()]
-    rpm_cmd, actions, rewards = [], [], []
-    terms: dict[str, list] = {}
-    first_end = None
-    for _ in range(steps):
-        action = np.asarray(policy(obs), dtype=np.float64).reshape(1, -1)
-        obs, reward, terminated, truncated, info = core.step(action)
-        rows.append(sample())
-        actions.append(action[0].copy())
-        rpm_cmd.append(core.rpm_command[0].copy())
-        rewards.append(float(reward[0]))
-        for key, value in info.items():
-            if key.startswith("reward/"):
-                terms.setdefault(key[len("reward/"):], []).append(float(value[0]))
-        if terminated[0] or truncated[0]:
-            why = int(info["end_reason"][0])
-            if first_end is None or terminated[0]:
-                first_end = why
-            if terminated[0] or stop_at_end:
-                break
-    reason = int(EndReason.TIME_LIMIT) if first_end is None else first_end
-    pos, quat, vel, rates, rotor = (np.array(c) for c in zip(*rows))
-    n = len(rows)
+    reason = EndReason(ep["end_reason"])
     return {
-        "time": np.arange(n) * TS, "position": pos, "goal": core.goal[0].copy(), "quaternion": quat,
-        "euler": euler_zyx(quat), "body_rates": rates, "rotor_rpm": rotor,
-        "rpm_command": np.vstack([np.full((1, 4), np.nan), np.array(rpm_cmd).reshape(-1, 4)]),
-        "action": np.vstack([np.full((1, core.action_dim), np.nan),
-                             np.array(actions).reshape(-1, core.action_dim)]),
-        "reward_terms": {k: np.concatenate([[np.nan], v]) for k, v in terms.items()},
-        "reward": np.concatenate([[np.nan], rewards]),
-        "velocity": vel,
-        "success": reason == int(EndReason.SUCCESS),
-        "crashed": reason in (int(EndReason.OUT_OF_BOUNDS), int(EndReason.NON_FINITE)),
-        "end_reason": EndReason(reason).name.lower(),
+        "time": ep["time"], "position": ep["position"], "goal": ep["goal"], "quaternion": ep["quaternion"],
+        "euler": ep["euler"], "body_rates": ep["body_rates"], "rotor_rpm": ep["rotor_rpm"],
+        "rpm_command": after_reset(ep["rpm_command"][1:]), "action": after_reset(ep["action"]),
+        "reward_terms": {k: after_reset(v) for k, v in ep["reward_terms"].items()},
+        "reward": after_reset(ep["reward"]),
+        "velocity": ep["velocity"],
+        "success": reason == EndReason.SUCCESS,
+        "crashed": ep["crashed"],
+        "end_reason": reason.name.lower(),
         "seed": seed,
     }
 

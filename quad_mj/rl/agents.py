@@ -1,8 +1,25 @@
-"""Networks, losses and exploration for DDPG, TD3, SAC and PPO, all from TorchRL.
+"""Networks, loss modules and exploration for DDPG, TD3, SAC and PPO, built from TorchRL.
 
 Factories in the style of TorchRL's ``sota-implementations/*/utils.py``. Every algorithm gets
-the same MLP trunk (``network.hidden_sizes``, ``network.activation``); the losses, target
-updates and exploration modules are TorchRL's own.
+the same MLP trunk (``network.hidden_sizes``, ``network.activation``). The loss modules
+(``DDPGLoss``, ``TD3Loss``, ``SACLoss``, ``ClipPPOLoss``), the target updater (``SoftUpdate``),
+GAE and the off-policy exploration modules are TorchRL's: they hold the parameters, the target
+networks, the hyperparameters and what checkpoints save.
+
+The losses that train them are not, by default, computed by those modules. The default learner
+(``optim.learner: auto`` in experiments/config.yaml, :mod:`quad_mj.rl.updates`) is the native
+one for all four loss modules built here: it evaluates each module's loss as plain tensor code
+on the module's own parameters (the same functions, the same random draws in the same order;
+tests/test_updates.py checks it against the modules), and applies ``SoftUpdate``'s Polyak step
+as one foreach lerp over the same tensors. It is the default because on this CPU TorchRL's
+eager loss forward alone (TensorDict dispatch, functional parameter swaps, vmap) costs more
+than a whole hand-written update: the native learner runs 2.5x to 4.5x as many DDPG, TD3 and
+SAC updates per second as the loss modules called as they are, and 1.4x to 2.8x as many PPO
+iterations (``benchmarks/bench_learner.py sections=learner``, two cores).
+``auto`` calls the loss module itself (``agent.loss(batch)``) only for a configuration the
+native code does not cover, with a warning; ``optim.learner: torchrl`` always does. Likewise
+the collectors' stochastic policy is :class:`TanhNormalSampler`, TorchRL's ``TanhNormal``
+steps without a distribution object (the same numbers).
 """
 
 from __future__ import annotations
@@ -16,7 +33,6 @@ import torch.nn.functional as F
 from tensordict import TensorDict
 from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential
 from torch import nn
-from torch.distributions.utils import _standard_normal
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import (MLP, AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule,
@@ -27,6 +43,7 @@ from torchrl.objectives import ClipPPOLoss, DDPGLoss, SACLoss, SoftUpdate, TD3Lo
 from torchrl.objectives.value import GAE
 
 from quad_mj.envs.core import PRIVILEGED_DIM
+from quad_mj.rl.config_keys import reads_config
 from quad_mj.rl.normalization import NormalizedMLP, ObservationNorm
 
 ALGOS = ("ddpg", "td3", "sac", "ppo")
@@ -60,25 +77,28 @@ def _mlp(in_features: int, out_features: int, cfg, hidden_sizes=None, layer_norm
                activation_class=ACTIVATIONS[act], **norm)
 
 
+@reads_config
 def _normalized(key: str, size: int, mlp: nn.Module, cfg) -> nn.Module:
     """``mlp`` behind an :class:`ObservationNorm` of input ``key`` when
     ``network.observation_norm`` is on (off by default), else ``mlp`` itself."""
-    if not cfg.network.get("observation_norm", False):
+    if not cfg.network.observation_norm:
         return mlp
-    return NormalizedMLP(ObservationNorm(key, size, clip=float(cfg.network.get("observation_norm_clip", 10.0))), mlp)
+    return NormalizedMLP(ObservationNorm(key, size, clip=float(cfg.network.observation_norm_clip)), mlp)
 
 
+@reads_config
 def _critic_mlp(in_features: int, cfg) -> MLP:
     """The critic's trunk: ``network.critic_hidden_sizes`` (null: the actor's sizes) and, with
     ``network.critic_layer_norm``, a LayerNorm after every hidden layer (BRO / SimBa style)."""
-    return _mlp(in_features, 1, cfg, hidden_sizes=cfg.network.get("critic_hidden_sizes"),
-                layer_norm=bool(cfg.network.get("critic_layer_norm", False)))
+    return _mlp(in_features, 1, cfg, hidden_sizes=cfg.network.critic_hidden_sizes,
+                layer_norm=bool(cfg.network.critic_layer_norm))
 
 
 def _action_spec(action_dim: int) -> Bounded:
     return Bounded(-1.0, 1.0, (action_dim,), dtype=torch.float32)
 
 
+@reads_config
 def action_limit(action_dim: int, cfg) -> torch.Tensor:
     """The actor's output bound per action entry, ``network.action_limit`` (null = 1 for all).
 
@@ -88,7 +108,7 @@ def action_limit(action_dim: int, cfg) -> torch.Tensor:
     under 5 % of them 90 % of the time), so at full range the tanh's resolution and, worse, the
     exploration noise are spent on torques that only tumble the drone.
     """
-    limit = cfg.network.get("action_limit")
+    limit = cfg.network.action_limit
     if limit is None:
         return torch.ones(action_dim)
     values = list(limit) if not isinstance(limit, (int, float)) else [float(limit)] * action_dim
@@ -155,7 +175,7 @@ class TanhNormalSampler(nn.Module):
 
     def forward(self, observation: torch.Tensor):
         loc, scale = self.net(observation)
-        preimage = loc + _standard_normal(loc.shape, dtype=loc.dtype, device=loc.device) * scale  # Normal.rsample
+        preimage = loc + torch.empty(loc.shape, dtype=loc.dtype, device=loc.device).normal_() * scale  # Normal.rsample
         action = self.squash(preimage)
         log_normal = normal_log_prob(preimage, loc, scale)
         log_jacobian = 2.0 * (math.log(2.0) - preimage - F.softplus(-2.0 * preimage)) \
@@ -180,7 +200,7 @@ def tanh_normal_sampler(actor: TensorDictModule) -> TanhNormalSampler | None:
     low, high = torch.as_tensor(kwargs["low"]), torch.as_tensor(kwargs["high"])
     probe = TanhNormal(torch.zeros_like(low), torch.ones_like(low), low=low, high=high)
     parts = getattr(probe.transforms[0], "parts", probe.transforms)
-    if probe.tanh_loc or probe._event_dims != 1 or not isinstance(parts[0], SafeTanhTransform):
+    if probe.tanh_loc or len(probe.event_shape) != 1 or not isinstance(parts[0], SafeTanhTransform):
         return None                       # not the steps TanhNormalSampler repeats
     head = actor.module[0]
     if not isinstance(head, TensorDictModule) or list(head.in_keys) != ["observation"] \
@@ -198,12 +218,13 @@ def fast_collector_policy(actor: ProbabilisticActor) -> TensorDictModule:
     return TensorDictModule(sampler, in_keys=["observation"], out_keys=["loc", "scale", "action", "action_log_prob"])
 
 
+@reads_config
 def critic_input(obs_dim: int, cfg, state_dim: int = PRIVILEGED_DIM) -> tuple[str, int]:
     """(key, size) of what the critics see: the observation, or with
     ``network.asymmetric_critic`` the env's privileged ``state`` of ``state_dim`` entries (true
     kinematics, rotor speeds, plant draw, wind, and with ``network.critic_memory`` the actor's
     memory: :func:`quad_mj.envs.core.privileged_dim`; the actor still sees only the observation)."""
-    if cfg.network.get("asymmetric_critic", False):
+    if cfg.network.asymmetric_critic:
         return "state", int(state_dim)
     return "observation", obs_dim
 
@@ -230,6 +251,7 @@ def sac_target_entropy(action_dim: int, cfg) -> float:
     return float(-action_dim + torch.log(action_limit(action_dim, cfg)).sum())
 
 
+@reads_config
 def make_agent(algo: str, obs_dim: int, action_dim: int, cfg, state_dim: int = PRIVILEGED_DIM) -> Agent:
     """The algorithm's actor, loss, optimizers, target updater and exploration; ``state_dim``:
     the size of the privileged state an asymmetric critic sees."""

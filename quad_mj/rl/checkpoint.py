@@ -10,13 +10,21 @@ Run directory layout::
 Every file is written to a temporary name in the same directory, flushed to disk and then
 renamed over the old one (``os.replace`` is atomic on POSIX), so a run killed at any moment
 (SIGKILL included) leaves the previous complete checkpoint in place.
+
+Loading never runs code. A ``.pt`` file holds tensors and plain Python values only, and is read
+with ``torch.load(weights_only=True)``, whose unpickler builds nothing else; a checkpoint of
+format 1 (quad_mj 0.1: the numpy RNG state and the replay buffer as a TensorDict) is read the same
+way with exactly those types allowed. A file that asks for anything more (a tampered or foreign
+pickle) is refused with a one-line error naming it, before any of it runs.
 """
 
 from __future__ import annotations
 
 import io
 import os
+import pickle
 import random
+import re
 import tempfile
 from pathlib import Path
 
@@ -26,11 +34,23 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 
 from quad_mj.envs.core import privileged_layout
-from quad_mj.rl.agents import Agent, action_limit, make_deterministic_actor, make_stochastic_actor, numpy_policy
+from quad_mj.rl.agents import (
+    Agent,
+    action_limit,
+    make_deterministic_actor,
+    make_stochastic_actor,
+    numpy_policy,
+)
 from quad_mj.rl.config import airframe_of, train_task
+from quad_mj.rl.config_keys import MissingConfigKey, missing_key_message, reads_config
+from quad_mj.rl.torchrl_private import format1_checkpoint_types
+from quad_mj.tasks.layout import Layout
 from quad_mj.tasks.task import Task, get_task
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: tensors and plain Python values only; 1 (quad_mj 0.1): also numpy arrays (the RNG state)
+and the replay buffer as a TensorDict, still read (:func:`safe_torch_load`)."""
+READABLE_FORMATS = (1, 2)
 CHECKPOINT = "checkpoint.pt"
 BEST_POLICY = "best_policy.pt"
 ACTOR_PREFIXES = ("actor_network_params", "target_actor_network_params")
@@ -41,12 +61,22 @@ MUST_MATCH = ("algo.name", "task", "network.hidden_sizes", "network.activation",
               "network.asymmetric_critic", "network.critic_memory",
               "env.airframe", "network.observation_norm", "network.critic_hidden_sizes", "network.critic_layer_norm",
               "optim.n_steps")
-DEFAULTS = {"network.observation_norm": False, "network.critic_hidden_sizes": None,
-            "network.critic_layer_norm": False, "optim.n_steps": 1, "env.action_repeat": 1, "network.action_limit": None, "env.position_error_clip": None,
-            "env.action_history": 0, "env.error_integral": 0.0, "env.error_integral_radius": None,
-            "network.asymmetric_critic": False, "network.critic_memory": False,
-            "env.airframe": "table1"}
-"""Values of keys that configs written before the key existed imply."""
+IMPLIED_BY_OLDER_CONFIGS = {
+    "network.observation_norm": False, "network.critic_hidden_sizes": None,
+    "network.critic_layer_norm": False, "optim.n_steps": 1, "env.action_repeat": 1, "network.action_limit": None,
+    "env.position_error_clip": None, "env.action_history": 0, "env.error_integral": 0.0,
+    "env.error_integral_radius": None, "network.asymmetric_critic": False, "network.critic_memory": False,
+    "env.airframe": "table1", "network.observation_norm_clip": 10.0, "env.horizon": None, "env.dwell_time": None,
+    "env.crash_penalty": 0.0, "env.alpha_thrust": None, "env.sim2real": None, "env.randomization": None,
+    "env.sensors": None, "env.wind": None, "env.action_latency": None, "env.motor_noise": None,
+    "env.motor_noise_hold": None}
+"""Migration table of saved configs: for each key added to ``experiments/`` after some runs were
+saved, what a config written before the key existed implies (how that older version behaved,
+which the key's value in config.yaml reproduces). It is read for saved configs only (a
+checkpoint's, a run directory's config.yaml: :func:`saved_config`, and the checkpoint's side of
+:func:`check_compatible`), never as a default of the config a run is started with:
+``load_config`` composes that from experiments/, where every default lives, and a key it lacks
+is an error (:mod:`quad_mj.rl.config_keys`)."""
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -65,50 +95,113 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
+def plain(obj):
+    """``obj`` with numpy arrays as tensors and numpy scalars as Python numbers, recursively: what
+    ``torch.load(weights_only=True)`` reads back without allowing any other type."""
+    if isinstance(obj, dict):
+        return {k: plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(plain(v) for v in obj)
+    if isinstance(obj, np.ndarray):
+        return torch.from_numpy(np.array(obj))
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
 def atomic_torch_save(obj, path: Path) -> None:
     buffer = io.BytesIO()
-    torch.save(obj, buffer)
+    torch.save(plain(obj), buffer)
     atomic_write_bytes(path, buffer.getvalue())
 
 
+class UnsafeCheckpoint(ValueError):
+    """A checkpoint file that asks the unpickler for more than tensors and plain values."""
+
+
 def safe_torch_load(path: Path) -> dict:
-    """torch.load with the errors a user can act on."""
+    """A quad_mj checkpoint, read with ``torch.load(weights_only=True)`` (format 1's numpy and
+    TensorDict types allowed, nothing else): no code in the file runs. Errors a user can act on:
+    FileNotFoundError, :class:`UnsafeCheckpoint` for a file that wants other types, ValueError for
+    a corrupt or foreign one."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
     try:
-        obj = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # truncated zip, random bytes, pickle errors
+        try:
+            obj = torch.load(path, map_location="cpu", weights_only=True)
+        except pickle.UnpicklingError:
+            with torch.serialization.safe_globals(format1_checkpoint_types()):
+                obj = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        wanted = re.findall(r"GLOBAL ([\w.]+)", str(err))
+        raise UnsafeCheckpoint(
+            f"checkpoint {path} refused: it asks to load {', '.join(sorted(set(wanted))) or 'objects'}, which no "
+            "quad_mj checkpoint holds (a tampered or foreign file); nothing in it was run") from None
+    except Exception as err:  # truncated zip, random bytes
         raise ValueError(f"checkpoint {path} is corrupt or truncated ({type(err).__name__}: {err}); "
-                         "delete it to start over, or restore it from a copy") from err
-    if not isinstance(obj, dict) or obj.get("format") != FORMAT_VERSION:
-        raise ValueError(f"{path} is not a quad_mj checkpoint of format {FORMAT_VERSION}")
+                         "delete it to start over, or restore it from a copy") from None
+    if not isinstance(obj, dict) or obj.get("format") not in READABLE_FORMATS:
+        raise ValueError(f"{path} is not a quad_mj checkpoint (formats {', '.join(map(str, READABLE_FORMATS))})")
     return obj
 
 
 def rng_state() -> dict:
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+    name, keys, *rest = np.random.get_state()
+    return {"torch": torch.get_rng_state(), "numpy": (name, torch.from_numpy(keys.astype(np.int64)), *rest),
+            "python": random.getstate()}
 
 
 def set_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
+    name, keys, *rest = state["numpy"]        # the key array saved as a tensor (format 2) or an array (1)
+    np.random.set_state((name, np.asarray(keys, dtype=np.uint32), *rest))
     random.setstate(state["python"])
+
+
+_ABSENT = object()
 
 
 def _get(cfg: dict, dotted: str):
     node = cfg
     for part in dotted.split("."):
         if not isinstance(node, dict) or part not in node:
-            return DEFAULTS.get(dotted)
+            return _ABSENT
         node = node[part]
     return node
 
 
+def _saved_value(saved_cfg: dict, dotted: str):
+    """``dotted`` of a saved config, or what :data:`IMPLIED_BY_OLDER_CONFIGS` says a config
+    without it implies (None for a key it does not list)."""
+    value = _get(saved_cfg, dotted)
+    return IMPLIED_BY_OLDER_CONFIGS.get(dotted) if value is _ABSENT else value
+
+
+def _run_value(cfg: dict, dotted: str):
+    """``dotted`` of this run's config, which holds every key (MissingConfigKey if not)."""
+    value = _get(cfg, dotted)
+    if value is _ABSENT:
+        raise MissingConfigKey(missing_key_message(dotted))
+    return value
+
+
+def saved_config(saved: dict) -> DictConfig:
+    """A config saved by a run (its checkpoint's, its config.yaml) as a DictConfig, with each key
+    of :data:`IMPLIED_BY_OLDER_CONFIGS` that it lacks (it was written before the key existed) set
+    to what the table says."""
+    cfg = OmegaConf.create(saved)
+    for dotted, value in IMPLIED_BY_OLDER_CONFIGS.items():
+        if _get(saved, dotted) is _ABSENT:
+            OmegaConf.update(cfg, dotted, value, force_add=True)
+    return cfg
+
+
 def check_compatible(saved_cfg: dict, cfg: dict, path: Path, keys=MUST_MATCH) -> None:
-    """Raise ValueError naming every field where a checkpoint's config differs from ``cfg``."""
-    diffs = [f"{k}: checkpoint has {_get(saved_cfg, k)!r}, this run has {_get(cfg, k)!r}"
-             for k in keys if _get(saved_cfg, k) != _get(cfg, k)]
+    """Raise ValueError naming every field where a checkpoint's config (``saved_cfg``, migrated
+    by :data:`IMPLIED_BY_OLDER_CONFIGS`) differs from this run's ``cfg``."""
+    diffs = [f"{k}: checkpoint has {_saved_value(saved_cfg, k)!r}, this run has {_run_value(cfg, k)!r}"
+             for k in keys if _saved_value(saved_cfg, k) != _run_value(cfg, k)]
     if diffs:
         raise ValueError(f"checkpoint {path} does not match this run's config:\n  " + "\n  ".join(diffs)
                          + "\nresume with the run's own config, or start a new run (another out=)")
@@ -120,13 +213,17 @@ def buffer_state(buffer) -> dict | None:
     if buffer is None or len(buffer) == 0:
         return None
     n = len(buffer)
-    return {"data": buffer.storage[:n].clone(), "writer": buffer.writer.state_dict()}
+    return {"data": buffer.storage[:n].to_dict(), "size": n, "writer": buffer.writer.state_dict()}
 
 
 def load_buffer_state(buffer, state: dict | None) -> None:
     if buffer is None or state is None:
         return
-    buffer.extend(state["data"])
+    data = state["data"]
+    if isinstance(data, dict):                # format 2: the TensorDict's entries, as a dict of tensors
+        from tensordict import TensorDict
+        data = TensorDict(data, batch_size=[state["size"]])
+    buffer.extend(data)
     buffer.writer.load_state_dict(state["writer"])
 
 
@@ -142,7 +239,7 @@ def run_config(run_dir: str | Path) -> dict:
 def run_task(run_dir: str | Path, task_name: str | None = None) -> Task:
     """The task a run trained on, with its options (rotor-speed observation, action repeat,
     reward variants); ``task_name`` evaluates the run on another task with the same options."""
-    cfg = OmegaConf.create(run_config(run_dir))
+    cfg = saved_config(run_config(run_dir))
     if task_name:
         cfg.task = task_name
     return train_task(cfg)
@@ -150,7 +247,7 @@ def run_task(run_dir: str | Path, task_name: str | None = None) -> Task:
 
 def run_airframe(run_dir: str | Path):
     """The airframe a run trained on (``env.airframe``)."""
-    return airframe_of(OmegaConf.create(run_config(run_dir)))
+    return airframe_of(saved_config(run_config(run_dir)))
 
 
 def load_actor(run_dir: str | Path, task: Task | None = None):
@@ -160,7 +257,7 @@ def load_actor(run_dir: str | Path, task: Task | None = None):
     if not path.is_file():
         path = run_dir / CHECKPOINT
     saved = safe_torch_load(path)
-    cfg = OmegaConf.create(saved["config"])
+    cfg = saved_config(saved["config"])
     obs_dim, action_dim = saved["obs_dim"], saved["action_dim"]
     if task is not None and (task.observation_dim != obs_dim or task.action_dim != action_dim):
         raise ValueError(f"run {run_dir} was trained with obs/action dims ({obs_dim}, {action_dim}); "
@@ -228,6 +325,7 @@ def restore(run_dir: Path, agent: Agent, buffer, cfg: DictConfig) -> dict:
 
 # ---- warm start (curriculum) -----------------------------------------------------------------
 
+@reads_config
 def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> list[str]:
     """Copy a finished run's networks into this agent, mapping action channels by name.
 
@@ -255,20 +353,21 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
     src_channels = tuple(get_task(src_cfg["task"]).channels)
     dst_channels = tuple(task.channels)
     obs_dim = task.observation_dim
-    src_task = train_task(OmegaConf.create(src_cfg))
+    src_config = saved_config(src_cfg)          # migrated: a source saved by an older version reads as it did
+    src_task = train_task(src_config)
     # what each network's first layer reads: (source layout, this run's layout)
     inputs = {"actor": (src_task.observation_layout, task.observation_layout)}
-    asymmetric = bool(cfg.network.get("asymmetric_critic", False))
-    if asymmetric != bool(src_cfg["network"].get("asymmetric_critic", False)):
+    asymmetric = bool(cfg.network.asymmetric_critic)
+    if asymmetric != bool(src_config.network.asymmetric_critic):
         raise ValueError(f"init_from: {source_dir} was trained with network.asymmetric_critic="
                          f"{str(not asymmetric).lower()}, this run with {str(asymmetric).lower()}: its critics "
                          "read other inputs; set network.asymmetric_critic as the source had it")
-    inputs["critic"] = ((privileged_layout(src_task, bool(src_cfg["network"].get("critic_memory", False))),
-                         privileged_layout(task, bool(cfg.network.get("critic_memory", False))))
+    inputs["critic"] = ((privileged_layout(src_task, bool(src_config.network.critic_memory)),
+                         privileged_layout(task, bool(cfg.network.critic_memory)))
                         if asymmetric else inputs["actor"])
     # per network: (source input size, this run's, the shared entries' columns where the input grew)
-    reads = {net: (sum(n for _, n in src), sum(n for _, n in dst), shared_columns(src, dst) if tuple(src) != tuple(dst)
-                   else None) for net, (src, dst) in inputs.items()}
+    reads = {net: (src.size, dst.size, shared_columns(src, dst) if src != dst else None)
+             for net, (src, dst) in inputs.items()}
     if any(columns is not None for *_, columns in reads.values()) and src_channels != dst_channels:
         raise ValueError("init_from: a warm start either adds observation entries or maps action channels, "
                          f"not both (source {src_cfg['task']}, observation {saved['obs_dim']} values; this run "
@@ -288,11 +387,11 @@ def warm_start(agent: Agent, source_dir: str | Path, task, cfg: DictConfig) -> l
         else:
             dst_state[key] = _map_channels(src, dst.clone(), src_channels, dst_channels, dst_in)
         copied.append(key)
-    gain = float(cfg.train.get("init_integral_gain", 0.0) or 0.0)
+    gain = float(cfg.train.init_integral_gain or 0.0)
     if gain:
         integral_prior(dst_state, src_task=src_task, task=task, cfg=cfg, gain=gain)
-    if cfg.train.get("init_rescale", False):
-        ratio = (channel_command_scale(src_task, action_limit(src_task.action_dim, OmegaConf.create(src_cfg)))
+    if cfg.train.init_rescale:
+        ratio = (channel_command_scale(src_task, action_limit(src_task.action_dim, src_config))
                  / channel_command_scale(task, action_limit(task.action_dim, cfg)))
         ratio = torch.tensor([float(ratio[src_channels.index(c)]) if c in src_channels else 1.0
                               for c in dst_channels], dtype=torch.float32)
@@ -316,7 +415,7 @@ def integral_prior(state: dict, *, src_task: Task, task: Task, cfg: DictConfig, 
     if "error_integral" not in spans or "error_integral" in observation_spans(src_task):
         raise ValueError("train.init_integral_gain applies to a warm start (init_from) into a run that adds "
                          "env.error_integral to the source's observation; set it to 0 otherwise")
-    if cfg.network.get("observation_norm", False):
+    if cfg.network.observation_norm:
         raise ValueError("train.init_integral_gain scales raw observation columns; it cannot be combined with "
                          "network.observation_norm (the actor's inputs are normalized first)")
     for prefix in ACTOR_PREFIXES:
@@ -334,13 +433,11 @@ def channel_command_scale(task: Task, limit: torch.Tensor) -> np.ndarray:
     return full[list(task.channels)] * limit.numpy().astype(np.float64)
 
 
-def spans(layout) -> dict[str, range]:
-    """Each entry of a (name, size) layout by name -> its columns."""
-    out, at = {}, 0
-    for name, size in layout:
-        out[name] = range(at, at + size)
-        at += size
-    return out
+def spans(layout: Layout) -> dict[str, range]:
+    """Each field of a :class:`~quad_mj.tasks.layout.Layout` (or of (name, size) pairs) by name ->
+    its columns."""
+    layout = layout if isinstance(layout, Layout) else Layout(*layout)
+    return {name: range(part.start, part.stop) for name, part in layout.slices.items()}
 
 
 def observation_spans(task: Task) -> dict[str, range]:
@@ -357,7 +454,7 @@ def shared_columns(source_layout, target_layout) -> tuple[list[int], list[int]]:
     if dropped:
         raise ValueError(f"init_from: this run does not observe {dropped} as the source run did; a warm start "
                          "can only add observation entries (source layout "
-                         f"{[n for n, _ in source_layout]}, this run's {[n for n, _ in target_layout]})")
+                         f"{list(src)}, this run's {list(dst)})")
     return ([c for name in src for c in src[name]], [c for name in src for c in dst[name]])
 
 

@@ -17,6 +17,7 @@ from torchrl.collectors import AsyncCollector, Collector, MultiAsyncCollector, M
 from torchrl.envs import EnvBase
 from torchrl.weight_update import DistributedWeightSyncScheme, RayWeightSyncScheme, SharedMemWeightSyncScheme
 
+from quad_mj.rl.config_keys import reads_config
 from quad_mj.rl.train_env import TrainEnvFactory
 
 BACKENDS = ("inprocess", "async", "multisync", "multiasync", "distributed", "ray")
@@ -61,6 +62,7 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+@reads_config
 def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int, init_random: int):
     """The TorchRL collector that ``collector.backend`` names (docs/scaling.md).
 
@@ -77,7 +79,7 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
     :class:`TrainEnvFactory` (split across the workers) or a callable building one worker's env.
     """
     c = cfg.collector
-    backend = str(c.get("backend", "inprocess") or "inprocess").lower()
+    backend = str(c.backend or "inprocess").lower()
     if backend not in BACKENDS:
         raise ValueError(f"config: collector.backend must be one of {BACKENDS}, got {backend!r}")
     if backend == "inprocess":
@@ -85,7 +87,7 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
         return Collector(env, policy, frames_per_batch=frames_per_batch, total_frames=-1,
                          init_random_frames=init_random or None)
 
-    workers, sync_every = (1 if backend == "async" else int(c.get("workers", 2))), int(c.get("weight_sync_every", 1))
+    workers, sync_every = (1 if backend == "async" else int(c.workers)), int(c.weight_sync_every)
     if workers < 1:
         raise ValueError(f"config: collector.workers = {workers} is out of range")
     if sync_every < 1:
@@ -129,7 +131,7 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
             import torch.distributed as dist
             if not dist.is_available():
                 raise MissingDependency("collector.backend=distributed: this torch build has no torch.distributed")
-            launcher = str(c.get("launcher", "mp"))
+            launcher = str(c.launcher)
             if launcher not in ("mp", "submitit"):
                 raise ValueError(f"config: collector.launcher must be 'mp' or 'submitit', got {launcher!r}")
             slurm_kwargs = None
@@ -139,9 +141,9 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
                 except ImportError as err:
                     raise MissingDependency("collector.backend=distributed with collector.launcher=submitit "
                                       f"needs submitit: {_EXTRA_HINT}") from err
-                slurm_kwargs = OmegaConf.to_container(c.get("slurm") or {}, resolve=True)
+                slurm_kwargs = OmegaConf.to_container(c.slurm or {}, resolve=True)
             from torchrl.collectors.distributed import DistributedCollector
-            port = c.get("tcp_port") or (_free_port() if launcher == "mp" else 10003)
+            port = c.tcp_port or (_free_port() if launcher == "mp" else 10003)
             collector = DistributedCollector(env_fns, policy, frames_per_batch=frames_per_batch,
                                              total_frames=endless, init_random_frames=init_random or 0,
                                              collector_class=Collector, launcher=launcher, backend="gloo",
@@ -154,7 +156,7 @@ def make_collector(cfg: DictConfig, env_fn_or_env, policy, frames_per_batch: int
             except ImportError as err:
                 raise MissingDependency(f"collector.backend=ray needs ray: {_EXTRA_HINT}") from err
             from torchrl.collectors.distributed import RayCollector
-            address = c.get("ray_address")
+            address = c.ray_address
             collector = RayCollector(env_fns, policy, frames_per_batch=frames_per_batch,
                                      total_frames=endless, init_random_frames=init_random or 0,
                                      collector_class=Collector, sync=True,

@@ -22,21 +22,23 @@ from omegaconf.errors import OmegaConfBaseException
 
 from quad_mj.sim.airframe import Airframe, get_airframe
 from quad_mj.rl.agents import ALGOS
+from quad_mj.rl.config_keys import EXPERIMENTS, check_complete, reads_config
 from quad_mj.tasks.sim2real import Sim2Real
 from quad_mj.tasks.sim2real import from_config as sim2real_from_config
 from quad_mj.tasks.task import Task, get_task
 
-EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 GROUPS = ("algo", "profile")
 """Config groups whose choice is a file name under ``experiments/<group>/``."""
 
 
 def config_dir() -> Path:
-    """``experiments/`` of the source tree, or ``QUAD_MJ_EXPERIMENTS``."""
+    """The configs: ``QUAD_MJ_EXPERIMENTS``, else :data:`~quad_mj.rl.config_keys.EXPERIMENTS` (the
+    installed package's ``quad_mj/data/experiments``, or ``experiments/`` of a source checkout)."""
     path = Path(os.environ.get("QUAD_MJ_EXPERIMENTS", EXPERIMENTS))
     if not (path / "config.yaml").is_file():
-        raise FileNotFoundError(f"no experiments/config.yaml at {path}; run from a source "
-                                "checkout (pip install -e .) or set QUAD_MJ_EXPERIMENTS")
+        raise FileNotFoundError(f"no config.yaml at {path}: the installed quad_mj lacks its configs; reinstall "
+                                "it (pip install quad_mj, or pip install -e . in a checkout) or set "
+                                "QUAD_MJ_EXPERIMENTS to a folder with config.yaml, algo/ and profile/")
     return path
 
 
@@ -95,10 +97,11 @@ def load_config(overrides: list[str], directory: str | Path | None = None) -> Di
 def apply_per_algo(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     """Merge the profile's block for this algorithm, ``per_algo.<algo.name>`` (a profile keeps one
     recipe per stage, and each algorithm's own settings inside it, keyed by algorithm), then the
-    command line's ``key=value`` overrides again, so that they still have the last word."""
-    blocks = cfg.get("per_algo")
-    if blocks is None:
+    command line's ``key=value`` overrides again, so that they still have the last word.
+    ``per_algo`` is a section of some profiles only (config.yaml has none), and no setting."""
+    if "per_algo" not in cfg or cfg.per_algo is None:
         return cfg
+    blocks = cfg.per_algo
     unknown = set(blocks) - set(ALGOS)
     if unknown:
         raise ValueError(f"config: per_algo has blocks for unknown algorithms {sorted(unknown)}; known: {ALGOS}")
@@ -114,8 +117,11 @@ def apply_per_algo(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     return cfg
 
 
+@reads_config
 def validate(cfg: DictConfig) -> None:
-    """Raise ValueError naming the first field that is out of range."""
+    """Raise ValueError naming the first field that is missing (every key of experiments/ is
+    required: :func:`quad_mj.rl.config_keys.check_complete`) or out of range."""
+    check_complete(cfg)
     train_task(cfg)
     criterion_of(cfg)
     checks = [("env.num_envs", cfg.env.num_envs >= 1), ("optim.lr", cfg.optim.lr > 0),
@@ -130,20 +136,20 @@ def validate(cfg: DictConfig) -> None:
     if cfg.collector.frames_per_batch % cfg.env.num_envs:
         raise ValueError(f"config: collector.frames_per_batch ({cfg.collector.frames_per_batch}) must be a "
                          f"multiple of env.num_envs ({cfg.env.num_envs})")
-    n_steps = cfg.optim.get("n_steps", 1)
+    n_steps = cfg.optim.n_steps
     if not isinstance(n_steps, int) or isinstance(n_steps, bool) or n_steps < 1:
         raise ValueError(f"config: optim.n_steps must be an integer >= 1 (1 = one-step targets), got {n_steps!r}")
     if n_steps > 1 and cfg.algo.name == "ppo":
         raise ValueError("config: optim.n_steps is for ddpg, td3 and sac (PPO's returns are GAE: algo.gae_lambda); "
                          "set optim.n_steps=1")
-    if cfg.network.get("critic_memory", False):
-        if not cfg.network.get("asymmetric_critic", False):
+    if cfg.network.critic_memory:
+        if not cfg.network.asymmetric_critic:
             raise ValueError("config: network.critic_memory adds the actor's memory to the privileged state the "
                              "critics see; it needs network.asymmetric_critic=true")
-        if not (cfg.env.get("error_integral") or cfg.env.get("action_history")):
+        if not (cfg.env.error_integral or cfg.env.action_history):
             raise ValueError("config: network.critic_memory shows the critics the actor's memory, and this actor has "
                              "none: set env.error_integral or env.action_history, or network.critic_memory=false")
-    clip = cfg.network.get("observation_norm_clip", 10.0)
+    clip = cfg.network.observation_norm_clip
     if not (isinstance(clip, (int, float)) and clip > 0):
         raise ValueError(f"config: network.observation_norm_clip must be a positive number, got {clip!r}")
 
@@ -151,10 +157,11 @@ def validate(cfg: DictConfig) -> None:
 CRITERIA = ("final_error", "held_goals", "table2")
 
 
+@reads_config
 def criterion_of(cfg: DictConfig) -> str:
     """``train.criterion``, or (null) ``held_goals`` when ``train.success_rate`` is set, else
     ``final_error``."""
-    name = cfg.train.get("criterion") or ("held_goals" if cfg.train.get("success_rate") is not None else "final_error")
+    name = cfg.train.criterion or ("held_goals" if cfg.train.success_rate is not None else "final_error")
     if name not in CRITERIA:
         raise ValueError(f"config: train.criterion must be one of {', '.join(CRITERIA)} (or null), got {name!r}")
     return name
@@ -178,41 +185,43 @@ def run_dir_of(cfg: DictConfig) -> Path:
     return Path("runs") / f"{cfg.algo.name}_{cfg.task}_{profile}_s{cfg.seed}"
 
 
+@reads_config
 def airframe_of(cfg: DictConfig) -> Airframe:
     """The airframe a config flies: ``env.airframe`` (table1, the paper's; crazyflie)."""
     try:
-        return get_airframe(cfg.env.get("airframe") or "table1")
+        return get_airframe(cfg.env.airframe or "table1")
     except ValueError as err:
         raise ValueError(f"config: env.airframe: {err}") from err
 
 
+@reads_config
 def train_task(cfg: DictConfig) -> Task:
     """The task a config trains on: ``cfg.task`` with the ``env.*`` variants it names, scaled to
     ``env.airframe`` (:meth:`~quad_mj.tasks.Task.for_airframe`)."""
     task = get_task(cfg.task)
-    if (cfg.env.get("airframe") or "table1") != "table1":
+    if (cfg.env.airframe or "table1") != "table1":
         task = task.for_airframe(airframe_of(cfg))
     env = cfg.env
     if env.rotor_speed_observation:
         task = task.with_options(rotor_speed_observation=True)
-    if env.get("crash_penalty"):
+    if env.crash_penalty:
         task = task.with_options(crash_penalty=float(env.crash_penalty))
-    if env.get("horizon"):
+    if env.horizon:
         task = task.with_options(horizon=float(env.horizon))
-    if env.get("dwell_time") is not None:
+    if env.dwell_time is not None:
         task = task.with_options(dwell_time=float(env.dwell_time))
-    if env.get("action_repeat", 1) != 1:
+    if env.action_repeat != 1:
         task = task.with_options(action_repeat=int(env.action_repeat))
-    if env.get("position_error_clip") is not None:
+    if env.position_error_clip is not None:
         task = task.with_options(position_error_clip=float(env.position_error_clip))
-    if env.get("alpha_thrust") is not None:
+    if env.alpha_thrust is not None:
         task = task.with_options(alpha_thrust=float(env.alpha_thrust))
-    if env.get("action_history"):
+    if env.action_history:
         task = task.with_options(action_history=int(env.action_history))
-    if env.get("error_integral"):
+    if env.error_integral:
         task = task.with_options(error_integral=float(env.error_integral))
-    if env.get("error_integral_radius") is not None:
-        if not env.get("error_integral"):
+    if env.error_integral_radius is not None:
+        if not env.error_integral:
             raise ValueError("env.error_integral_radius bounds the error integral's growth: it needs "
                              "env.error_integral (the integral's clip [m s]) set too")
         task = task.with_options(error_integral_radius=float(env.error_integral_radius))
@@ -222,6 +231,7 @@ def train_task(cfg: DictConfig) -> Task:
     return task
 
 
+@reads_config
 def sim2real_of(env: DictConfig) -> Sim2Real:
     """The sim-to-real conditions of an ``env`` config section: ``env.sim2real`` (a preset, or
     null), with ``env.randomization`` (a preset and/or [low, high] per parameter), ``env.sensors``,
@@ -234,19 +244,19 @@ def sim2real_of(env: DictConfig) -> Sim2Real:
         return {k: (tuple(v) if OmegaConf.is_list(v) else v) for k, v in section.items() if v is not None}
 
     spec: dict = {}
-    if env.get("sim2real"):
+    if env.sim2real:
         spec["preset"] = str(env.sim2real)
-    plant = given(env.get("randomization"))
+    plant = given(env.randomization)
     if plant.get("preset"):
         preset = plant.pop("preset")
         base = sim2real_from_config(preset).plant
         plant = {**{f.name: getattr(base, f.name) for f in dataclasses.fields(base)}, **plant}
-    for key, part in (("plant", plant), ("sensors", given(env.get("sensors"))), ("wind", given(env.get("wind")))):
+    for key, part in (("plant", plant), ("sensors", given(env.sensors)), ("wind", given(env.wind))):
         if part:
             spec[key] = part
     for key in ("action_latency", "motor_noise", "motor_noise_hold"):
-        if env.get(key) is not None:
-            spec[key] = env.get(key)
+        if env[key] is not None:
+            spec[key] = env[key]
     try:
         return sim2real_from_config(spec or None)
     except ValueError as err:

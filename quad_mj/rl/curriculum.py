@@ -16,13 +16,15 @@ from omegaconf import DictConfig, OmegaConf
 
 from quad_mj.envs.core import ConditionsCurriculum, GoalCurriculum
 from quad_mj.rl.config import sim2real_of
+from quad_mj.rl.config_keys import reads_config
 
 
+@reads_config
 def _ramp(cfg: DictConfig, field: str, scale_key: str, example: str, cls: type, share: int,
           offset: dict | None):
     """``cls(scale_from, length, unit, share, offset)`` from ``train.<field>`` (None when unset),
     its start under ``scale_key``; ValueError naming the field for a bad spec."""
-    spec = cfg.train.get(field)
+    spec = cfg.train[field]
     if not spec:
         return None
     scale_from = spec.get(scale_key)

@@ -19,17 +19,19 @@ from quad_mj.eval.evaluation import (TABLE2_TARGETS, beats_table2, fly, nominal_
                                 record_flights)
 from quad_mj.rl.agents import Agent, numpy_policy
 from quad_mj.rl.config import airframe_of, criterion_of, usable_cores
+from quad_mj.rl.config_keys import reads_config
 from quad_mj.tasks.task import Task
 
 ROBUST_SEED = 20251215
 """The robustness suite's seed: no training run or in-training evaluation draws it."""
 
 
+@reads_config
 def eval_threads(cfg: DictConfig) -> int:
     """MuJoCo's threads for the in-training evaluation: ``eval.threads``, or (null) one per core.
     An evaluation stops the learner, and a collector worker has usually finished its batch by
     then, so the evaluation can take every core (docs/training.md measures it)."""
-    threads = cfg.eval.get("threads")
+    threads = cfg.eval.threads
     threads = usable_cores() if threads is None else int(threads)
     if threads < 1:
         raise ValueError(f"config: eval.threads must be >= 1 (or null: one per core), got {threads}")
@@ -65,6 +67,7 @@ def evaluate_agent(agent: Agent, task: Task, cfg: DictConfig, run_dir: Path | No
             "solved": int(solved)}
 
 
+@reads_config
 def stage_criterion(cfg: DictConfig, final_errors: np.ndarray, success: np.ndarray, crashed: np.ndarray,
                     table2: dict | None = None) -> bool:
     """The stage criterion on one evaluation (``train.criterion``), no crash in any form:
@@ -78,7 +81,7 @@ def stage_criterion(cfg: DictConfig, final_errors: np.ndarray, success: np.ndarr
     if name == "table2":
         return bool(table2 is not None and beats_table2(table2)["all"])
     if name == "held_goals":
-        return bool(success.mean() >= float(cfg.train.get("success_rate") or 0.9))
+        return bool(success.mean() >= float(cfg.train.success_rate or 0.9))
     return bool((final_errors < cfg.train.success_final_error).all())
 
 

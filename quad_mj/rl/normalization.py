@@ -3,7 +3,7 @@
 The actor and the critics start with an :class:`ObservationNorm`: ``(x - mean) / std``,
 clipped to ``+-clip``, with the running mean and standard deviation of every observation the
 trainer has collected so far. Inside the network, rather than as an env transform, so that the
-replay buffer keeps raw observations (old transitions are read with today's statistics), and so
+replay buffer keeps raw observations (old transitions are read with the current statistics), and so
 that the statistics travel with the policy: checkpoints, ``quad-mj eval``, the collector
 workers (their weight sync copies buffers too) and ``quad-mj export`` all see them.
 

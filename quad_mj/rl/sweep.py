@@ -90,9 +90,6 @@ def check_launcher(args: list[str]) -> None:
 
 
 def main(args: list[str]) -> int:
-    if not args or args[0] in ("-h", "--help"):
-        print(__doc__)
-        return 0
     check_launcher(args)
     argv = sys.argv
     sys.argv = ["quad-mj sweep", *hydra_args(args)]

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl._utils import logger as torchrl_logger
+from torchrl import torchrl_logger
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from tqdm import tqdm
 
@@ -37,6 +37,7 @@ from quad_mj.rl.checkpoint import (BEST_POLICY, CHECKPOINT, restore, save_best_p
                                    warm_start)
 from quad_mj.rl.collectors import make_collector
 from quad_mj.rl.config import airframe_of, episode_budget, run_dir_of, train_task, usable_cores
+from quad_mj.rl.config_keys import reads_config
 from quad_mj.rl.curriculum import conditions_curriculum_of, curriculum_of
 from quad_mj.rl.evaluate import evaluate_agent, evaluation_score
 from quad_mj.rl.normalization import update_observation_norms
@@ -67,13 +68,14 @@ class _TerminateFlag:
             self._old = None
 
 
+@reads_config
 def set_threads(cfg: DictConfig) -> int:
     """Torch's intra-op threads: ``train.threads`` (a number, or ``all``: one per core this
     process may use), or (null) one per core that the collector's worker processes leave free
     (the env has a core of its own when the collection runs in a worker; in process, one).
     ``QUAD_MJ_TORCH_THREADS`` overrides both."""
     cores = usable_cores()
-    threads = cfg.train.get("threads")
+    threads = cfg.train.threads
     if os.environ.get("QUAD_MJ_TORCH_THREADS"):
         threads = int(os.environ["QUAD_MJ_TORCH_THREADS"])
     elif threads == "all":
@@ -81,8 +83,8 @@ def set_threads(cfg: DictConfig) -> int:
     elif isinstance(threads, str):
         raise ValueError(f"config: train.threads must be a number, all or null, got {threads!r}")
     elif threads is None:
-        backend = str(cfg.collector.get("backend", "inprocess"))
-        workers = 0 if backend == "inprocess" else (1 if backend == "async" else int(cfg.collector.get("workers", 2)))
+        backend = str(cfg.collector.backend)
+        workers = 0 if backend == "inprocess" else (1 if backend == "async" else int(cfg.collector.workers))
         threads = max(1, cores - workers) if workers else 1
     threads = int(threads)
     if threads < 1:
@@ -145,10 +147,11 @@ def warn_unholdable_plants(task, cfg: DictConfig) -> None:
               file=sys.stderr)
 
 
+@reads_config
 def train(cfg: DictConfig) -> dict:
     """Train one agent; returns a summary (also written to RUN_DIR/summary.json)."""
     set_threads(cfg)
-    quiet = bool(cfg.train.get("quiet", False))
+    quiet = bool(cfg.train.quiet)
     say = (lambda *a, **k: None) if quiet else print
     torchrl_logger.setLevel(logging.WARNING)   # a default run shows progress, evaluations, summary
     run_dir = run_dir_of(cfg)
@@ -169,7 +172,7 @@ def train(cfg: DictConfig) -> dict:
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     agent = make_agent(cfg.algo.name, task.observation_dim, task.action_dim, cfg,
-                       state_dim=privileged_dim(task, bool(cfg.network.get("critic_memory", False))))
+                       state_dim=privileged_dim(task, bool(cfg.network.critic_memory)))
     off_policy = agent.algo != "ppo"
     buffer = ReplayBuffer(storage=LazyTensorStorage(int(cfg.replay.size)),
                           batch_size=int(cfg.optim.batch_size)) if off_policy else None
@@ -185,7 +188,7 @@ def train(cfg: DictConfig) -> dict:
         say(f"quad-mj train: warm start from {cfg.init_from} ({len(copied)} tensors)")
     learner = OffPolicyLearner(agent, cfg, start_update=counters["updates"]) if off_policy else PPOLearner(agent, cfg)
     n_steps = n_steps_of(cfg)
-    normalizes = bool(cfg.network.get("observation_norm", False))
+    normalizes = bool(cfg.network.observation_norm)
     log = RunLog(run_dir, cfg, counters["env_steps"] if resume else None)
 
     curriculum_of(cfg)                  # a bad train.curriculum fails here, before any worker starts
@@ -205,7 +208,7 @@ def train(cfg: DictConfig) -> dict:
     last_train, last_eval, fractional, next_loss_log = float("nan"), float("nan"), 0.0, 1
     start, wall0, steps0 = time.time(), counters["wall_time"], counters["env_steps"]
     max_seconds = None if cfg.train.max_minutes is None else 60.0 * float(cfg.train.max_minutes)
-    checkpoint_every = 60.0 * float(cfg.train.get("checkpoint_minutes") or math.inf)
+    checkpoint_every = 60.0 * float(cfg.train.checkpoint_minutes or math.inf)
     last_checkpoint = time.time()
     stop_reason = "budget"
     terminate = _TerminateFlag()

@@ -8,15 +8,17 @@ import os
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl._utils import logger as torchrl_logger
+from torchrl import torchrl_logger
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 
 from quad_mj.envs.core import ConditionsCurriculum, GoalCurriculum
 from quad_mj.envs.torchrl_env import QuadTorchEnv
 from quad_mj.rl.config import airframe_of
+from quad_mj.rl.config_keys import reads_config
 from quad_mj.rl.curriculum import conditions_curriculum_of, curriculum_of
 
 
+@reads_config
 def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offset: int = 0,
                    nthread: int | None = None, curriculum: GoalCurriculum | None = None,
                    conditions_curriculum: ConditionsCurriculum | None = None):
@@ -30,8 +32,8 @@ def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offse
     """
     env = QuadTorchEnv(task, cfg.env.num_envs if num_envs is None else int(num_envs), seed=cfg.seed,
                        airframe=airframe_of(cfg), motor_model=cfg.env.motor_model, nthread=nthread,
-                       privileged_state=bool(cfg.network.get("asymmetric_critic", False)),
-                       privileged_memory=bool(cfg.network.get("critic_memory", False)))
+                       privileged_state=bool(cfg.network.asymmetric_critic),
+                       privileged_memory=bool(cfg.network.critic_memory))
     if row_offset:
         env.core.row_offset = int(row_offset)
         env.core.seed(cfg.seed)

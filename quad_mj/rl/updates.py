@@ -5,8 +5,20 @@
 the reference it measures and checks against), on the same parameters (those of the
 agent's TorchRL loss module, ``agent.loss``), with the same optimizers
 (``agent.optimizers``) and target networks, so checkpoints (``agent.loss.state_dict()``,
-``agent.optimizers[k].state_dict()``) keep saving and loading as before. What changes is how
-an update is driven (``benchmarks/bench_updates.py`` measures each piece):
+``agent.optimizers[k].state_dict()``) keep saving and loading as before.
+
+Which learner runs: ``optim.learner: auto``, the default (experiments/config.yaml), runs the
+native losses (below) for every loss module :func:`quad_mj.rl.agents.make_agent` builds (DDPG,
+TD3, SAC v2 with twin critics, ClipPPOLoss) and calls the TorchRL loss module itself only for a
+configuration the native code does not reimplement, with a warning (``optim.learner: native``
+raises there instead; ``torchrl`` always calls the module). Native is the default because on
+this CPU TorchRL's eager loss forward costs more than a whole hand-written update, and the
+native losses give the same updates, to float rounding (tests/test_updates.py), at 2.5x to
+4.5x the updates/s of TorchRL's objectives for DDPG, TD3 and SAC and 1.4x to 2.8x for PPO
+(``benchmarks/bench_learner.py sections=learner``). The TorchRL and torch private members this
+needs are read only through :mod:`quad_mj.rl.torchrl_private`, which names the member and the
+pinned version when an upgrade removes or changes one. How an update is driven
+(``benchmarks/bench_updates.py`` measures each piece):
 
 * **Replay**: ``sample_and_update(buffer, n)`` draws the indices of all ``n`` batches at once
   and gathers only the six entries a loss reads, straight from the buffer's contiguous
@@ -31,10 +43,12 @@ an update is driven (``benchmarks/bench_updates.py`` measures each piece):
 * **Optimizers**: the agent's Adam optimizers are switched to PyTorch's fused CPU kernel
   (``fused=True``: the same algorithm in one kernel per step, equal to float rounding;
   ``optim.fused_adam``).
-* **Targets**: Polyak averaging as one ``torch._foreach_lerp_`` over the tensors TorchRL's
-  ``SoftUpdate`` would update, with its weight ``1 - eps``.
-* **TD3**: on critic-only steps the actor loss is not computed (today it is computed and
-  dropped); the actor pre-activation L2 term reuses the actor forward of the actor loss.
+* **Targets**: Polyak averaging as one foreach lerp (``torch._foreach_lerp_``, through
+  :func:`quad_mj.rl.torchrl_private.foreach_lerp_`) over the tensors TorchRL's ``SoftUpdate``
+  updates, with its weight ``1 - eps``.
+* **TD3**: on critic-only steps the actor loss is not computed (TorchRL's ``TD3Loss`` computes
+  it and the update drops it); the actor pre-activation L2 term reuses the actor forward of the
+  actor loss.
 * **PPO**: the tensors the loss reads (observation, action, old log-probability, advantage,
   value target, and the stored actions' tanh pre-images and log-Jacobians, which do not depend
   on the parameters) are taken out of the batch once per iteration and shuffled once per epoch
@@ -63,15 +77,19 @@ import torch.nn.functional as F
 from tensordict import TensorDict
 from tensordict.nn import NormalParamExtractor
 from torch import Tensor, nn
-from torch.distributions.utils import _standard_normal
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import RandomSampler
 from torchrl.modules import MLP, TanhModule
 from torchrl.modules.distributions import TanhNormal
+from torchrl.objectives.common import AUTO_LOSS_MASK_KEYS
 from torchrl.objectives.sac import compute_rsample_log_prob
 
 from quad_mj.rl.agents import normal_log_prob
+from quad_mj.rl.config_keys import reads_config
 from quad_mj.rl.normalization import ObservationNorm, normalize
+from quad_mj.rl.torchrl_private import (foreach_lerp_, ppo_entropy, ppo_entropy_coeff_map, sampler_generator,
+                                        soft_update_pairs, tensor_storage_data, transform_cache_size,
+                                        value_estimator_if_made)
 
 __all__ = ["OffPolicyLearner", "PPOLearner", "UnsupportedLoss", "learner_options"]
 
@@ -107,10 +125,10 @@ class LearnerOptions:
     batched_sampling: bool = True
 
 
+@reads_config
 def learner_options(cfg, **overrides) -> LearnerOptions:
     o = cfg.optim
-    opts = LearnerOptions(learner=str(o.get("learner", "auto")), compile=o.get("compile", False),
-                          fused_adam=bool(o.get("fused_adam", True)))
+    opts = LearnerOptions(learner=str(o.learner), compile=o.compile, fused_adam=bool(o.fused_adam))
     opts = dataclasses.replace(opts, **overrides)
     if opts.learner not in ("native", "torchrl", "auto"):
         raise ValueError(f"config: optim.learner must be native, torchrl or auto, got {opts.learner!r}")
@@ -163,19 +181,15 @@ def _params_of(optimizer) -> list[Tensor]:
 
 
 class _TargetLerp:
-    """``SoftUpdate.step()`` as one ``torch._foreach_lerp_`` over the same tensors."""
+    """``SoftUpdate.step()`` as one foreach lerp (:func:`~quad_mj.rl.torchrl_private.foreach_lerp_`)
+    over the same tensors (:func:`~quad_mj.rl.torchrl_private.soft_update_pairs`)."""
 
     def __init__(self, updater):
-        sources, targets = updater._sources, updater._targets
-        self.src, self.dst = [], []
-        for key in sources.keys(True, True):
-            k = (key,) if isinstance(key, str) else key
-            self.src.append(sources.get(k).data)
-            self.dst.append(targets.get(("target_" + k[0], *k[1:])).data)
+        self.src, self.dst = soft_update_pairs(updater)
         self.weight = 1.0 - updater.eps
 
     def step(self) -> None:
-        torch._foreach_lerp_(self.dst, self.src, self.weight)
+        foreach_lerp_(self.dst, self.src, self.weight)
 
 
 # ---- the networks of a loss module, as tensors ------------------------------------------------
@@ -328,8 +342,8 @@ class _StochasticActor:
             return None
         low = torch.as_tensor(self.dist_kwargs.get("low", -1.0))
         d = TanhNormal(torch.zeros(low.shape or (1,)), torch.ones(low.shape or (1,)), **self.dist_kwargs)
-        if d.tanh_loc or d._event_dims != 1 or len(d.transforms) != 1 or len(d.event_shape) != 1 \
-                or getattr(d.transforms[0], "_cache_size", 0):
+        # one event dimension (TanhNormal's event_dims = 1: log-probabilities sum the last axis)
+        if d.tanh_loc or len(d.transforms) != 1 or len(d.event_shape) != 1 or transform_cache_size(d.transforms[0]):
             return None
         return d.transforms[0]
 
@@ -345,7 +359,7 @@ class _StochasticActor:
         if self.transform is None:
             return compute_rsample_log_prob(self.dist(obs))
         loc, scale = self.params(obs)
-        eps = _standard_normal(loc.shape, dtype=loc.dtype, device=loc.device)     # Normal.rsample
+        eps = torch.empty(loc.shape, dtype=loc.dtype, device=loc.device).normal_()     # Normal.rsample's draw
         preimage = loc + eps * scale
         sample = self.transform(preimage)
         log_prob = normal_log_prob(preimage, loc, scale).sum(-1) \
@@ -367,9 +381,10 @@ class _StochasticActor:
         return neg_log_jacobian + normal_log_prob(preimage, loc, scale).sum(-1)
 
 
+@reads_config
 def n_steps_of(cfg) -> int:
     """``optim.n_steps`` (1: TD(0) targets), checked."""
-    n = cfg.optim.get("n_steps", 1)
+    n = cfg.optim.n_steps
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ValueError(f"config: optim.n_steps must be an integer >= 1 (1 = one-step targets), got {n!r}")
     return n
@@ -380,9 +395,19 @@ def _td0(reward: Tensor, terminated: Tensor, next_value: Tensor, gamma: Tensor) 
     return reward + gamma * (~terminated).int() * next_value
 
 
+def _loss_mask_keys(loss) -> tuple:
+    """The entries TorchRL's loss reduction masks with: ``loss.loss_mask_key`` (``"auto"``:
+    the validity masks TorchRL writes, ``AUTO_LOSS_MASK_KEYS``; None: none)."""
+    key = loss.loss_mask_key
+    if key is None:
+        return ()
+    if isinstance(key, str) and key == "auto":
+        return AUTO_LOSS_MASK_KEYS
+    return (key,)
+
+
 def _no_masks(loss, td) -> None:
-    keys = loss._loss_mask_keys() if hasattr(loss, "_loss_mask_keys") else ()
-    for key in keys:
+    for key in _loss_mask_keys(loss):
         if td.get(key, None) is not None:
             raise UnsupportedLoss(f"the batch holds a loss mask {key!r}")
 
@@ -401,6 +426,7 @@ class OffPolicyLearner:
     the trainer's counter (``start_update``).
     """
 
+    @reads_config
     def __init__(self, agent, cfg, *, start_update: int = 0, **options):
         if agent.algo not in ("ddpg", "td3", "sac"):
             raise ValueError(f"OffPolicyLearner is for ddpg, td3 and sac, not {agent.algo!r}")
@@ -408,8 +434,8 @@ class OffPolicyLearner:
         self.opts = learner_options(cfg, **options)
         self.batch_size = int(cfg.optim.batch_size)
         self.max_grad_norm = cfg.optim.max_grad_norm
-        self.policy_delay = int(cfg.algo.get("policy_delay", 1)) if self.algo == "td3" else 1
-        self.l2 = float(cfg.optim.get("actor_preactivation_l2", 0.0) or 0.0) if self.algo != "sac" else 0.0
+        self.policy_delay = int(cfg.algo.policy_delay) if self.algo == "td3" else 1
+        self.l2 = float(cfg.optim.actor_preactivation_l2 or 0.0) if self.algo != "sac" else 0.0
         self.num_updates = int(start_update)
         self._last: dict[str, Tensor] = {}
         self.n_steps = n_steps_of(cfg)
@@ -440,7 +466,7 @@ class OffPolicyLearner:
                     raise
                 _fallback_warning(err)
         self.noise_scale = 1.0
-        if self.algo == "td3" and cfg.algo.get("policy_noise_relative", False):
+        if self.algo == "td3" and cfg.algo.policy_noise_relative:
             if not self.native:
                 raise ValueError("algo.policy_noise_relative=true needs the native learner (optim.learner=auto or "
                                  "native): TorchRL's TD3Loss takes one noise scale for every action entry")
@@ -456,13 +482,14 @@ class OffPolicyLearner:
         L = self.loss_module
         if list(L.actor_network.in_keys) != ["observation"]:
             raise UnsupportedLoss(f"actor inputs {list(L.actor_network.in_keys)}")
-        if getattr(L, "_value_estimator", None) is None or type(L.value_estimator).__name__ != "TD0Estimator":
+        if value_estimator_if_made(L) is None or type(L.value_estimator).__name__ != "TD0Estimator":
             raise UnsupportedLoss("value estimator other than TD(0)")
         if L.value_estimator.average_rewards or L.loss_function != "l2" or L.reduction != "mean":
             raise UnsupportedLoss("reward averaging, a loss other than l2 or a reduction other than mean")
         self.gamma = L.value_estimator.gamma
         if self.algo == "sac":
-            if L._version != 2 or L.num_qvalue_nets != 2 or L.skip_done_states or L.delay_actor \
+            # SAC v2 (no state-value network: SACLoss(value_network=None) sets value_network_params to None)
+            if L.value_network_params is not None or L.num_qvalue_nets != 2 or L.skip_done_states or L.delay_actor \
                     or L.min_log_alpha is not None or L.max_log_alpha is not None:
                 raise UnsupportedLoss("SAC variant other than v2 with twin critics")
             self.actor = _StochasticActor(L.actor_network, L.actor_network_params)
@@ -618,13 +645,13 @@ def _sample_tensors(buffer, n: int, keys) -> list[Tensor]:
     its storage (one ``randint``, one gather per key, as ``RandomSampler`` + ``storage.get``
     would, for the keys asked for only); any other buffer through ``buffer.sample(n)``."""
     storage = buffer.storage
-    plain = (type(buffer) is ReplayBuffer and type(storage) is LazyTensorStorage
-             and type(buffer.sampler) is RandomSampler and (buffer._transform is None or len(buffer._transform) == 0)
-             and getattr(storage, "_storage", None) is not None and storage.ndim == 1)
+    data = tensor_storage_data(storage) if type(storage) is LazyTensorStorage else None
+    plain = (type(buffer) is ReplayBuffer and data is not None
+             and type(buffer.sampler) is RandomSampler and (buffer.transform is None or len(buffer.transform) == 0)
+             and storage.ndim == 1)
     if plain:
         size = len(storage)
-        index = torch.randint(0, size, (n,), generator=getattr(buffer.sampler, "_rng", None))
-        data = storage._storage
+        index = torch.randint(0, size, (n,), generator=sampler_generator(buffer.sampler))
         return [data.get(k)[index] for k in keys]
     batch = buffer.sample(n)
     return [batch.get(k) for k in keys]
@@ -639,6 +666,7 @@ class PPOLearner:
     ``update(data)`` returns the losses of the last minibatch as floats (today's keys);
     ``stats()`` returns them again (empty before the first update)."""
 
+    @reads_config
     def __init__(self, agent, cfg, **options):
         if agent.algo != "ppo":
             raise ValueError(f"PPOLearner is for ppo, not {agent.algo!r}")
@@ -668,10 +696,14 @@ class PPOLearner:
 
     def _build_native(self) -> None:
         L = self.loss_module
-        if type(L).__name__ != "ClipPPOLoss" or L._asymmetric_clip or L.clip_value or L.delay_actor \
+        # a symmetric clip_epsilon is the buffer ``clip_epsilon`` (a tuple makes clip_epsilon_low/_high);
+        # the critic loss is computed where critic_coeff is a positive number, as ClipPPOLoss does
+        if type(L).__name__ != "ClipPPOLoss" or not isinstance(getattr(L, "clip_epsilon", None), Tensor) \
+                or L.clip_value or L.delay_actor \
                 or L.max_importance_ratio is not None or L.advantage_norm is not None or L.separate_losses \
-                or L.normalize_advantage_exclude_dims or L._entropy_coeff_map is not None or not L.functional \
-                or L.loss_critic_type != "l2" or L.reduction != "mean" or not L._has_critic:
+                or L.normalize_advantage_exclude_dims or ppo_entropy_coeff_map(L) is not None or not L.functional \
+                or L.loss_critic_type != "l2" or L.reduction != "mean" \
+                or not (L.critic_coeff is not None and L.critic_coeff > 0):
             raise UnsupportedLoss("PPO loss variant")
         if not isinstance(self.keys["action"], str) or not isinstance(self.keys["log_prob"], str):
             raise UnsupportedLoss("composite actions")
@@ -697,12 +729,13 @@ class PPOLearner:
             log_prob = dist.log_prob(action)
         log_weight = (log_prob - old_log_prob).unsqueeze(-1)
         gain1 = log_weight.exp() * advantage
-        gain2 = log_weight.clamp(*L._clip_bounds).exp() * advantage
+        clip = L.clip_epsilon                                    # ClipPPOLoss: log(1 - eps), log(1 + eps)
+        gain2 = log_weight.clamp((-clip).log1p(), clip.log1p()).exp() * advantage
         gain = torch.stack([gain1, gain2], -1).min(dim=-1).values
         out = {"loss_objective": (-gain).mean()}
         if L.entropy_bonus:
-            entropy = L._get_entropy(dist, adv_shape=advantage.shape[:-1])
-            out["loss_entropy"] = L._weighted_loss_entropy(entropy).mean()
+            entropy = ppo_entropy(L, dist, advantage.shape[:-1])
+            out["loss_entropy"] = (-L.entropy_coeff * entropy).mean()   # one scalar coefficient (checked)
         value = self.critic(obs if critic_obs is None else critic_obs)
         out["loss_critic"] = (L.critic_coeff * F.mse_loss(value_target, value, reduction="none")).mean()
         return out

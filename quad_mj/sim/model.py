@@ -47,21 +47,24 @@ OVERVIEW_CAMERA = "overview"
 
 
 def asset_path() -> Path:
-    """Path of the MJCF template; ``QUAD_MJ_MJCF`` overrides it."""
+    """Path of the MJCF template: ``quad_mj/data/mjcf/quadcopter.xml`` in an installed wheel,
+    ``assets/mjcf/quadcopter.xml`` of a source checkout; ``QUAD_MJ_MJCF`` overrides both."""
     override = os.environ.get("QUAD_MJ_MJCF")
     if override:
         return Path(override)
-    return Path(__file__).resolve().parents[2] / "assets" / "mjcf" / "quadcopter.xml"
+    package = Path(__file__).resolve().parents[1]
+    installed = package / "data" / "mjcf" / "quadcopter.xml"
+    return installed if installed.is_file() else package.parent / "assets" / "mjcf" / "quadcopter.xml"
 
 
 def load_template(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
     path = Path(path) if path is not None else asset_path()
     if not path.is_file():
         raise FileNotFoundError(
-            f"quad_mj MJCF template not found at {path}. Install quad_mj from its source tree "
-            "(pip install -e .), which keeps assets/mjcf/ beside the package, or point the "
-            "QUAD_MJ_MJCF environment variable at a copy of quadcopter.xml.")
-    rotor.load()   # the template names the quad_mj.sim.rotor plugin
+            f"quad_mj MJCF template not found at {path}: the installed quad_mj lacks its data; reinstall "
+            "it (pip install quad_mj, or pip install -e . in a checkout, which keeps assets/mjcf/ beside "
+            "the package), or point the QUAD_MJ_MJCF environment variable at a copy of quadcopter.xml.")
+    rotor.load()   # the template names the quad_mj.rotor plugin
     return mujoco.MjSpec.from_file(str(path))
 
 

@@ -34,6 +34,9 @@ PLANT_FIELDS = ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_
 MOTOR_MODELS = ("rpm", "thrust")
 """'rpm': the paper's lag (30) on rotor speed (default); 'thrust': the same lag on thrust."""
 
+_RECORD = ("qpos", "qvel", "act", mujoco.mjtState.mjSTATE_TIME)
+"""What :meth:`BatchSimulator.advance` records of each step (the keys of its record arrays)."""
+
 _BAD_STATE_WARNINGS = [int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
                        int(mujoco.mjtWarning.mjWARN_BADQACC)]
 
@@ -205,20 +208,24 @@ class Periods:
     act: np.ndarray           # (N, k, 4) the actuators' activations (= rotor_rpm for 'rpm')
     time: np.ndarray          # (N, k) simulation time after each period [s]
     start_time: np.ndarray    # (N,) before the first
-    period: float = 0.005     # the control period [s]
+    period: float = CONTROL_PERIOD     # the control period [s]
 
 
-class SingleBatch:
+class MjDataBatch:
     """The part of ``mujoco.batch.Batch``'s interface the simulator uses, for one simulation on
     a plain MjData: ``mj_step`` in a loop costs a third of a one-simulation batch call, which
     matters when one drone is stepped one period at a time (the single gymnasium and dm_control
-    envs). Same steps, same bits."""
+    envs). Same steps, same bits.
 
-    def __init__(self, model: mujoco.MjModel):
+    ``data``: an existing MjData of ``model`` to step (a dm_control Physics' own); ``model`` is
+    then this simulation's own, and :meth:`expand` gives views of it rather than of a copy."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None = None):
         self.model = model
-        self.data = mujoco.MjData(model)
-        self._own_model = False
+        self.data = mujoco.MjData(model) if data is None else data
+        self._own_model = data is not None
         self._state = (self.data.qpos, self.data.qvel, self.data.act)   # live views, made once
+        self._out_views: tuple | None = None     # (out, its qpos, qvel, act, time views): the last rollout's
 
     def expand(self, name: str) -> np.ndarray:
         """A live (1, ...) view of a model field of this simulation's own copy of the model."""
@@ -227,13 +234,17 @@ class SingleBatch:
         return getattr(self.model, name)[None]
 
     def set_const(self, ids=None) -> None:
+        """``mj_setConst`` of the simulation's model, keeping its state (``mj_setConst`` leaves
+        ``qpos`` at ``qpos0``; ``Batch.set_const`` keeps it)."""
+        qpos = self.data.qpos.copy()
         mujoco.mj_setConst(self.model, self.data)
+        self.data.qpos[:] = qpos
 
     def bind(self, name: str) -> np.ndarray:
         """A live (1, ...) view of an MjData array field."""
         value = getattr(self.data, name)
         if not isinstance(value, np.ndarray):
-            raise ValueError(f"SingleBatch binds array fields only, not {name!r}")
+            raise ValueError(f"MjDataBatch binds array fields only, not {name!r}")
         return value.reshape((1,) + value.shape)
 
     @property
@@ -249,8 +260,11 @@ class SingleBatch:
 
     def rollout(self, nstep: int, record, out: dict) -> dict:
         m, d = self.model, self.data
-        qpos, qvel, act = out["qpos"][0], out["qvel"][0], out["act"][0]
-        time = out[mujoco.mjtState.mjSTATE_TIME][0, :, 0]
+        views = self._out_views
+        if views is None or views[0] is not out:      # the record arrays' views, made once per ``out``
+            views = self._out_views = (out, out["qpos"][0], out["qvel"][0], out["act"][0],
+                                       out[mujoco.mjtState.mjSTATE_TIME][0, :, 0])
+        _, qpos, qvel, act, time = views
         d_qpos, d_qvel, d_act = self._state
         for j in range(nstep):
             mujoco.mj_step(m, d)
@@ -261,6 +275,24 @@ class SingleBatch:
         return self.data
 
 
+def _check_given_model(model: mujoco.MjModel | None, data: mujoco.MjData | None, num_drones: int,
+                       timestep: float, action_latency: int, movable_com: bool) -> None:
+    """Refuse a ``model``/``data`` pair :class:`BatchSimulator` cannot fly as it would its own."""
+    if model is None or data is None:
+        raise ValueError("BatchSimulator: give both model and data, or neither")
+    if num_drones != 1:
+        raise ValueError(f"BatchSimulator: an existing model and data fly one drone, not {num_drones}")
+    if model.opt.timestep != timestep:
+        raise ValueError(f"BatchSimulator: the model's timestep {model.opt.timestep} is not {timestep}")
+    if (model.nhistory > 0) != (action_latency > 0):
+        raise ValueError(f"BatchSimulator: the model was built with{'' if model.nhistory else 'out'} an "
+                         f"actuator delay; action_latency={action_latency} needs one built with "
+                         f"build_model(..., action_latency={action_latency})")
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, BODY_NAME)
+    if movable_com and body >= 0 and model.body_simple[body]:
+        raise ValueError("BatchSimulator: movable_com=True needs a model built with build_model(..., movable_com=True)")
+
+
 class BatchSimulator:
     """N quadcopters of one airframe, stepped together in C by ``mujoco.batch``.
 
@@ -268,12 +300,18 @@ class BatchSimulator:
     are the actuators' ctrl, held until changed, and :meth:`advance` runs k control periods for
     all drones in one multi-threaded call, returning every period's state. Results are
     bit-identical whatever ``nthread`` is (mujoco.batch guarantees it).
+
+    ``model`` and ``data`` (one drone only): fly this existing model and its MjData instead of a
+    model built here, e.g. a dm_control Physics' own (built by :func:`build_model` with this
+    simulator's airframe and options, ``scene=True`` allowed); plant draws are written into
+    ``model`` itself.
     """
 
     def __init__(self, airframe: Airframe | None = None, num_drones: int = 1, *,
                  timestep: float = DEFAULT_TIMESTEP, integrator: str = DEFAULT_INTEGRATOR,
                  nthread: int | None = None, floor: bool = False, motor_model: str = "rpm",
-                 action_latency: int = 0, movable_com: bool = False):
+                 action_latency: int = 0, movable_com: bool = False,
+                 model: mujoco.MjModel | None = None, data: mujoco.MjData | None = None):
         self.airframe = airframe or Airframe()
         if motor_model not in MOTOR_MODELS:
             raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {motor_model!r}")
@@ -287,12 +325,17 @@ class BatchSimulator:
         if motor_model == "rpm" and integrator != "Euler":
             raise ValueError(f"integrator {integrator!r}: motor_model='rpm' needs integrator='Euler' "
                              "(MuJoCo integrates the motor lag (30) exactly only there; RK4 is about 3 % off)")
-        self.model = build_model(self.airframe, timestep=timestep, integrator=integrator, floor=floor,
-                                 motor_model=motor_model, action_latency=action_latency, movable_com=movable_com)
+        if model is None and data is None:
+            self.model = build_model(self.airframe, timestep=timestep, integrator=integrator, floor=floor,
+                                     motor_model=motor_model, action_latency=action_latency,
+                                     movable_com=movable_com)
+        else:
+            _check_given_model(model, data, self.num_drones, timestep, action_latency, movable_com)
+            self.model = model
         self.action_latency = int(action_latency)
         if nthread is None:
             nthread = 1 if self.num_drones < 256 else 0
-        self.batch = (SingleBatch(self.model) if self.num_drones == 1
+        self.batch = (MjDataBatch(self.model, data) if self.num_drones == 1
                       else mj_batch.Batch(self.model, self.num_drones, nthread=nthread))
         self._qpos = self.batch.bind("qpos")
         self._qvel = self.batch.bind("qvel")
@@ -443,7 +486,7 @@ class BatchSimulator:
             out.start_time[0] = self.batch.data.time     # one drone: no (1,) array built per call
         else:
             out.start_time[:] = self._time.reshape(self.num_drones)
-        self.batch.rollout(periods * self.n_substeps, record=tuple(rec), out=rec)
+        self.batch.rollout(periods * self.n_substeps, record=_RECORD, out=rec)
         if self.n_substeps > 1:
             sub = slice(self.n_substeps - 1, None, self.n_substeps)
             for key, view in (("qpos", out.qpos), ("qvel", out.qvel), ("act", out.act)):

@@ -10,8 +10,8 @@ The names below are the public face (``quad_mj.tasks.get_task("pitch")``); the m
 """
 
 from quad_mj.tasks.reward import PAPER_WEIGHTS, RewardWeights
-from quad_mj.tasks.task import (GOAL3D, HOVER, PITCH, TASKS, AltitudeGoal, Bounds, BoxGoal, EndReason, FixedGoal,
-                                InitialStateSampler, Task, get_task, observation)
+from quad_mj.tasks.task import (CRASH_REASONS, GOAL3D, HOVER, PITCH, TASKS, AltitudeGoal, Bounds, BoxGoal, EndReason,
+                                FixedGoal, InitialStateSampler, Task, crashed, get_task, observation)
 
-__all__ = ["Task", "get_task", "TASKS", "HOVER", "PITCH", "GOAL3D", "EndReason", "InitialStateSampler",
-           "FixedGoal", "AltitudeGoal", "BoxGoal", "Bounds", "RewardWeights", "PAPER_WEIGHTS", "observation"]
+__all__ = ["Task", "get_task", "TASKS", "HOVER", "PITCH", "GOAL3D", "EndReason", "CRASH_REASONS", "crashed",
+           "InitialStateSampler", "FixedGoal", "AltitudeGoal", "BoxGoal", "Bounds", "RewardWeights", "PAPER_WEIGHTS", "observation"]

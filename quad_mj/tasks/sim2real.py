@@ -25,11 +25,19 @@ from typing import Mapping
 import numpy as np
 
 from quad_mj.sim.airframe import Airframe, allocation_matrix
+from quad_mj.tasks.layout import Layout
 
 Range = tuple[float, float]
 
-PLANT_PARAMETERS = ("mass", "inertia", "arm_length", "ct", "cq", "motor_time_constant",
-                    "motor_time_constant_down", "rpm_min", "rpm_max", "com_offset", "rotor_mismatch")
+PLANT_STATE = Layout(("mass", ()), ("inertia", 3), ("arm_length", ()), ("ct", ()), ("cq", ()),
+                     ("motor_time_constant", ()), ("motor_time_constant_down", ()), ("rpm_min", ()), ("rpm_max", ()),
+                     ("com_offset", 3), ("rotor_mismatch", 4))
+"""A plant draw, by field (the dict of :meth:`PlantRandomization.sample`, in its order of draws):
+every multiplier of the nominal plant, per principal moment for ``inertia`` and per rotor for
+``rotor_mismatch``, and the centre-of-mass offset [m]. As a vector, the row of
+:attr:`quad_mj.envs.conditions.FlightConditions.plant_state` and the privileged state's ``plant``."""
+
+PLANT_PARAMETERS = PLANT_STATE.names
 """The plant parameters a :class:`PlantRandomization` can vary."""
 
 
@@ -88,11 +96,8 @@ class PlantRandomization:
 
     def sample(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
         """One drone's draw: every parameter's multipliers (1 where nominal), com offset [m]."""
-        shapes = {"mass": (), "inertia": (3,), "arm_length": (), "ct": (), "cq": (),
-                  "motor_time_constant": (), "motor_time_constant_down": (), "rpm_min": (),
-                  "rpm_max": (), "com_offset": (3,), "rotor_mismatch": (4,)}
         draw = {}
-        for name, shape in shapes.items():
+        for name, shape in PLANT_STATE.fields:
             bounds = getattr(self, name)
             nominal = 0.0 if name == "com_offset" else 1.0
             draw[name] = np.full(shape, nominal) if bounds is None else rng.uniform(bounds[0], bounds[1], shape)
@@ -109,7 +114,7 @@ randomize, +-10 % thrust coefficient with +-1 % between rotors, a motor lag from
 the nominal 76 ms, slowing down up to twice as slowly (measured Crazyflie motors: 0.05-0.09 s up,
 0.07-0.3 s down), and a 1 mm centre-of-mass offset per axis. The last two are sized by the
 task's torque scale (0.05 N m roll and pitch, the paper's): 1 mm of offset takes 0.010 N m and 1 %
-on one rotor 0.005 N m of it; 3 mm and 3 % (the first preset) took 0.029 and 0.016 N m, more than a
+on one rotor 0.005 N m of it; 3 mm and 3 % would take 0.029 and 0.016 N m, more than a
 policy limited to a fraction of that scale can hold (docs/sim2real.md). Together, on the heaviest,
 thrust-poorest draws, the steady torque command that holds a drawn plant level
 (:func:`holding_command`) reaches 0.53 of the scale: a policy needs a torque bound

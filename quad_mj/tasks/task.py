@@ -26,14 +26,30 @@ import numpy as np
 
 from quad_mj.sim.airframe import Airframe
 from quad_mj.sim.mixer import Mixer
+from quad_mj.sim.model import CONTROL_PERIOD
+from quad_mj.tasks.layout import Layout
 from quad_mj.tasks.reward import PAPER_WEIGHTS, RewardWeights
 from quad_mj.tasks.sim2real import NOMINAL, Sim2Real
 
-OBSERVATION_LAYOUT = (
+OBSERVATION_LAYOUT = Layout(
     ("position_error", 3), ("euler", 3), ("body_velocity", 3), ("body_rates", 3),
     ("previous_action", 4),
 )
+"""The paper's observation (Sec. V-A / VI-C); every task's observation starts with it."""
 ROTOR_OBSERVATION = ("rotor_speed", 4)
+"""The field ``Task.rotor_speed_observation`` appends."""
+ERROR_INTEGRAL_OBSERVATION = ("error_integral", 3)
+"""The field ``Task.error_integral`` appends, after the action history."""
+
+
+@functools.lru_cache(maxsize=None)
+def observation_layout_for(rotor_speed: bool = False, action_history: int = 0, error_integral: bool = False) -> Layout:
+    """The observation's layout: :data:`OBSERVATION_LAYOUT`, then the rotor speeds, the
+    ``action_history`` earlier full actions (a field of shape (action_history, 4), most recent
+    first) and the position-error integral, where on (:attr:`Task.observation_layout`)."""
+    return Layout(*OBSERVATION_LAYOUT.fields, *((ROTOR_OBSERVATION,) if rotor_speed else ()),
+                  *((("action_history", (action_history, 4)),) if action_history else ()),
+                  *((ERROR_INTEGRAL_OBSERVATION,) if error_integral else ()))
 
 
 class EndReason(enum.IntEnum):
@@ -44,6 +60,25 @@ class EndReason(enum.IntEnum):
     OUT_OF_BOUNDS = 2    # position error, tilt or rate out of bounds: terminal
     NON_FINITE = 3       # the state diverged (NaN/inf): terminal
     TIME_LIMIT = 4       # horizon reached: truncated
+
+
+CRASH_REASONS = frozenset({EndReason.OUT_OF_BOUNDS, EndReason.NON_FINITE})
+"""The end reasons that are crashes: the terminal ones. The one definition of "crashed" in the
+package (:func:`crashed`); the periods kernel's ``terminated`` flag (periods.c) is the same set."""
+
+_CRASH_CODES = tuple(sorted(int(r) for r in CRASH_REASONS))
+
+
+def crashed(reason):
+    """Whether the end reason ``reason`` (an :class:`EndReason` or its int) is a crash: a bool;
+    for an array of reasons, a bool array of its shape."""
+    if isinstance(reason, (int, np.integer)):
+        return int(reason) in _CRASH_CODES
+    reason = np.asarray(reason)
+    out = np.zeros(reason.shape, bool)
+    for code in _CRASH_CODES:
+        out |= reason == code
+    return bool(out) if out.ndim == 0 else out
 
 
 # ---- samplers ---------------------------------------------------------------------------------
@@ -165,8 +200,8 @@ class Task:
     reward_weights: RewardWeights = PAPER_WEIGHTS
     horizon: float = 10.0
     """Episode time limit [s] (truncation)."""
-    control_period: float = 0.005
-    """Ts [s]."""
+    control_period: float = CONTROL_PERIOD
+    """Ts [s] (:data:`quad_mj.sim.model.CONTROL_PERIOD`)."""
     goal_radius: float = 0.10
     """Radius of the goal ball [m]."""
     dwell_time: float = 1.0
@@ -209,8 +244,8 @@ class Task:
         Mixer(channels=self.channels, tau_scale=self.tau_scale, alpha_thrust=self.alpha_thrust)
         if not (self.horizon > 0 and math.isfinite(self.horizon)):
             raise ValueError(f"Task.horizon must be a positive number of seconds, got {self.horizon!r}")
-        if abs(self.control_period - 0.005) > 1e-12:
-            raise ValueError("Task.control_period must be the paper's Ts = 0.005 s "
+        if abs(self.control_period - CONTROL_PERIOD) > 1e-12:
+            raise ValueError(f"Task.control_period must be the paper's Ts = {CONTROL_PERIOD} s "
                              "(the physics step is built around it)")
         if self.goal_radius <= 0 or self.dwell_time < 0:
             raise ValueError("Task.goal_radius must be > 0 and Task.dwell_time >= 0")
@@ -241,15 +276,14 @@ class Task:
         return len(self.channels)
 
     @property
-    def observation_layout(self) -> tuple[tuple[str, int], ...]:
-        """(name, size) of each part of the observation, in order."""
-        return (OBSERVATION_LAYOUT + ((ROTOR_OBSERVATION,) if self.rotor_speed_observation else ())
-                + ((("action_history", 4 * self.action_history),) if self.action_history else ())
-                + ((("error_integral", 3),) if self.error_integral else ()))
+    def observation_layout(self) -> Layout:
+        """The fields of the observation, in order (:func:`observation_layout_for`; iterating it
+        gives (name, size) of each part)."""
+        return observation_layout_for(self.rotor_speed_observation, self.action_history, bool(self.error_integral))
 
     @property
     def observation_dim(self) -> int:
-        return sum(n for _, n in self.observation_layout)
+        return self.observation_layout.size
 
     @property
     def max_steps(self) -> int:
@@ -340,27 +374,22 @@ def observation(position_error: np.ndarray, euler: np.ndarray, body_velocity: np
     ``position_error_clip`` in norm, the variant of that name), Euler angles, body velocity, body
     rates, the previous full action; then, when given, the rotor speeds as ``w / w_hover - 1``,
     the earlier actions (N, H, 4) and the position-error integral (N, 3), in the order of
-    :attr:`Task.observation_layout`."""
+    :attr:`Task.observation_layout` (:func:`observation_layout_for`): the one writer of the
+    observation."""
     n = previous_action.shape[:-1]
-    extra = (0 if rotor_speed is None else 4) + (0 if action_history is None else action_history[0].size) \
-        + (0 if error_integral is None else 3)
-    out = np.empty(n + (16 + extra,), np.float32)
-    out[..., 0:3] = clip_norm(position_error, position_error_clip)
-    out[..., 3:6] = euler
-    out[..., 6:9] = body_velocity
-    out[..., 9:12] = body_rates
-    out[..., 12:16] = previous_action
-    at = 16
+    parts = [clip_norm(position_error, position_error_clip), euler, body_velocity, body_rates, previous_action]
     if rotor_speed is not None:
-        out[..., at:at + 4] = rotor_speed / hover_rpm - 1.0
-        at += 4
+        parts.append(rotor_speed / hover_rpm - 1.0)
+    history = 0
     if action_history is not None:
-        h = action_history.reshape(n + (-1,))
-        out[..., at:at + h.shape[-1]] = h
-        at += h.shape[-1]
+        parts.append(action_history.reshape(n + (-1,)))
+        history = action_history.shape[-2]
     if error_integral is not None:
-        out[..., at:at + 3] = error_integral
-    return out
+        parts.append(error_integral)
+    # The parts in the layout's order (observation_layout_for lists them so); one concatenate into
+    # float32 is the per-decision hot path of every single-drone front end, so no per-field checks.
+    layout = observation_layout_for(rotor_speed is not None, history, error_integral is not None)
+    return np.concatenate(parts, axis=-1, out=np.empty(n + (layout.size,), np.float32), casting="same_kind")
 
 
 def integrate_error(integral: np.ndarray, position_error: np.ndarray, dt: float, clip: float,

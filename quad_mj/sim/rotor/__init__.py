@@ -1,4 +1,4 @@
-"""The rotor model as a MuJoCo engine plugin (``quad_mj.sim.rotor``, source in ``rotor.c``).
+"""The rotor model as a MuJoCo engine plugin (``quad_mj.rotor``, source in ``rotor.c``).
 
 The plugin puts the paper's rotor inside ``mj_step``: the motor lag (30) on rotor speed (the
 actuator's ``filterexact`` activation), the thrust ct w^2 (16) and drag reaction through the
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import mujoco
 
-PLUGIN_NAME = "quad_mj.sim.rotor"
+PLUGIN_NAME = "quad_mj.rotor"
 LIBRARY_ENV = "QUAD_MJ_ROTOR_LIBRARY"
 """Environment variable: the path of a plugin library built by hand (instead of the package's)."""
 

@@ -104,7 +104,7 @@ static int fail(const char* message, int actuator) {
   } else {
     snprintf(last_error, sizeof(last_error), "%s", message);
   }
-  mju_warning("quad_mj.sim.rotor: %s", last_error);
+  mju_warning("quad_mj.rotor: %s", last_error);
   return -1;
 }
 
@@ -226,7 +226,7 @@ static const char* const kAttributes[] = {"lag"};
 int quad_mj_rotor_register(void) {
   mjpPlugin plugin;
   mjp_defaultPlugin(&plugin);
-  plugin.name = "quad_mj.sim.rotor";
+  plugin.name = "quad_mj.rotor";   // the name MJCF files use: kept across package layouts
   plugin.capabilityflags = mjPLUGIN_ACTUATOR | mjPLUGIN_PASSIVE;
   plugin.nattribute = 1;
   plugin.attributes = kAttributes;

@@ -1,0 +1,22 @@
+"""``quad-mj sweep``: a Hydra multirun of ``quad-mj train`` (:mod:`quad_mj.rl.sweep`)."""
+
+from __future__ import annotations
+
+from quad_mj.cli.args import Spec
+
+SPEC = Spec(
+    "sweep", "A Hydra multirun of quad-mj train over any config keys (comma-separated values), one run "
+             "directory per job under sweeps/NAME/.",
+    open_options="""options: name=NAME (the sweep's directory, sweeps/NAME), any config key of quad-mj train with
+comma-separated values to sweep over (`quad-mj train --help` lists them), and Hydra's own:
+  hydra/launcher=local|slurm   parallel local jobs or one Slurm job per run (pip install 'quad_mj[distributed]')
+  --cfg job, --info            show the composed config or Hydra's information instead of running""",
+    examples=("quad-mj sweep name=td3_vs_sac seed=0,1,2 algo=td3,sac task=hover profile=fast",
+              "quad-mj sweep name=big hydra/launcher=slurm seed=0,1,2,3 algo=td3,sac,ppo"),
+)
+
+
+def main(args: list[str]) -> int:
+    from quad_mj.rl.sweep import main as sweep_main
+
+    return sweep_main(args)
