@@ -1,25 +1,22 @@
-"""The algorithm x stage matrix as a table, two heatmaps and each cell's training curves.
+"""The algorithm x stage matrix as data, a table, two heatmaps and each cell's training curves.
 
-    python benchmarks/matrix_report.py runs/matrix [--docs docs/results.md] [--img docs/img]
+    python benchmarks/matrix_report.py runs/matrix [--json docs/results/matrix.json] [--img docs/img]
+    python docs/results/render.py              # then: the pages' tables, from the JSON
 
 Reads every OUT/<task>/<algo>_s<seed>/criterion.json (benchmarks/matrix_cell.py) and reports,
 per cell: seeds meeting the stage criterion on held-out seeds, the median wall time and
 decisions to it (over the seeds that met it), the final-error median and max (over all seeds),
 and the load on the machine while the cell's runs trained (1-minute load average at their end).
-``--docs`` replaces the block between ``<!-- matrix:start -->`` and ``<!-- matrix:end -->`` of that
-file with the table; ``--img`` writes matrix_seeds.png, matrix_time.png and one curve figure per
-cell under matrix/ there. ``--keep`` (with ``--docs``): a cell with no run under OUT keeps its
-row of the docs table as it is (footnotes included), and the heatmaps read its seeds and time
-from that row, so a round that re-ran some cells on another machine updates only those.
-
-    python benchmarks/matrix_report.py runs/matrix --docs docs/results.md --img docs/img --keep
+``--json`` writes those cells into the results file (``data.cells``): a cell with runs under OUT
+replaces its entry, a cell without keeps the entry it has, so a round that re-ran some cells on
+another machine updates only those; the heatmaps read the kept cells from the file too.
+``--img`` writes matrix_seeds.png, matrix_time.png and one curve figure per cell under matrix/.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import re
 from pathlib import Path
 
 import numpy as np
@@ -54,30 +51,40 @@ def cell_summary(rows: list[dict]) -> dict:
             "seeds_met": sorted(r["seed"] for r in met)}
 
 
-def kept_rows(docs: Path) -> dict:
-    """The docs table's rows by (task, algo), each as (its line, a summary for the heatmaps: the
-    seeds met and run, the median time in seconds, or for a range "A-B s" its middle, with the
-    range as the cell's label)."""
-    titles = {title: task for task, title in STAGES}
-    content = docs.read_text()
-    block = content.split("<!-- matrix:start -->", 1)[-1].split("<!-- matrix:end -->", 1)[0]
+def json_cell(task: str, algo: str, rows: list[dict]) -> dict:
+    """One cell of ``data.cells`` in docs/results/matrix.json, from its seeds' criterion.json."""
+    s = cell_summary(rows)
+    times = [r["time_to_criterion_s"] for r in rows if r["met"] and r["time_to_criterion_s"] is not None]
+    cell = {"task": task, "algo": algo, "seeds": sorted(r["seed"] for r in rows), "seeds_met": s["seeds_met"],
+            "time_median_s": None if s["time_median"] is None else round(s["time_median"], 1),
+            "decisions_median": None if s["decisions_median"] is None else int(s["decisions_median"]),
+            "final_error_median_m": round(s["final_error_median"], 4), "final_error_max_m": round(s["final_error_max"], 4),
+            "load": None if s["load"] is None else round(s["load"], 1)}
+    if len(times) > 1:
+        cell["time_range_s"] = [round(min(times), 1), round(max(times), 1)]
+    return cell
+
+
+def kept_cells(path: Path) -> dict:
+    """The cells of a results file by (task, algo), as summaries for the heatmaps and the table."""
     kept = {}
-    for line in block.splitlines():
-        cols = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cols) < 4 or cols[0] not in titles or cols[1].lower() not in ALGOS:
-            continue
-        seeds = re.match(r"(\d+)/(\d+)", cols[2])
-        time = re.match(r"(\d+)(?:-(\d+))? s", cols[3])
-        summary = {"met": int(seeds.group(1)), "seeds": int(seeds.group(2))} if seeds else None
-        if summary is not None:
-            summary["time_median"], summary["time_label"] = None, None
-            if time:
-                low, high = float(time.group(1)), float(time.group(2) or time.group(1))
-                summary["time_median"] = (low + high) / 2
-                if time.group(2):
-                    summary["time_label"] = f"{low / 60:.1f}-{high / 60:.1f}"
-        kept[(titles[cols[0]], cols[1].lower())] = (line, summary)
+    for cell in json.loads(path.read_text())["data"]["cells"]:
+        met, seeds = len(cell.get("seeds_met", [])), len(cell.get("seeds", []))
+        rng = cell.get("time_range_s")
+        label = f"{rng[0] / 60:.1f}-{rng[1] / 60:.1f}" if rng and cell.get("time_median_s") is None else None
+        kept[(cell["task"], cell["algo"])] = {"met": met, "seeds": seeds, "time_median": cell.get("time_median_s"),
+                                              "time_label": label, "cell": cell}
     return kept
+
+
+def write_json(path: Path, cells: dict) -> None:
+    """``data.cells`` of ``path`` with the cells that have runs replaced; the rest kept."""
+    doc = json.loads(path.read_text())
+    fresh = {(task, algo): json_cell(task, algo, rows) for (task, algo), rows in cells.items()}
+    old = {(c["task"], c["algo"]): c for c in doc["data"]["cells"]}
+    order = [(task, algo) for task, _ in STAGES for algo in ALGOS]
+    doc["data"]["cells"] = [fresh.get(key) or old[key] for key in order if key in fresh or key in old]
+    path.write_text(json.dumps(doc, indent=1) + "\n")
 
 
 def table(cells: dict, kept: dict | None = None) -> str:
@@ -87,7 +94,9 @@ def table(cells: dict, kept: dict | None = None) -> str:
         for algo in ALGOS:
             rows = cells.get((task, algo))
             if not rows and kept and (task, algo) in kept:
-                lines.append(kept[(task, algo)][0])
+                c = kept[(task, algo)]["cell"]
+                t = f"{c['time_median_s']:.0f} s" if c.get("time_median_s") is not None else "-"
+                lines.append(f"| {title} | {algo.upper()} | {len(c['seeds_met'])}/{len(c['seeds'])} (kept) | {t} | | | |")
                 continue
             if not rows:
                 lines.append(f"| {title} | {algo.upper()} | not run | | | | |")
@@ -113,7 +122,7 @@ def heatmaps(cells: dict, img: Path, kept: dict | None = None) -> list[Path]:
     labels: dict[tuple[int, int], str] = {}
     for j, (task, _) in enumerate(STAGES):
         for i, algo in enumerate(ALGOS):
-            s = cell_summary(cells[(task, algo)]) if (task, algo) in cells else (kept or {}).get((task, algo), (None, None))[1]
+            s = cell_summary(cells[(task, algo)]) if (task, algo) in cells else (kept or {}).get((task, algo))
             if s is not None:
                 met[i, j], seeds[i, j] = s["met"], s["seeds"]
                 time[i, j] = s["time_median"] if s["time_median"] is not None else np.nan
@@ -156,35 +165,20 @@ def curves(out: Path, cells: dict, img: Path) -> list[Path]:
     return paths
 
 
-def write_docs(docs: Path, text: str) -> None:
-    start, end = "<!-- matrix:start -->", "<!-- matrix:end -->"
-    content = docs.read_text()
-    if start not in content or end not in content:
-        raise SystemExit(f"{docs} has no {start} ... {end} block to fill")
-    head, rest = content.split(start, 1)
-    _, tail = rest.split(end, 1)
-    docs.write_text(head + start + "\n" + text + end + tail)
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path)
-    parser.add_argument("--docs", type=Path)
+    parser.add_argument("--json", type=Path, help="the results file to update (docs/results/matrix.json)")
     parser.add_argument("--img", type=Path)
-    parser.add_argument("--keep", action="store_true",
-                        help="cells with no run under OUT keep their --docs row, and the heatmaps read it")
     args = parser.parse_args()
-    if args.keep and not args.docs:
-        parser.error("--keep needs --docs (the table whose rows it keeps)")
     cells = collect(args.out)
     if not cells:
         raise SystemExit(f"no criterion.json under {args.out}: run experiments/recipes/matrix.sh first")
-    kept = kept_rows(args.docs) if args.keep else None
-    text = table(cells, kept)
-    print(text)
-    if args.docs:
-        write_docs(args.docs, text)
-        print(f"wrote the table into {args.docs}")
+    kept = kept_cells(args.json) if args.json else None
+    print(table(cells, kept))
+    if args.json:
+        write_json(args.json, cells)
+        print(f"wrote {args.json}: now `python docs/results/render.py` regenerates the pages' tables")
     if args.img:
         for path in heatmaps(cells, args.img, kept) + curves(args.out, cells, args.img):
             print(f"wrote {path}")

@@ -47,6 +47,7 @@ env:
     rpm_min: null
     rpm_max: null
     com_offset: null
+    rotor_mismatch: null  # a further multiplier of each rotor's thrust and drag coefficients (per rotor)
   sensors:             # observation noise and bias: std of (position error, euler, body velocity, rates)
     noise: null
     bias: null

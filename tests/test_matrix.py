@@ -43,22 +43,27 @@ def test_cells_are_checked_on_held_out_seeds_and_reported(tmp_path):
     cells = report.collect(tmp_path / "matrix")
     text = report.table(cells)
     assert text.count("0/1") == 3 and "not run" in text
-    docs = tmp_path / "results.md"
-    docs.write_text("intro\n<!-- matrix:start -->\nold\n<!-- matrix:end -->\nrest\n")
-    report.write_docs(docs, text)
-    assert "old" not in docs.read_text() and "0/1" in docs.read_text() and docs.read_text().endswith("rest\n")
     paths = report.heatmaps(cells, tmp_path / "img")
     assert all(p.stat().st_size > 10_000 for p in paths)
-    # --keep: a cell run elsewhere keeps its docs row; the heatmaps read its seeds and time from it
-    docs.write_text("<!-- matrix:start -->\n| Stage 1 (hover) | PPO | 4/5 (0, 1, 2, 4) ¹ | 120-240 s ¹ | 16k | "
-                    "0.035 / 0.044 m | 1.7 |\n| Stage 1 (hover) | TD3 | 5/5 (0, 1, 2, 3, 4) | 23 s | | | |\n"
-                    "<!-- matrix:end -->\n")
-    kept = report.kept_rows(docs)
-    assert kept[("hover", "ppo")][1] == {"met": 4, "seeds": 5, "time_median": 180.0, "time_label": "2.0-4.0"}
+    # --json: the cells with runs under OUT replace theirs in the results file; a cell run elsewhere
+    # keeps its entry, and the table and heatmaps read its seeds and time from it
+    results = tmp_path / "matrix.json"
+    kept_ppo = {"task": "hover", "algo": "ppo", "seeds": [0, 1, 2, 3, 4], "seeds_met": [0, 1, 2, 4],
+                "time_median_s": None, "time_range_s": [120, 240], "decisions_median": 16000}
+    stale_td3 = {"task": "hover", "algo": "td3", "seeds": [0, 1, 2, 3, 4], "seeds_met": [0, 1, 2, 3, 4],
+                 "time_median_s": 23}
+    results.write_text(json.dumps({"data": {"cells": [stale_td3, kept_ppo]}}))
+    kept = report.kept_cells(results)
+    assert {k: kept[("hover", "ppo")][k] for k in ("met", "seeds", "time_label")} == {
+        "met": 4, "seeds": 5, "time_label": "2.0-4.0"}
     text = report.table(cells, kept)
-    assert "| PPO | 4/5 (0, 1, 2, 4) ¹ | 120-240 s ¹ |" in text     # kept as it was
+    assert "| PPO | 4/5 (kept) |" in text                                  # kept as it was
     assert "| TD3 | 0/1 (-) |" in text and "| TD3 | 5/5" not in text   # the run under OUT wins
     assert "not run" in text                                            # DDPG: neither
+    report.write_json(results, cells)
+    written = {(c["task"], c["algo"]): c for c in json.loads(results.read_text())["data"]["cells"]}
+    assert written[("hover", "ppo")] == kept_ppo and written[("hover", "td3")]["seeds_met"] == []
+    assert written[("goal3d", "td3")]["seeds"] == [0] and ("hover", "ddpg") not in written
     assert all(p.stat().st_size > 10_000 for p in report.heatmaps(cells, tmp_path / "img2", kept))
 
 

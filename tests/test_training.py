@@ -326,7 +326,7 @@ def test_quiet_run_prints_the_summary_only(tmp_path, capfd):
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = proc.stdout.strip().splitlines()
-    assert len(out) == 1 and out[0].startswith("quad-mj train: budget;"), proc.stdout
+    assert len(out) == 1 and out[0].startswith("quad-mj train: reached its episode budget after"), proc.stdout
     assert "tensorboard" not in proc.stdout + proc.stderr and "it/s" not in proc.stderr and "ep/s" not in proc.stderr
 
 
@@ -338,7 +338,7 @@ def test_default_run_shows_progress_evaluations_and_summary_only(tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     lines = [line for line in (proc.stdout + proc.stderr.replace("\r", "\n")).splitlines() if line.strip()]
-    unexpected = [line for line in lines if not (line.startswith(("eval @", "quad-mj train: budget;", "ppo/hover")))]
+    unexpected = [line for line in lines if not (line.startswith(("eval @", "quad-mj train: reached its episode budget", "ppo/hover")))]
     assert not unexpected, unexpected
     assert any(line.startswith("eval @") for line in lines) and any(line.startswith("ppo/hover") for line in lines)
 
@@ -617,3 +617,26 @@ def test_torch_threads_from_the_config(monkeypatch):
             set_threads(load_config(["algo=td3", "train.threads=0"]))
     finally:
         torch.set_num_threads(before)
+
+
+def test_progress_counts_toward_the_budget_that_ends_the_run_and_the_summary_is_a_sentence(tmp_path):
+    from quad_mj.rl.train import budget_share, criterion_progress, summary_sentence
+
+    counters = {"episodes": 100, "wall_time": 30.0, "env_steps": 589824,
+                "solved_at": {"episodes": 90, "env_steps": 500000, "wall_time": 28.4}}
+    assert budget_share(counters, 1_000_000, None) == pytest.approx(1e-4)     # episodes alone
+    assert budget_share(counters, 1_000_000, 120.0) == pytest.approx(0.25)    # the clock ends it first
+    assert budget_share(counters, 200, 120.0) == pytest.approx(0.5)
+    cfg = load_config(["algo=ppo", "task=goal3d", "profile=fast3d"])
+    result = {"eval_success_rate": 0.78, "eval_crash_rate": 0.02, "eval_final_error_mean": 0.031,
+              "eval_final_error_max": 0.2}
+    assert criterion_progress(cfg, result) == "criterion: 78% of goals held (needs 90%, no crash), 2% crashed"
+    assert criterion_progress(cfg, None) == "criterion: no evaluation yet"
+    assert "max final error 0.200 m (needs < 0.05 m)" in criterion_progress(load_config(["task=hover"]), result)
+    best = {**result, "eval_success_rate": 1.0, "eval_crash_rate": 0.0}
+    line = summary_sentence("solved", counters, best, tmp_path)
+    assert line.startswith("quad-mj train: solved in 28 s (500,000 decisions, 90 episodes): best policy 100% "
+                           "of the evaluation's goals held, 0% crashed, final error 3.1 cm mean (20.0 cm max)")
+    assert "load_average" not in line and "{" not in line
+    assert summary_sentence("max_minutes", {**counters, "solved_at": None}, None, tmp_path).startswith(
+        "quad-mj train: reached train.max_minutes after 30 s (589,824 decisions, 100 episodes); run in")

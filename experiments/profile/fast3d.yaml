@@ -1,8 +1,8 @@
 # @package _global_
 # Stage 3 (goal3d) recipe, beyond the paper: all four channels, random goals in a +-2 m box.
-# Meant for PPO (`quad-mj train algo=ppo task=goal3d profile=fast3d`); docs/results.md has what
-# it reaches, with seeds and wall times, and what did not work (SAC, TD3, DDPG: profile
-# fast3d_sac.yaml). What it uses, and why:
+# PPO as it is (`quad-mj train algo=ppo task=goal3d profile=fast3d`), DDPG, TD3 and SAC through the
+# per_algo block below; docs/results.md has what each reaches, with seeds and wall times. What it
+# uses, and why:
 # * a decision every 10 control periods (env.action_repeat, docs/tasks.md);
 # * the rotor speeds in the observation (the motor-lag state);
 # * the named reward variant crash_penalty, sized for 50 ms decisions (fast3d_sac.yaml says how);
@@ -57,8 +57,7 @@ network:
   # docs/sim2real.md). Time to the criterion is about the same: seeds 10 / 11 met it after 0.60M /
   # 0.61M decisions (without: 0.70M / 0.69M), the matrix seeds 0-4 in a median 65 s (without: 59 s,
   # both at load 2-2.7). Trained on past the criterion (train.stop_on_success=false), it holds its
-  # goals 1.3-3.0 cm off (seeds 0, 10, 11, 100 held-out goals; docs/results.md); the same without it
-  # was not measured on a comparable load.
+  # goals within millimetres (docs/results.md, "precision").
   asymmetric_critic: true
 train:
   episodes: 1000000

@@ -1,7 +1,7 @@
 # @package _global_
-# The best off-policy attempt at Stage 3 (goal3d), kept to reproduce docs/results.md; it does
-# NOT meet the Stage 3 criterion (SAC: 0 of 100 goals held after 25 minutes). The recipe that
-# does is profile/fast3d.yaml (PPO). What this one uses:
+# An earlier off-policy attempt at Stage 3 (goal3d), kept to reproduce docs/results-log.md; it does
+# not meet the Stage 3 criterion (SAC: 0 of 100 goals held after 25 minutes). The recipe that does,
+# for every algorithm, is profile/fast3d.yaml (its per_algo block for DDPG, TD3, SAC). What this one uses:
 # * a decision every 10 control periods (env.action_repeat, docs/tasks.md), as in Stage 2;
 # * the rotor speeds in the observation (the motor-lag state; without it the state is not
 #   Markov);

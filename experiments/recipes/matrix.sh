@@ -6,7 +6,7 @@
 # two processes with collector.backend=async). Resumable: a cell with criterion.json is skipped, a
 # cell with a checkpoint resumes.
 # Usage: bash experiments/recipes/matrix.sh [OUT=runs/matrix] [PARALLEL=1] [STAGES="hover pitch goal3d"] [ALGOS="ddpg td3 sac ppo"] [SEEDS="0 1 2 3 4"]
-# Then:  python benchmarks/matrix_report.py OUT --docs docs/results.md --img docs/img
+# Then:  python benchmarks/matrix_report.py OUT --json docs/results/matrix.json --img docs/img && python docs/results/render.py
 set -euo pipefail
 OUT=${1:-runs/matrix}
 PARALLEL=${2:-1}

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Stage 3 (goal3d): PPO, profile fast3d (30 minutes), then the criterion on 100 held-out goals.
+# Stage 3 (goal3d): PPO, profile fast3d (stops at the criterion, at most 20 minutes), then the criterion on 100 held-out goals.
 # Usage: bash experiments/recipes/stage3_fast.sh [OUT=runs/stage3/ppo_s0] [ALGO=ppo] [SEED=0] [extra overrides...]
 set -euo pipefail
 OUT=${1:-runs/stage3/ppo_s0}

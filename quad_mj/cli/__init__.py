@@ -79,7 +79,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"quad-mj: unknown command {name!r}{close_matches(name, COMMANDS)}\n\n{usage()}", file=sys.stderr)
         return 2
     if any(arg in ("-h", "--help") for arg in rest):
-        print(command_spec(name).help())
+        spec = command_spec(name)
+        try:                      # the other arguments are checked all the same: a wrong key is said
+            spec.parse([a for a in rest if a not in ("-h", "--help")])
+        except ValueError as err:
+            print(f"quad-mj {name}: error: {err}", file=sys.stderr)
+            return 2
+        print(spec.help())
         return 0
     module_name, func_name, _ = COMMANDS[name]
     try:

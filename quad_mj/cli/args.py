@@ -121,7 +121,9 @@ class Spec:
     description: str = ""
     open_options: str = ""
     """Set when the command takes keys beyond :attr:`options` (``quad-mj train`` takes every
-    config key): what they are, for ``--help``; they are then checked by the command itself."""
+    config key): what they are, for ``--help``; they are then checked by :attr:`check_extra`."""
+    check_extra: Callable[[dict], None] | None = None
+    """Checks the keys beyond :attr:`options` (UsageError for an unknown one), for :meth:`parse`."""
 
     def usage(self) -> str:
         parts = [f"quad-mj {self.command}"]
@@ -188,6 +190,8 @@ class Spec:
                 raise UsageError(f"unexpected argument {arg!r} for quad-mj {self.command}: options are key=value "
                                  f"(`quad-mj {self.command} --help`)")
         extra = {k: v for k, v in pairs.items() if k not in by_name}
+        if extra and self.check_extra is not None:
+            self.check_extra(extra)
         return Parsed(values, frozenset(given), frozenset(flags), tuple(positionals), extra)
 
 

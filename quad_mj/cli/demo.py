@@ -69,7 +69,10 @@ def main(args: list[str]) -> int:
     if recordings:
         written += replay.write_report(recordings[0], out / "flight_report")["figures"]
     print("\nquad-mj demo done:")
-    print(f"  run directory   {run_dir}  (solved at: {summary['solved_at']})")
+    solved = summary["solved_at"]
+    when = (f"solved in {solved['wall_time']:.0f} s, {solved['env_steps']:,} decisions" if solved
+            else f"not solved: stopped after {summary['wall_time']:.0f} s ({summary['stop_reason']})")
+    print(f"  run directory   {run_dir}  ({when})")
     print(f"  metrics         {eval_dir / 'metrics.json'}")
     for rrd in sorted(eval_dir.glob("*.rrd")):
         print(f"  recording       {rrd}")

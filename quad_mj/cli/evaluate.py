@@ -10,6 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from quad_mj.cli.args import Option, Spec, UsageError
+from quad_mj.eval.evaluation import POLICY_NAMES, SUITES
+from quad_mj.sim.airframe import AIRFRAMES
+from quad_mj.tasks.task import TASKS
 
 from quad_mj.rl.evaluate import ROBUST_SEED
 
@@ -19,11 +22,11 @@ SPEC = Spec(
     options=(
         Option("checkpoint", "a quad-mj train run directory: fly its best policy"),
         Option("policy", "a built-in policy instead of a checkpoint (the cascaded baseline controller)",
-               choices=("pid", "baseline", "cascaded", "integral", "integral_speed", "rate_integral")),
-        Option("task", "the task", choices=("hover", "pitch", "goal3d"),
+               choices=POLICY_NAMES),
+        Option("task", "the task", choices=tuple(TASKS),
                default_text="the run's (checkpoint), goal3d (suite=robust), else hover"),
         Option("suite", "nominal: the task as it is; robust: the held-out robustness suite "
-                        "(perturbed plants, noise, latency, wind)", default="nominal", choices=("nominal", "robust")),
+                        "(perturbed plants, noise, latency, wind)", default="nominal", choices=SUITES),
         Option("episodes", "flights", kind=int, minimum=1, default_text="5 (100 with suite=robust)"),
         Option("seed", "the seed of the starts, goals and conditions", kind=int, minimum=0,
                default_text=f"0 ({ROBUST_SEED} with suite=robust)"),
@@ -33,7 +36,7 @@ SPEC = Spec(
         Option("record", "write one .rrd per flight", default="true", choices=("true", "false")),
         Option("alpha_thrust", "built-in policies: the thrust channel spans hover x (1 +- this)", kind=float,
                default_text="the task's"),
-        Option("airframe", "built-in policies: the airframe to fly", choices=("table1", "crazyflie"),
+        Option("airframe", "built-in policies: the airframe to fly", choices=tuple(AIRFRAMES),
                default_text="table1"),
     ),
     examples=("quad-mj eval policy=pid task=pitch start=0,0,0 horizon=20 out=eval_pid",

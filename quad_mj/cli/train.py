@@ -67,9 +67,10 @@ def spec() -> Spec:
                 flags=(Flag("--quiet", "no progress bar and no evaluation lines: the summary only (train.quiet=true)",
                             "-q"),),
                 open_options="\n".join(lines),
+                check_extra=lambda extra: check_keys([f"{k}={v}" for k, v in extra.items()]),
                 examples=("quad-mj train algo=td3 task=hover profile=fast seed=0 out=runs/td3_hover",
                           "quad-mj train algo=ppo task=goal3d profile=fast3d seed=1",
-                          "quad-mj train out=runs/td3_hover resume=true"))
+                          "quad-mj train algo=td3 task=hover profile=fast seed=0 out=runs/td3_hover resume=true"))
 
 
 def check_keys(overrides: list[str]) -> None:
@@ -91,9 +92,8 @@ def main(args: list[str]) -> int:
     from quad_mj.rl.config import load_config
     from quad_mj.rl.train import train
 
-    p = spec().parse(args)
+    p = spec().parse(args)                  # unknown config keys are refused here, with the close ones
     overrides = [f"{k}={v}" for k, v in p.extra.items()]
-    check_keys(overrides)
     if "--quiet" in p.flags:
         overrides.append("train.quiet=true")
     train(load_config(overrides))

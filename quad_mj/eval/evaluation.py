@@ -223,6 +223,8 @@ def goal_reaching(policy: Policy, task: str | Task = "goal3d", episodes: int = 1
 
 BASELINE_NAMES = ("pid", "baseline", "cascaded")
 INTEGRAL_GAINS = {"integral": 1.0, "integral_speed": 0.1, "rate_integral": 2.0}
+POLICY_NAMES = BASELINE_NAMES + ("pid_integral", "zero")
+"""The built-in policies of :func:`make_policy` (``quad-mj eval policy=NAME``)."""
 """``policy=pid_integral``: the baseline with integral action in the position and rate loops."""
 SUITES = ("nominal", "robust")
 
@@ -248,8 +250,7 @@ def make_policy(name: str, task: Task, airframe: Airframe | None = None
         return controller, controller.reset
     if name == "zero":
         return (lambda obs: np.zeros((obs.shape[0], task.action_dim))), None
-    raise ValueError(f"unknown policy {name!r}: use policy=pid, policy=pid_integral, policy=zero or "
-                     "checkpoint=RUN_DIR")
+    raise ValueError(f"unknown policy {name!r}: use policy= one of {', '.join(POLICY_NAMES)}, or checkpoint=RUN_DIR")
 
 
 def parse_start(value: str | None):

@@ -32,11 +32,26 @@ from torchrl.data import LazyTensorStorage, ReplayBuffer
 from tqdm import tqdm
 
 from quad_mj.envs.core import privileged_dim
+from quad_mj.eval.evaluation import TABLE2_TARGETS, beats_table2
 from quad_mj.rl.agents import action_limit, make_agent
-from quad_mj.rl.checkpoint import (BEST_POLICY, CHECKPOINT, restore, save_best_policy, save_checkpoint,
-                                   warm_start)
+from quad_mj.rl.checkpoint import (
+    BEST_POLICY,
+    CHECKPOINT,
+    restore,
+    safe_torch_load,
+    save_best_policy,
+    save_checkpoint,
+    warm_start,
+)
 from quad_mj.rl.collectors import make_collector
-from quad_mj.rl.config import airframe_of, episode_budget, run_dir_of, train_task, usable_cores
+from quad_mj.rl.config import (
+    airframe_of,
+    criterion_of,
+    episode_budget,
+    run_dir_of,
+    train_task,
+    usable_cores,
+)
 from quad_mj.rl.config_keys import reads_config
 from quad_mj.rl.curriculum import conditions_curriculum_of, curriculum_of
 from quad_mj.rl.evaluate import evaluate_agent, evaluation_score
@@ -46,7 +61,6 @@ from quad_mj.rl.runlog import RunLog
 from quad_mj.rl.train_env import TrainEnvFactory
 from quad_mj.rl.updates import OffPolicyLearner, PPOLearner, n_steps_of
 from quad_mj.tasks.sim2real import torque_bound_shortfall
-
 
 # ---- the loop --------------------------------------------------------------------------------
 
@@ -100,8 +114,9 @@ def updates_due(cfg: DictConfig, n_frames: int, fractional: float) -> tuple[int,
 
 
 def evaluate_and_keep_best(agent, task, cfg, run_dir: Path, counters: dict, log: RunLog) -> dict:
-    """The periodic evaluation: log it, keep the best policy (by mean return, or the first that
-    meets the stage criterion) and advance ``next_eval``."""
+    """The periodic evaluation: log it, keep the best policy (ranked by
+    :func:`~quad_mj.rl.evaluate.evaluation_score`, or the first that meets the stage criterion)
+    and advance ``next_eval``."""
     result = evaluate_agent(agent, task, cfg, run_dir, counters["episodes"])
     row = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
            "wall_time": round(counters["wall_time"], 3), **result}
@@ -116,11 +131,58 @@ def evaluate_and_keep_best(agent, task, cfg, run_dir: Path, counters: dict, log:
         counters["best_eval"] = score if best is None else max(score, best)
         if first_solve:
             counters["solved_at"] = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
-                                     "wall_time": round(counters["wall_time"], 1),
-                                     "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
+                                     "wall_time": round(counters["wall_time"], 1)}
         save_best_policy(run_dir, agent, cfg, task, row, counters)
     counters["next_eval"] += int(cfg.eval.every_episodes)
     return result
+
+
+@reads_config
+def criterion_progress(cfg: DictConfig, result: dict | None) -> str:
+    """Where the last evaluation stands against the stage criterion, in words (the progress bar's)."""
+    if result is None:
+        return "criterion: no evaluation yet"
+    crashed = f", {result['eval_crash_rate']:.0%} crashed" if result["eval_crash_rate"] else ""
+    name = criterion_of(cfg)
+    if name == "held_goals":
+        target = cfg.train.success_rate or 0.9
+        return f"criterion: {result['eval_success_rate']:.0%} of goals held (needs {target:.0%}, no crash){crashed}"
+    if name == "table2":
+        beaten = sum(bool(result.get(f"table2_{k}") is not None
+                          and beats_table2({m: result[f"table2_{m}"] for m in TABLE2_TARGETS} | {"crashed": False})[k])
+                     for k in TABLE2_TARGETS) if "table2_final_error" in result else 0
+        return f"criterion: {beaten} of {len(TABLE2_TARGETS)} Table II numbers beaten{crashed}"
+    return (f"criterion: max final error {result['eval_final_error_max']:.3f} m "
+            f"(needs < {cfg.train.success_final_error:g} m){crashed}")
+
+
+def budget_share(counters: dict, budget: int, max_seconds: float | None) -> float:
+    """How much of the run's budget is spent: episodes of ``train.episodes`` or the wall clock of
+    ``train.max_minutes``, whichever is nearer its end."""
+    share = counters["episodes"] / max(budget, 1)
+    if max_seconds:
+        share = max(share, counters["wall_time"] / max_seconds)
+    return min(1.0, share)
+
+
+def summary_sentence(stop_reason: str, counters: dict, best: dict | None, run_dir: Path) -> str:
+    """The run's last line: how it ended, after how long and how many decisions, and how its best
+    policy flew its evaluation."""
+    how = {"solved": "solved", "budget": "reached its episode budget", "max_minutes": "reached train.max_minutes",
+           "terminated": "stopped (terminated)", "interrupted": "stopped (interrupted)"}.get(stop_reason, stop_reason)
+    solved = counters["solved_at"]
+    if stop_reason == "solved" and solved is not None:
+        head = f"solved in {solved['wall_time']:.0f} s ({solved['env_steps']:,} decisions, {solved['episodes']:,} episodes)"
+    else:
+        head = (f"{how} after {counters['wall_time']:.0f} s ({counters['env_steps']:,} decisions, "
+                f"{counters['episodes']:,} episodes)" + ("" if solved is None else
+                                                         f"; first solved at {solved['wall_time']:.0f} s"))
+    if best:
+        flew = (f"{best['eval_success_rate']:.0%} of the evaluation's goals held, {best['eval_crash_rate']:.0%} crashed, "
+                f"final error {100 * best['eval_final_error_mean']:.1f} cm mean "
+                f"({100 * best['eval_final_error_max']:.1f} cm max)")
+        head += f": best policy {flew}"
+    return f"quad-mj train: {head}; run in {run_dir}"
 
 
 def eval_line(counters: dict, result: dict) -> str:
@@ -200,14 +262,15 @@ def train(cfg: DictConfig) -> dict:
     learn_from = max(cfg.optim.batch_size, cfg.collector.init_random_frames if not resume else 0)
     collector = make_collector(cfg, env, agent.collector_policy, frames_per_batch, init_random)
 
-    progress = None
-    if cfg.train.progress and not quiet:
-        progress = tqdm(total=budget, initial=counters["episodes"], unit="ep",
-                        desc=f"{cfg.algo.name}/{task.name}", dynamic_ncols=True, mininterval=1.0)
-    report = progress.write if progress is not None else say
-    last_train, last_eval, fractional, next_loss_log = float("nan"), float("nan"), 0.0, 1
-    start, wall0, steps0 = time.time(), counters["wall_time"], counters["env_steps"]
     max_seconds = None if cfg.train.max_minutes is None else 60.0 * float(cfg.train.max_minutes)
+    progress = None
+    if cfg.train.progress and not quiet:    # toward whichever budget ends the run first: episodes or minutes
+        progress = tqdm(total=1000, initial=round(1000 * budget_share(counters, budget, max_seconds)),
+                        desc=f"{cfg.algo.name}/{task.name}", dynamic_ncols=True, mininterval=1.0,
+                        bar_format="{desc} {percentage:3.0f}% of budget|{bar}| {elapsed}<{remaining} {postfix}")
+    report = progress.write if progress is not None else say
+    last_train, last_result, fractional, next_loss_log = float("nan"), None, 0.0, 1
+    start, wall0, steps0 = time.time(), counters["wall_time"], counters["env_steps"]
     checkpoint_every = 60.0 * float(cfg.train.checkpoint_minutes or math.inf)
     last_checkpoint = time.time()
     stop_reason = "budget"
@@ -223,8 +286,6 @@ def train(cfg: DictConfig) -> dict:
                 log.write("train", {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
                                     "wall_time": round(wall0 + time.time() - start, 3),
                                     "train_return": last_train}, counters["env_steps"])
-                if progress is not None:
-                    progress.update(int(finished.numel()))
 
             data["next", "reward"] = data["next", "reward"] * cfg.optim.reward_scale
             if off_policy:
@@ -244,8 +305,9 @@ def train(cfg: DictConfig) -> dict:
             counters["wall_time"] = wall0 + elapsed
             if progress is not None:
                 rate = (counters["env_steps"] - steps0) / max(elapsed, 1e-9)
-                progress.set_postfix_str(f"{rate:,.0f} steps/s | train {last_train:,.1f} | eval {last_eval:,.1f}",
-                                         refresh=False)
+                progress.n = round(1000 * budget_share(counters, budget, max_seconds))
+                progress.set_postfix_str(f"{counters['episodes']:,} ep, {counters['env_steps']:,} decisions "
+                                         f"({rate:,.0f}/s) | {criterion_progress(cfg, last_result)}", refresh=False)
             if counters["updates"] >= next_loss_log:                   # losses every 100 updates
                 for k, v in learner.stats().items():
                     log.scalar(f"loss/{k}", v, counters["env_steps"])
@@ -253,8 +315,7 @@ def train(cfg: DictConfig) -> dict:
 
             while counters["episodes"] >= counters["next_eval"]:
                 eval_start = time.time()
-                result = evaluate_and_keep_best(agent, task, cfg, run_dir, counters, log)
-                last_eval = result["eval_return_mean"]
+                result = last_result = evaluate_and_keep_best(agent, task, cfg, run_dir, counters, log)
                 save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
                 last_checkpoint = time.time()
                 counters["eval_wall_time"] = counters.get("eval_wall_time", 0.0) + last_checkpoint - eval_start
@@ -291,6 +352,6 @@ def train(cfg: DictConfig) -> dict:
                "eval_wall_time": round(counters.get("eval_wall_time", 0.0), 3),   # evaluations and their checkpoints
                "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    print(f"quad-mj train: {stop_reason}; {counters['episodes']} episodes, {counters['env_steps']} env steps, "
-          f"{counters['wall_time']:.0f} s; solved at {counters['solved_at']}; run in {run_dir}")
+    best = safe_torch_load(run_dir / BEST_POLICY).get("evaluation")
+    print(summary_sentence(stop_reason, counters, best, run_dir))
     return summary
