@@ -47,7 +47,7 @@ from quad_mj.cli.args import UsageError
 from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
 from quad_mj.sim.model import build_model, to_xml
 from quad_mj.rl.config import load_config
-from reference_learners import collector_policy_rows, learner_rows
+from reference_learners import collector_policy_rows, learner_rows, timed_rate
 from quad_mj.rl.train import train
 
 SECTIONS = ("env", "single", "learner", "training")
@@ -64,14 +64,7 @@ def interleaved(fns: dict[str, Callable[[], None]], per_call: dict[str, int], mi
     rates = {name: [] for name in fns}
     for _ in range(repeats):
         for name, fn in fns.items():
-            calls, t0 = 0, time.perf_counter()
-            while True:
-                fn()
-                calls += 1
-                dt = time.perf_counter() - t0
-                if dt >= min_s:
-                    break
-            rates[name].append(calls * per_call[name] / dt)
+            rates[name].append(timed_rate(fn, per_call[name], min_s))
     return {name: statistics.median(r) for name, r in rates.items()}
 
 

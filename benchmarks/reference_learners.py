@@ -327,7 +327,8 @@ LEARNER_SETTINGS = {"ddpg": (["task=pitch", "profile=fast_pitch"], 16, 2),
 """algo -> (config overrides, observation size, action size): the recipes the bench measures."""
 
 
-def _rate(fn, per_call: int, min_s: float) -> float:
+def timed_rate(fn, per_call: int, min_s: float) -> float:
+    """Calls of ``fn`` for at least ``min_s`` seconds: ``per_call`` units per call, per second."""
     calls, t0 = 0, time.perf_counter()
     while True:
         fn()
@@ -379,7 +380,7 @@ def learner_rows(min_s: float = 0.5, repeats: int = 5, algos=("ddpg", "td3", "sa
         rates = {name: [] for name in fns}
         for _ in range(repeats):
             for name, fn in fns.items():
-                rates[name].append(_rate(fn, per_call, min_s))
+                rates[name].append(timed_rate(fn, per_call, min_s))
         r = {name: statistics.median(v) for name, v in rates.items()}
         for name, what in (("learner", "trainer's learner (quad_mj.rl.updates)"),
                            ("torchrl", "TorchRL objectives as they are")):
@@ -413,7 +414,7 @@ def collector_policy_rows(min_s: float = 0.5, repeats: int = 5, drones: int = 12
         rates = {name: [] for name in fns}
         for _ in range(repeats):
             for name, fn in fns.items():
-                rates[name].append(_rate(fn, 1, min_s))
+                rates[name].append(timed_rate(fn, 1, min_s))
     r = {name: statistics.median(v) for name, v in rates.items()}
     return [{"what": "ppo collector policy (TanhNormalSampler)", "N": drones, "threads": torch.get_num_threads(),
              "rate": r["sample"], "unit": "calls/s", "baseline": "TorchRL ProbabilisticActor, sampling",
