@@ -165,6 +165,10 @@ def budget_share(counters: dict, budget: int, max_seconds: float | None) -> floa
     return min(1.0, share)
 
 
+def _length(metres: float) -> str:
+    return f"{100 * metres:.1f} cm" if metres < 1.0 else f"{metres:.2f} m"
+
+
 def summary_sentence(stop_reason: str, counters: dict, best: dict | None, run_dir: Path) -> str:
     """The run's last line: how it ended, after how long and how many decisions, and how its best
     policy flew its evaluation."""
@@ -179,8 +183,7 @@ def summary_sentence(stop_reason: str, counters: dict, best: dict | None, run_di
                                                          f"; first solved at {solved['wall_time']:.0f} s"))
     if best:
         flew = (f"{best['eval_success_rate']:.0%} of the evaluation's goals held, {best['eval_crash_rate']:.0%} crashed, "
-                f"final error {100 * best['eval_final_error_mean']:.1f} cm mean "
-                f"({100 * best['eval_final_error_max']:.1f} cm max)")
+                f"final error {_length(best['eval_final_error_mean'])} mean ({_length(best['eval_final_error_max'])} max)")
         head += f": best policy {flew}"
     return f"quad-mj train: {head}; run in {run_dir}"
 
