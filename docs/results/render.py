@@ -149,6 +149,18 @@ def link(page: Path, name: str) -> str:
     return f"[{name}.json]({path})"
 
 
+def day_text(date: str) -> str:
+    """A record's date as the page shows it: the days, without times of day (the JSON keeps them)."""
+    return re.sub(r"\s*\d{1,2}:\d{2}(?:\s*-\s*\d{1,2}:\d{2})?\s*UTC", "", str(date))
+
+
+def machine_text(machine: str) -> str:
+    """A record's machine as the page shows it: the machine itself; what else ran on it and the
+    load stay in the JSON."""
+    head = str(machine).split(";")[0].strip()
+    return head + (" (what else ran: in the file)" if ";" in str(machine) or "load" in str(machine) else "")
+
+
 def source(page: Path, *names: str) -> str:
     """The record a block ends with: the files, their commands, seeds, machine and date."""
     parts = []
@@ -165,9 +177,9 @@ def source(page: Path, *names: str) -> str:
             single = isinstance(record["seeds"], list) and len(record["seeds"]) == 1
             facts.append(f"seed{'' if single else 's'} {seeds}")
         if record["machine"]:
-            facts.append(record["machine"])
+            facts.append(machine_text(record["machine"]))
         if record["date"]:
-            facts.append(record["date"])
+            facts.append(day_text(record["date"]))
         parts.append(text + (". " + "; ".join(facts) + "." if facts else "."))
     return "*Source:* " + " ".join(parts)
 
@@ -412,7 +424,7 @@ def block_offpolicy_speed(page: Path) -> str:
     for rnd in load("offpolicy_speed")["data"]["rounds"]:
         for r in rnd["rows"]:
             samples = "-" if r["samples_2"] is None else f"{r['samples_2'] / 1e3:.1f}k"
-            rows.append([rnd["date"], r["variant"], f"{r['updates_1']:g}", f"{r['updates_2']:g}", samples])
+            rows.append([day_text(rnd["date"]), r["variant"], f"{r['updates_1']:g}", f"{r['updates_2']:g}", samples])
     text = table(["round", "variant", "updates/s, 1 thread", "2 threads", "samples/s, 2 threads"], rows, "llrrr")
     return text + "\n\n" + source(page, "offpolicy_speed")
 
