@@ -1,6 +1,7 @@
 """The algorithm x stage matrix as data, a table, two heatmaps and each cell's training curves.
 
     python benchmarks/matrix_report.py runs/matrix [--json docs/results/matrix.json] [--img docs/img]
+    python benchmarks/matrix_report.py --json docs/results/matrix.json --img docs/img   # the file alone
     python docs/results/render.py              # then: the pages' tables, from the JSON
 
 Reads every OUT/<task>/<algo>_s<seed>/criterion.json (benchmarks/matrix_cell.py) and reports,
@@ -70,9 +71,12 @@ def kept_cells(path: Path) -> dict:
     kept = {}
     for cell in json.loads(path.read_text())["data"]["cells"]:
         met, seeds = len(cell.get("seeds_met", [])), len(cell.get("seeds", []))
-        rng = cell.get("time_range_s")
-        label = f"{rng[0] / 60:.1f}-{rng[1] / 60:.1f}" if rng and cell.get("time_median_s") is None else None
-        kept[(cell["task"], cell["algo"])] = {"met": met, "seeds": seeds, "time_median": cell.get("time_median_s"),
+        time = cell.get("time_median_s")
+        rng = cell.get("time_median_range_s") if time is None else None
+        label = None
+        if rng:                               # only a range of the median is known: its middle, labelled as the range
+            time, label = (rng[0] + rng[1]) / 2, f"{rng[0] / 60:.1f}-{rng[1] / 60:.1f}"
+        kept[(cell["task"], cell["algo"])] = {"met": met, "seeds": seeds, "time_median": time,
                                               "time_label": label, "cell": cell}
     return kept
 
@@ -167,20 +171,23 @@ def curves(out: Path, cells: dict, img: Path) -> list[Path]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("out", type=Path)
+    parser.add_argument("out", type=Path, nargs="?",
+                        help="the matrix's runs; without it, --json alone: the table and heatmaps of the file")
     parser.add_argument("--json", type=Path, help="the results file to update (docs/results/matrix.json)")
     parser.add_argument("--img", type=Path)
     args = parser.parse_args()
-    cells = collect(args.out)
-    if not cells:
+    if args.out is None and args.json is None:
+        parser.error("give the runs (OUT), a results file (--json), or both")
+    cells = collect(args.out) if args.out is not None else {}
+    if args.out is not None and not cells:
         raise SystemExit(f"no criterion.json under {args.out}: run experiments/recipes/matrix.sh first")
     kept = kept_cells(args.json) if args.json else None
     print(table(cells, kept))
-    if args.json:
+    if args.json and cells:
         write_json(args.json, cells)
         print(f"wrote {args.json}: now `python docs/results/render.py` regenerates the pages' tables")
     if args.img:
-        for path in heatmaps(cells, args.img, kept) + curves(args.out, cells, args.img):
+        for path in heatmaps(cells, args.img, kept) + (curves(args.out, cells, args.img) if cells else []):
             print(f"wrote {path}")
     return 0
 

@@ -49,7 +49,7 @@ def test_cells_are_checked_on_held_out_seeds_and_reported(tmp_path):
     # keeps its entry, and the table and heatmaps read its seeds and time from it
     results = tmp_path / "matrix.json"
     kept_ppo = {"task": "hover", "algo": "ppo", "seeds": [0, 1, 2, 3, 4], "seeds_met": [0, 1, 2, 4],
-                "time_median_s": None, "time_range_s": [120, 240], "decisions_median": 16000}
+                "time_median_s": None, "time_median_range_s": [120, 240], "decisions_median": 16000}
     stale_td3 = {"task": "hover", "algo": "td3", "seeds": [0, 1, 2, 3, 4], "seeds_met": [0, 1, 2, 3, 4],
                  "time_median_s": 23}
     results.write_text(json.dumps({"data": {"cells": [stale_td3, kept_ppo]}}))
@@ -140,3 +140,15 @@ def test_integral_use_reads_the_integral_gain_of_a_linear_actor_and_the_suite_of
                for dx in (0.01, -0.03, 0.05)] + [{"final_position": [9, 9, 9], "goal": [0, 0, 0], "crashed": True}]
     (suite / "metrics.json").write_text(json.dumps({"episodes": flights}))
     assert np.allclose(use.suite_offsets(tmp_path), [0.03, 0.0, 0.03])
+
+
+def test_the_matrix_heatmaps_of_the_docs_are_drawn_from_its_results_file(tmp_path):
+    """docs/img/matrix_seeds.png and matrix_time.png are what matrix_report.py draws from
+    docs/results/matrix.json alone (the figures agree with the table the pages render from it)."""
+    import matplotlib.image
+
+    report = load("matrix_report")
+    kept = report.kept_cells(ROOT / "docs" / "results" / "matrix.json")
+    for path in report.heatmaps({}, tmp_path, kept):
+        drawn, shipped = matplotlib.image.imread(path), matplotlib.image.imread(ROOT / "docs" / "img" / path.name)
+        assert drawn.shape == shipped.shape and (abs(drawn - shipped) < 1e-6).mean() > 0.999, path.name
