@@ -109,7 +109,7 @@ def batched(af: Airframe, sizes, repeats: int, seconds: float) -> str:
     for n in sizes:
         sim = BatchSimulator(af, n)
         cmd = af.hover_rpm * (1.0 + 0.001 * rng.standard_normal((n, 4)))
-        nthread = sim.batch.nthread
+        nthread = getattr(sim.batch, "nthread", 1)     # one drone: a plain MjData, stepped in this thread
         raw = mj_batch.Batch(sim.model, n, nthread=nthread)
         raw.reset(None, keyframe=0)                              # hover: act = ctrl = m g / 4
 

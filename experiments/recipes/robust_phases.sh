@@ -1,5 +1,6 @@
 # Shared by robust3d.sh and robust3d_ramp.sh (sourced, not run): the PPO goal3d base command of
-# seed $SEED, the training phases that warm-start one another, and the two evaluation suites.
+# seed $SEED, the training phases that warm-start one another (robust3d.sh; robust3d_ramp.sh's are
+# profile=robust3d's `phases`), and the two evaluation suites.
 QUAD_MJ=${QUAD_MJ:-quad-mj}
 BASE=(--quiet algo=ppo task=goal3d profile=fast3d seed="$SEED" train.stop_on_success=false)
 phase() {   # phase DIR MINUTES overrides...: train DIR unless it finished, resuming a killed run

@@ -46,6 +46,8 @@ def config_keys(directory: Path | None = None) -> tuple[list[tuple[str, str, str
     for group in ("algo", "profile"):
         for name in group_choices(group, directory):
             for key, _, _ in _config_lines(directory / group / f"{name}.yaml"):
+                if group == "profile" and (key == "defaults" or key.startswith("phases.")):
+                    continue                   # Hydra's list, and the entries of a schedule: not settings
                 known.add(f"algo.{key}" if group == "algo" else key)
     return main, known
 
@@ -88,13 +90,24 @@ def check_keys(overrides: list[str]) -> None:
 
 
 def main(args: list[str]) -> int:
-    """``quad-mj train [--quiet] key=value ...`` (``--quiet``: ``train.quiet=true``)."""
+    """``quad-mj train [--quiet] key=value ...`` (``--quiet``: ``train.quiet=true``); a config with
+    ``phases`` (a profile's schedule) trains them one after another (:mod:`quad_mj.rl.phases`)."""
     from quad_mj.rl.config import load_config
+    from quad_mj.rl.phases import phase_list, train_phases
     from quad_mj.rl.train import train
 
     p = spec().parse(args)                  # unknown config keys are refused here, with the close ones
     overrides = [f"{k}={v}" for k, v in p.extra.items()]
     if "--quiet" in p.flags:
         overrides.append("train.quiet=true")
-    train(load_config(overrides))
+    cfg = load_config(overrides)
+    if not cfg.phases:
+        train(cfg)
+        return 0
+    for name, phase in phase_list(cfg):     # each phase's keys, before any phase trains
+        try:
+            check_keys(phase)
+        except UsageError as err:
+            raise UsageError(f"phase {name!r} of phases: {err}") from None
+    train_phases(cfg, overrides)
     return 0

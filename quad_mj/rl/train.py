@@ -215,6 +215,9 @@ def warn_unholdable_plants(task, cfg: DictConfig) -> None:
 @reads_config
 def train(cfg: DictConfig) -> dict:
     """Train one agent; returns a summary (also written to RUN_DIR/summary.json)."""
+    if cfg.phases:
+        raise ValueError("config: phases is a schedule of runs, not one: train it with quad-mj train (or "
+                         "quad_mj.rl.phases.train_phases), or set phases=null for a single run")
     set_threads(cfg)
     quiet = bool(cfg.train.quiet)
     say = (lambda *a, **k: None) if quiet else print
