@@ -30,7 +30,6 @@ import re
 import sys
 from functools import lru_cache
 from pathlib import Path
-from statistics import median
 from typing import Callable
 
 HERE = Path(__file__).resolve().parent
