@@ -37,6 +37,8 @@ env:
   # Sim-to-real conditions (docs/sim2real.md), all off by default: the paper's exact plant.
   # env.sim2real=sim2real turns on the documented preset of every one; each can also be set alone.
   sim2real: null
+  proportional_conditions: true  # the conditions' offsets, mismatch and forces scale from Table I to env.airframe
+                       # (quad_mj.tasks.sim2real.Sim2Real.for_airframe); false: as given, in metres and newtons
   randomization:       # the plant of each drone, drawn at every reset: [low, high] multipliers of the
     preset: null       # nominal airframe (com_offset: [m]); env.randomization=sim2real: the documented ranges
     mass: null

@@ -201,21 +201,74 @@ def test_missing_template_raises(monkeypatch, tmp_path):
     assert str(missing) in str(info.value)
 
 
-def test_crazyflie_airframe_by_hand_and_flown_by_the_baseline():
-    from quad_mj.sim.airframe import AIRFRAMES, CRAZYFLIE, get_airframe
+def test_crazyflie_airframes_by_hand():
+    from quad_mj.sim.airframe import AIRFRAMES, CRAZYFLIE, CRAZYFLIE_AIRFRAMES, CRAZYFLIE_FOERSTER, get_airframe
+    assert set(AIRFRAMES) == {"table1", "crazyflie", "crazyflie_foerster"}
+    assert set(CRAZYFLIE_AIRFRAMES) <= set(AIRFRAMES)
+    assert get_airframe("crazyflie") is CRAZYFLIE and get_airframe("crazyflie_foerster") is CRAZYFLIE_FOERSTER
+    # L2F's identification: hover where its thrust curve T(u) = 0.00352526 + 0.01437313 u + 0.09223048 u^2
+    # carries a quarter of 30.6 g, at u = 0.8061 of the full command, 18,668 RPM.
+    c0, c1, c2 = 0.00352526, 0.01437313, 0.09223048
+    u_hover = (-c1 + math.sqrt(c1 ** 2 - 4 * c2 * (c0 - 0.0306 * 9.81 / 4))) / (2 * c2)
+    assert u_hover == pytest.approx(0.8061, abs=1e-4)
+    assert CRAZYFLIE.hover_rpm == pytest.approx(u_hover * 18668, rel=1e-4)
+    assert CRAZYFLIE.cq / CRAZYFLIE.ct == pytest.approx(4.665e-3)
+    assert (CRAZYFLIE.motor_time_constant, CRAZYFLIE.motor_time_constant_down) == (0.05545, 0.24939)
+    assert CRAZYFLIE.arm_length == pytest.approx(0.028 * math.sqrt(2))
+    for u in (0.7, 0.8, 0.9, 1.0):   # the quadratic stands in for L2F's curve within 5 % from u = 0.7 up
+        assert CRAZYFLIE.ct * (u * 18668) ** 2 == pytest.approx(c0 + c1 * u + c2 * u * u, rel=0.05)
+    # Foerster / cf2x: hover sqrt(0.027 * 9.81 / (4 * 3.16e-10)) = 14,476 RPM, thrust to weight 2.25
+    assert CRAZYFLIE_FOERSTER.hover_rpm == pytest.approx(math.sqrt(0.027 * 9.81 / (4 * 3.16e-10)))
+    assert CRAZYFLIE_FOERSTER.thrust_max * 4 / (0.027 * 9.81) == pytest.approx(2.25, rel=1e-3)
+    for frame in (CRAZYFLIE, CRAZYFLIE_FOERSTER):   # M1 (front right, quad_mj's rotor 4) turns counter-clockwise
+        assert frame.spin == (-1.0, 1.0, -1.0, 1.0)
+    with pytest.raises(ValueError, match="unknown airframe 'mavic'"):
+        get_airframe("mavic")
+
+
+@pytest.mark.parametrize("name", ["crazyflie", "crazyflie_foerster"])
+def test_a_crazyflie_task_asks_the_same_share_of_its_torque_and_the_baseline_flies_it(name):
+    from quad_mj.sim.airframe import get_airframe
     from quad_mj.eval.control import CascadedController
     from quad_mj.eval.evaluation import fly
     from quad_mj.tasks.task import get_task
-    assert get_airframe("crazyflie") is CRAZYFLIE and set(AIRFRAMES) == {"table1", "crazyflie"}
-    hover = math.sqrt(0.027 * 9.81 / (4 * 3.16e-10))                # 14,476 RPM
-    assert CRAZYFLIE.hover_rpm == pytest.approx(hover)
-    assert CRAZYFLIE.thrust_max * 4 / (0.027 * 9.81) == pytest.approx(2.25, rel=1e-3)   # thrust to weight
-    task = get_task("goal3d").for_airframe(CRAZYFLIE)
-    # the same angular acceleration per unit of action as on the Table I airframe
-    np.testing.assert_allclose(np.array(task.tau_scale) / CRAZYFLIE.inertia,
-                               np.array(get_task("goal3d").tau_scale) / Airframe().inertia)
-    controller = CascadedController(task, airframe=CRAZYFLIE)
-    flights = fly(controller, task, 10, seed=2, airframe=CRAZYFLIE)
+    frame = get_airframe(name)
+    task = get_task("goal3d").for_airframe(frame)
+    # The largest roll torque about hover by hand: the rotors' w^2 headroom min(w_max^2 - w_h^2, w_h^2 - w_min^2)
+    # times ct on each of the four rotors, at the lever arm/sqrt(2) each.
+    def roll_max(f):
+        w2 = f.mass * f.g / (4 * f.ct)
+        return f.ct * min(f.rpm_max ** 2 - w2, w2 - f.rpm_min ** 2) * 4 * f.arm_length / math.sqrt(2)
+    assert task.tau_scale[0] / roll_max(frame) == pytest.approx(0.05 / roll_max(Airframe()), rel=1e-9)
+    controller = CascadedController(task, airframe=frame)
+    flights = fly(controller, task, 10, seed=2, airframe=frame)
     assert all(f["success"] and not f["crashed"] for f in flights)
-    with pytest.raises(ValueError, match="unknown airframe 'mavic'"):
-        get_airframe("mavic")
+
+
+def test_an_asymmetric_motor_lag_and_a_mirrored_spin_in_the_model():
+    """Slowing down follows exp(-t / T_down), speeding up exp(-t / T_up), by hand; a rotor that turns
+    clockwise reacts +z on the body."""
+    from quad_mj.sim.airframe import CRAZYFLIE
+    model = build_model(CRAZYFLIE)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    w0 = data.act[0]
+    data.ctrl[:] = 0.0
+    steps = 20
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+    t = steps * model.opt.timestep
+    np.testing.assert_allclose(data.act, w0 * math.exp(-t / 0.24939), rtol=1e-9)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    data.act[:] = 0.0
+    data.ctrl[:] = CRAZYFLIE.rpm_max
+    for _ in range(steps):
+        mujoco.mj_step(model, data)
+    np.testing.assert_allclose(data.act, CRAZYFLIE.rpm_max * (1 - math.exp(-t / 0.05545)), rtol=1e-9)
+    # yaw gear: -s_i cq/ct; rotor 1 (front left) turns clockwise on a Crazyflie: +cq/ct
+    np.testing.assert_allclose(np.asarray(model.actuator_gear)[:, 5],
+                               np.array([1, -1, 1, -1]) * 4.665e-3, rtol=1e-9)
+    with pytest.raises(ValueError, match="Airframe.spin"):
+        Airframe(spin=(1, 1, -1, -1))
+    with pytest.raises(ValueError, match="motor_time_constant_down"):
+        Airframe(motor_time_constant_down=-0.1)

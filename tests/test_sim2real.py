@@ -181,10 +181,36 @@ def test_training_warns_of_plants_the_action_bound_cannot_hold(capsys):
                        "network.action_limit=[1.0,0.8,0.8,0.3]"])
     warn_unholdable_plants(train_task(cfg), cfg)
     assert capsys.readouterr().err == ""
-    # the preset's absolute 1 mm offset on a 27 g airframe, whose torque scale is scaled by inertia
-    cfg = load_config(["algo=ppo", "task=goal3d", "profile=fast3d", "env.sim2real=sim2real", "env.airframe=crazyflie"])
+    # The preset in proportion to a 30.6 g Crazyflie: the bound that holds Table I's draws holds its own ...
+    crazyflie = ["algo=ppo", "task=goal3d", "profile=fast3d", "env.sim2real=sim2real", "env.airframe=crazyflie",
+                 "network.action_limit=[1.0,0.8,0.8,0.3]"]
+    cfg = load_config(crazyflie)
     warn_unholdable_plants(train_task(cfg), cfg)
-    assert "a bound of at least [1, 5." in capsys.readouterr().err
+    assert capsys.readouterr().err == ""
+    # ... and the preset's absolute 1 mm offset and 1 % mismatch on it need 2.7x the scale: beyond any bound of 1
+    cfg = load_config(crazyflie + ["env.proportional_conditions=false"])
+    warn_unholdable_plants(train_task(cfg), cfg)
+    assert "a bound of at least [1, 2." in capsys.readouterr().err
+
+
+def test_conditions_in_proportion_to_the_airframe_by_hand():
+    from quad_mj.sim.airframe import AIRFRAMES, Airframe
+    assert SIM2REAL.for_airframe(Airframe()) is SIM2REAL
+    cf = AIRFRAMES["crazyflie"]
+    scaled = SIM2REAL.for_airframe(cf)
+    size = 0.028 * 2 ** 0.5 / 0.2223                           # arm lengths
+    weight = 0.0306 / 1.023                                     # m g, the same g
+    tw = lambda f: 4 * f.ct * f.rpm_max ** 2 / (f.mass * f.g)   # thrust to weight
+    headroom = (tw(cf) - 1) / (4 * 1.4865e-7 * 9000 ** 2 / (1.023 * 9.81) - 1)
+    assert 0.1 < headroom < 0.2
+    np.testing.assert_allclose(scaled.plant.com_offset, (-0.001 * size, 0.001 * size))
+    np.testing.assert_allclose(scaled.plant.rotor_mismatch, (1 - 0.01 * headroom, 1 + 0.01 * headroom))
+    np.testing.assert_allclose(scaled.wind.constant, (0.0, 0.3 * weight))
+    assert scaled.wind.gust == pytest.approx(0.05 * weight) and scaled.wind.push_force == pytest.approx(0.5 * weight)
+    assert scaled.plant.motor_time_constant_down == (0.8, 1.25)   # the identified falling lag, +-20 % or so
+    assert (scaled.plant.mass, scaled.plant.ct, scaled.sensors) == (SIM2REAL.plant.mass, SIM2REAL.plant.ct, SIM2REAL.sensors)
+    absolute = dataclasses.replace(SIM2REAL, proportional=False)
+    assert absolute.for_airframe(cf) is absolute
 
 
 # ---- sensors ----------------------------------------------------------------------------------

@@ -186,7 +186,7 @@ class QuadTaskCore:
         self.episodes = 0
         """Episodes ended and reset (the resets of rows after the first)."""
         self._started = np.zeros(n, bool)
-        self.conditions = FlightConditions(self.task.sim2real, self.sim, self.airframe, self.task.max_steps,
+        self.conditions = FlightConditions(self.task.sim2real.for_airframe(self.airframe), self.sim, self.airframe, self.task.max_steps,
                                            self.task.action_repeat, seed)
         self.action_history = np.zeros((n, self.task.action_history, 4)) if self.task.action_history else None
         self.error_integral = np.zeros((n, 3)) if self.task.error_integral else None

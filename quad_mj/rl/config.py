@@ -257,6 +257,8 @@ def sim2real_of(env: DictConfig) -> Sim2Real:
     for key in ("action_latency", "motor_noise", "motor_noise_hold"):
         if env[key] is not None:
             spec[key] = env[key]
+    if spec and not env.proportional_conditions:
+        spec["proportional"] = False
     try:
         return sim2real_from_config(spec or None)
     except ValueError as err:

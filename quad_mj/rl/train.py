@@ -202,7 +202,8 @@ def warn_unholdable_plants(task, cfg: DictConfig) -> None:
     if not task.sim2real.plant.active:
         return
     bound = action_limit(task.action_dim, cfg).numpy()
-    share, needed = torque_bound_shortfall(task.sim2real.plant, airframe_of(cfg), task.tau_scale,
+    airframe = airframe_of(cfg)
+    share, needed = torque_bound_shortfall(task.sim2real.for_airframe(airframe).plant, airframe, task.tau_scale,
                                            task.channels, bound)
     if share > 0:
         wanted = ", ".join(f"{max(b, n):.2f}" if c else f"{b:g}" for c, b, n in zip(task.channels, bound, needed))

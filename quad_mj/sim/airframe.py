@@ -11,8 +11,10 @@ sits at azimuth ``phi_i`` in the body xy plane, counted counter-clockwise from +
   4 front-right);
 * ``layout='+'``: phi_i = (i - 1) * 90 deg (1 front, 2 left, 3 rear, 4 right).
 
-Spin: rotors 1 and 3 turn counter-clockwise seen from above (+z), rotors 2 and 4 clockwise,
-``s = (+1, -1, +1, -1)``. This is the convention under which the paper's gyroscopic torque (18)
+Spin: ``Airframe.spin`` gives s_i, +1 for a rotor turning counter-clockwise seen from above
+(+z), -1 clockwise. Table I's rotors 1 and 3 turn counter-clockwise, ``s = (+1, -1, +1, -1)``;
+a Crazyflie's propellers are the mirror image, ``(-1, +1, -1, +1)`` (its motor M1, front right,
+turns counter-clockwise). This is the convention under which the paper's gyroscopic torque (18)
 is exactly ``-omega_b x h`` of the rotors' angular momentum ``h = Jm (2 pi / 60) sum s_i w_i``.
 """
 
@@ -43,7 +45,11 @@ class Airframe:
     rotor_inertia: float = 3.7882e-6
     """Rotor (motor + propeller) inertia Jm about its spin axis [kg m^2]."""
     motor_time_constant: float = 0.0760
-    """First-order motor lag Tm of (30) [s]."""
+    """First-order motor lag Tm of (30) [s] (of speeding up, when ``motor_time_constant_down``
+    is set)."""
+    motor_time_constant_down: float | None = None
+    """The lag of slowing down [s] (an asymmetric motor: a propeller brakes on drag alone);
+    None: the same as ``motor_time_constant``, as in the paper."""
     ct: float = 1.4865e-7
     """Thrust coefficient per rotor, F = ct w^2 [N/RPM^2]."""
     cq: float = 2.9250e-9
@@ -58,6 +64,9 @@ class Airframe:
     """Gravitational acceleration [m/s^2]."""
     rotor_radius: float = 0.12
     """Propeller radius, for the visual geoms only [m]."""
+    spin: tuple[float, float, float, float] = SPIN_DIRECTIONS
+    """s_i of each rotor: +1 counter-clockwise seen from above, -1 clockwise; two of each, the
+    turning pairs diagonal."""
 
     def __post_init__(self) -> None:
         for name in ("mass", "arm_length", "rotor_inertia", "motor_time_constant", "ct", "cq",
@@ -77,6 +86,18 @@ class Airframe:
             raise ValueError(f"Airframe.inertia {inertia} violates the triangle inequality "
                              "(no rigid body has these principal moments)")
         object.__setattr__(self, "inertia", inertia)
+        down = self.motor_time_constant_down
+        if down is not None and not (isinstance(down, (int, float)) and math.isfinite(down) and down > 0):
+            raise ValueError(f"Airframe.motor_time_constant_down must be a positive time [s] or None "
+                             f"(the same as motor_time_constant), got {down!r}")
+        try:
+            spin = tuple(float(v) for v in self.spin)
+        except TypeError:
+            raise ValueError(f"Airframe.spin must be four of +1 / -1, got {self.spin!r}") from None
+        if len(spin) != 4 or set(spin) != {1.0, -1.0} or spin[0] != spin[2] or spin[1] != spin[3]:
+            raise ValueError(f"Airframe.spin must be four of +1 (counter-clockwise) / -1 (clockwise) with the "
+                             f"diagonal rotors turning alike, e.g. (1, -1, 1, -1); got {self.spin!r}")
+        object.__setattr__(self, "spin", spin)
         if self.layout not in ("x", "+"):
             raise ValueError(f"Airframe.layout must be 'x' or '+', got {self.layout!r}")
         if not (math.isfinite(self.rpm_min) and self.rpm_min >= 0):
@@ -114,8 +135,8 @@ class Airframe:
 
     @property
     def spin_directions(self) -> np.ndarray:
-        """s_i: +1 counter-clockwise seen from +z (rotors 1, 3), -1 clockwise (rotors 2, 4)."""
-        return np.array(SPIN_DIRECTIONS)
+        """s_i of :attr:`spin` as an array: +1 counter-clockwise seen from +z, -1 clockwise."""
+        return np.array(self.spin)
 
     @property
     def rotor_azimuths(self) -> np.ndarray:
@@ -180,23 +201,47 @@ def _pinv(matrix: np.ndarray) -> np.ndarray:
     return np.linalg.pinv(matrix)
 
 
-CRAZYFLIE = Airframe(
-    mass=0.027, arm_length=0.0397, inertia=(1.4e-5, 1.4e-5, 2.17e-5), rotor_inertia=5.0e-8,
-    motor_time_constant=0.05, ct=3.16e-10, cq=7.94e-12, rpm_min=0.0, rpm_max=21714.0, rotor_radius=0.0231)
-"""A Crazyflie 2.x-class nano quadcopter (docs/sim2real.md has the sources):
+CRAZYFLIE_L2F = Airframe(
+    mass=0.0306, arm_length=0.028 * math.sqrt(2.0), inertia=(9.4166e-6, 9.6441e-6, 1.7460e-5),
+    rotor_inertia=5.0e-8, motor_time_constant=0.05545, motor_time_constant_down=0.24939,
+    ct=3.31386e-10, cq=3.31386e-10 * 4.665e-3, rpm_min=0.0, rpm_max=18668.0, rotor_radius=0.0231,
+    spin=(-1.0, 1.0, -1.0, 1.0))
+"""A Crazyflie 2.x as L2F identifies it (the ``crazyflie`` dynamics of rl-tools' L2F, whose
+policies fly real Crazyflies; :mod:`quad_mj.sim.crazyflie` has every value beside the other
+identifications, with its source):
 
-* mass 27 g, arm 39.7 mm (centre to rotor axis), inertia (1.4, 1.4, 2.17) x 1e-5 kg m^2,
-  thrust and drag coefficients 3.16e-10 N/RPM^2 and 7.94e-12 N m/RPM^2, thrust-to-weight 2.25
-  (hence rpm_max = 1.5 hover speed = 21,714 RPM): gym-pybullet-drones' ``cf2x.urdf`` (Panerati et
-  al., 2021), from Foerster's system identification of the Crazyflie 2.0 (ETH Zurich, 2015);
-* motor time constant 50 ms, speeding up: within the 0.05-0.09 s measured for Crazyflie motors
-  (L2F, Crazyflow); slowing down is slower still (the sim2real randomization's asymmetric lag);
-* rotor inertia 5e-8 kg m^2: an estimate (a 0.4 g, 46 mm propeller and its motor bell), small
-  enough that its gyroscopic torque hardly matters.
+* mass 30.6 g (27 g take-off weight with an SD-card and a flow deck), rotors at (+-28, +-28) mm
+  (arm 39.6 mm), inertia (9.42, 9.64, 17.46) x 1e-6 kg m^2;
+* the thrust curve T(u) = 0.003525 + 0.014373 u + 0.092230 u^2 [N] of the normalized motor
+  command u in [0, 1], here as T = ct w^2 with w = u rpm_max: ct matches it at hover (u = 0.806;
+  4 % low at u = 0.7, 5 % high at full command, 15 % low at u = 0.5); rpm_max = 18,668 RPM is the speed at which
+  the Foerster thrust coefficient 3.16e-10 N/RPM^2 gives L2F's full thrust (0.110 N), so the
+  rotor speeds, and the gyroscopic term, stay on a measured scale. Thrust to weight 1.47;
+* yaw torque 4.665e-3 m x thrust (cq / ct), the motor lag 55.5 ms speeding up and 249 ms
+  slowing down;
+* rotor inertia 5e-8 kg m^2 (an estimate: L2F has no gyroscopic term), and the Crazyflie's
+  propeller spin (M1, front right, counter-clockwise).
 """
 
-AIRFRAMES = {"table1": Airframe(), "crazyflie": CRAZYFLIE}
-"""Named airframes: the paper's Table I and a Crazyflie-class one."""
+CRAZYFLIE_FOERSTER = Airframe(
+    mass=0.027, arm_length=0.0397, inertia=(1.4e-5, 1.4e-5, 2.17e-5), rotor_inertia=5.0e-8,
+    motor_time_constant=0.05, ct=3.16e-10, cq=7.94e-12, rpm_min=0.0, rpm_max=21714.0, rotor_radius=0.0231,
+    spin=(-1.0, 1.0, -1.0, 1.0))
+"""A Crazyflie 2.0 as gym-pybullet-drones' ``cf2x.urdf`` gives it (Panerati et al., 2021, after
+Foerster's system identification, ETH Zurich 2015): 27 g, arm 39.7 mm, inertia (1.4, 1.4, 2.17)
+x 1e-5 kg m^2, ct 3.16e-10 N/RPM^2 and cq 7.94e-12 N m/RPM^2, thrust to weight 2.25 (rpm_max =
+1.5 x the hover speed, 21,714 RPM), a symmetric 50 ms motor lag (cf2x has none; 50 ms is the low
+end of the measured 0.05-0.09 s), rotor inertia 5e-8 kg m^2 (an estimate)."""
+
+CRAZYFLIE = CRAZYFLIE_L2F
+"""The default Crazyflie (``crazyflie``): L2F's identification (docs/crazyflie.md says why)."""
+
+AIRFRAMES = {"table1": Airframe(), "crazyflie": CRAZYFLIE_L2F, "crazyflie_foerster": CRAZYFLIE_FOERSTER}
+"""Named airframes: the paper's Table I and two identifications of the Crazyflie 2.x."""
+
+CRAZYFLIE_AIRFRAMES = ("crazyflie", "crazyflie_foerster")
+"""The names of :data:`AIRFRAMES` that are a Crazyflie (what ``quad-mj export format=crazyflie``
+and ``quad-mj crosscheck sim=l2f`` accept)."""
 
 
 def get_airframe(airframe: str | Airframe | None) -> Airframe:
@@ -206,5 +251,6 @@ def get_airframe(airframe: str | Airframe | None) -> Airframe:
     if isinstance(airframe, Airframe):
         return airframe
     if airframe not in AIRFRAMES:
-        raise ValueError(f"unknown airframe {airframe!r}; known: {', '.join(AIRFRAMES)}")
+        raise ValueError(f"unknown airframe {airframe!r}; known: {', '.join(AIRFRAMES)} "
+                         "(or an Airframe(...) of your own)")
     return AIRFRAMES[airframe]

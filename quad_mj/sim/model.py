@@ -109,6 +109,7 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
     for spin, name in spin_class.items():
         spec.find_default(name).actuator.gainprm[:3] = [airframe.ct, airframe.rotor_inertia, spin]
     spec.find_default("rotor").actuator.dynprm[0] = airframe.motor_time_constant
+    spec.find_default("rotor").actuator.dynprm[1] = airframe.motor_time_constant_down or 0.0
     spec.find_default("rotor").actuator.ctrlrange = ctrl_range
     for i, (name, pos) in enumerate(zip(ROTOR_NAMES, airframe.rotor_positions)):
         spec.site(name).pos = pos.tolist()
@@ -118,6 +119,7 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
         prop.size = [airframe.rotor_radius, prop.size[1], 0.0]
         act = spec.actuator(name)
         act.dynprm[0] = airframe.motor_time_constant
+        act.dynprm[1] = airframe.motor_time_constant_down or 0.0   # 0: slowing down as speeding up
         act.gainprm[:3] = [airframe.ct, airframe.rotor_inertia, airframe.spin_directions[i]]
         act.gear = [0.0, 0.0, 1.0, 0.0, 0.0, float(airframe.yaw_gear[i])]
         act.ctrlrange = ctrl_range

@@ -204,6 +204,12 @@ class Sim2Real:
     policy that decides every 5 ms and one that decides every 50 ms meet the same noise. A
     draw is renewed at the first decision that starts at least this long after the last."""
 
+    proportional: bool = True
+    """The absolute quantities (the centre-of-mass offset, the rotor mismatch, the wind, gusts and
+    pushes) are stated for the Table I airframe and scale to the airframe flown
+    (:meth:`for_airframe`), so that one preset means the same on a 27 g and on a 1 kg drone;
+    False: they are taken as they are, on any airframe."""
+
     def __post_init__(self) -> None:
         if isinstance(self.action_latency, bool) or int(self.action_latency) != self.action_latency \
                 or self.action_latency < 0:
@@ -216,6 +222,42 @@ class Sim2Real:
         if not (math.isfinite(self.motor_noise_hold) and self.motor_noise_hold > 0):
             raise ValueError(f"Sim2Real.motor_noise_hold is the time a motor-noise draw is held [s], > 0, "
                              f"got {self.motor_noise_hold!r}")
+
+    def for_airframe(self, airframe: Airframe) -> "Sim2Real":
+        """These conditions on ``airframe`` (:attr:`proportional`; the ranges are Table I's):
+
+        * the centre-of-mass offset scales with size, the arm length's ratio;
+        * the wind, gusts and pushes with weight, m g's ratio (3 % of the weight stays 3 %);
+        * the rotor mismatch with authority: its spread times the ratio of the thrust headroom
+          over hover (thrust to weight - 1), so that a mismatched rotor takes the same share of the
+          torque the airframe can make (the task's torque scale follows that share too,
+          :meth:`quad_mj.tasks.task.Task.for_airframe`);
+        * an airframe with an identified falling motor lag (``Airframe.motor_time_constant_down``)
+          draws it within x (0.8, 1.25) of its identification, not the (1, 2) that stands in
+          for an unidentified asymmetry.
+
+        Multipliers (mass, inertia, c_t, ...), the sensors and the latencies stay as they are. The
+        Table I airframe gets ``self`` back."""
+        reference = Airframe()
+        if not self.proportional or not self.active:
+            return self
+        size = airframe.arm_length / reference.arm_length
+        weight = airframe.hover_thrust / reference.hover_thrust
+        headroom = (4 * airframe.thrust_max / airframe.hover_thrust - 1) / (
+            4 * reference.thrust_max / reference.hover_thrust - 1)
+        if size == 1.0 and weight == 1.0 and headroom == 1.0 and airframe.motor_time_constant_down is None:
+            return self
+        plant, wind = self.plant, self.wind
+        changes = {}
+        if plant.com_offset is not None:
+            changes["com_offset"] = tuple(v * size for v in plant.com_offset)
+        if plant.rotor_mismatch is not None:
+            changes["rotor_mismatch"] = tuple(1.0 + (v - 1.0) * headroom for v in plant.rotor_mismatch)
+        if plant.motor_time_constant_down is not None and airframe.motor_time_constant_down is not None:
+            changes["motor_time_constant_down"] = (0.8, 1.25)
+        wind = dataclasses.replace(wind, constant=None if wind.constant is None else tuple(v * weight for v in wind.constant),
+                                   gust=wind.gust * weight, push_force=wind.push_force * weight)
+        return dataclasses.replace(self, plant=dataclasses.replace(plant, **changes), wind=wind)
 
     @property
     def active(self) -> bool:
@@ -261,7 +303,8 @@ def leave_one_out(conditions: Sim2Real) -> dict[str, Sim2Real]:
 
 def from_config(spec: Mapping | str | None) -> Sim2Real:
     """A :class:`Sim2Real` from a config value: None, a preset name, or a mapping with the keys
-    ``preset``, ``plant``, ``sensors``, ``wind``, ``action_latency``, ``motor_noise``, ``motor_noise_hold`` (a preset's
+    ``preset``, ``plant``, ``sensors``, ``wind``, ``action_latency``, ``motor_noise``, ``motor_noise_hold``,
+    ``proportional`` (a preset's
     fields overridden by the others). Errors name the field."""
     if spec is None:
         return NOMINAL
@@ -270,10 +313,11 @@ def from_config(spec: Mapping | str | None) -> Sim2Real:
             raise ValueError(f"config: unknown sim2real preset {spec!r}; known: {', '.join(PRESETS)}")
         return PRESETS[spec]
     spec = dict(spec)
-    unknown = set(spec) - {"preset", "plant", "sensors", "wind", "action_latency", "motor_noise", "motor_noise_hold"}
+    unknown = set(spec) - {"preset", "plant", "sensors", "wind", "action_latency", "motor_noise", "motor_noise_hold",
+                           "proportional"}
     if unknown:
         raise ValueError(f"config: unknown sim2real option(s) {sorted(unknown)}; known: preset, plant, sensors, "
-                         "wind, action_latency, motor_noise, motor_noise_hold")
+                         "wind, action_latency, motor_noise, motor_noise_hold, proportional")
     base = from_config(spec.pop("preset", None))
     changes = {}
     for key, cls in (("plant", PlantRandomization), ("sensors", SensorModel), ("wind", WindModel)):
@@ -368,11 +412,12 @@ def plant_draw_fields(nominal: Airframe, draw: Mapping[str, np.ndarray]) -> dict
     ct, cq, rotor = drawn_rotors(nominal, draw)
     spin = nominal.spin_directions
     tm = nominal.motor_time_constant * draw["motor_time_constant"]
-    down = tm * draw["motor_time_constant_down"]
+    nominal_down = (nominal.motor_time_constant_down or nominal.motor_time_constant) / nominal.motor_time_constant
+    down = tm * nominal_down * draw["motor_time_constant_down"]
     return {"body_mass": nominal.mass * draw["mass"],
             "body_inertia": np.asarray(nominal.inertia) * draw["inertia"],
             "body_ipos": draw["com_offset"],
             "site_pos": rotor,
             "ct": ct, "cq": cq, "spin": spin, "tm": np.full(4, tm),
-            "tm_down": np.full(4, 0.0 if draw["motor_time_constant_down"] == 1.0 else down),
+            "tm_down": np.full(4, 0.0 if down == tm else down),
             "rpm_range": np.array([nominal.rpm_min * draw["rpm_min"], nominal.rpm_max * draw["rpm_max"]])}

@@ -301,11 +301,12 @@ class Task:
         return dataclasses.replace(self, **changes)
 
     def for_airframe(self, airframe: Airframe) -> "Task":
-        """The task scaled to another airframe: the full-scale torques of (26) scaled by the
-        moments of inertia, so that a full-scale action gives the same angular acceleration as
-        on the Table I airframe (thrust is relative to hover already; positions, bounds and
-        goals stay in metres)."""
-        ratio = np.asarray(airframe.inertia) / np.asarray(Airframe().inertia)
+        """The task scaled to another airframe: each full-scale torque of (26) the same share of
+        the airframe's largest torque about that axis (:meth:`Airframe.max_body_torques`) as it is
+        of Table I's, so that a full-scale action asks as much of either airframe (thrust is
+        relative to hover already; positions, bounds and goals stay in metres; the sim-to-real
+        conditions scale in :meth:`quad_mj.tasks.sim2real.Sim2Real.for_airframe`)."""
+        ratio = airframe.max_body_torques() / Airframe().max_body_torques()
         return self.with_options(tau_scale=tuple(float(t) for t in np.asarray(self.tau_scale) * ratio))
 
 
