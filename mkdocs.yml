@@ -49,7 +49,9 @@ nav:
   - Training: training.md
   - Scaling out: scaling.md
   - Replay and visualization: replay.md
-  - Sim-to-real: sim2real.md
+  - Sim-to-real:
+      - Sim-to-real: sim2real.md
+      - The Crazyflie airframe: crazyflie.md
   - Results:
       - Results: results.md
       - The baseline controller: baseline.md

@@ -132,7 +132,7 @@ def test_a_phase_with_an_unknown_key_is_refused_before_anything_trains(tmp_path,
     assert not out.exists()
 
 
-# The old recipe (experiments/recipes/robust3d_ramp.sh with robust_phases.sh, MINUTES=20,
+# The old shell recipe (robust3d_ramp.sh with the phases of robust_phases.sh, MINUTES=20,
 # RAMP=3000000, FAST_MINUTES=15): each phase's command line, less out= and init_from=.
 OLD_BASE = ["algo=ppo", "task=goal3d", "profile=fast3d", "seed=3", "train.stop_on_success=false",
             "train.quiet=true", "resume=false"]
@@ -168,3 +168,19 @@ def test_the_robust3d_profile_composes_what_the_old_recipe_ran(tmp_path):
         assert cfg.init_from == (None if previous is None else str(tmp_path / previous))
         previous = name
     assert [c.train.max_minutes for _, c in configs] == [4, 20, 15, 15]
+
+
+def test_the_crazyflie_robust_profile_is_one_command_of_at_most_15_minutes_on_its_airframe(tmp_path, capsys):
+    from quad_mj.rl.config import airframe_of, train_task
+    from quad_mj.rl.train import warn_unholdable_plants
+    overrides = ["profile=crazyflie_robust", "seed=3", f"out={tmp_path}"]
+    configs = phase_configs(load_config(overrides), overrides)
+    assert [name for name, _ in configs] == ["nominal", "robust", "decide10ms"]
+    assert sum(c.train.max_minutes for _, c in configs) <= 15
+    assert [c.env.action_repeat for _, c in configs] == [10, 10, 2]
+    for name, cfg in configs:
+        assert cfg.env.airframe == "crazyflie" and cfg.algo.name == "ppo" and cfg.task == "goal3d", name
+        assert airframe_of(cfg).mass == 0.0306
+        warn_unholdable_plants(train_task(cfg), cfg)     # silent: the bound holds every draw of the preset
+    assert capsys.readouterr().err == ""
+    assert configs[0][1].env.sim2real is None and configs[2][1].env.sim2real == "sim2real"

@@ -207,6 +207,7 @@ def test_conditions_in_proportion_to_the_airframe_by_hand():
     np.testing.assert_allclose(scaled.plant.rotor_mismatch, (1 - 0.01 * headroom, 1 + 0.01 * headroom))
     np.testing.assert_allclose(scaled.wind.constant, (0.0, 0.3 * weight))
     assert scaled.wind.gust == pytest.approx(0.05 * weight) and scaled.wind.push_force == pytest.approx(0.5 * weight)
+    assert scaled.motor_noise == pytest.approx(0.005 * headroom)
     assert scaled.plant.motor_time_constant_down == (0.8, 1.25)   # the identified falling lag, +-20 % or so
     assert (scaled.plant.mass, scaled.plant.ct, scaled.sensors) == (SIM2REAL.plant.mass, SIM2REAL.plant.ct, SIM2REAL.sensors)
     absolute = dataclasses.replace(SIM2REAL, proportional=False)

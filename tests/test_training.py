@@ -510,11 +510,36 @@ def test_a_crazyflie_run_trains_evaluates_and_exports_on_its_airframe(tmp_path):
     from quad_mj.rl.checkpoint import run_airframe
     summary = train(tiny(tmp_path / "cf", "algo=td3", "task=goal3d", "env.airframe=crazyflie", "train.episodes=8"))
     run = Path(summary["run_dir"])
-    assert run_airframe(run).mass == pytest.approx(0.027)
+    assert run_airframe(run).mass == pytest.approx(0.0306)
     task = ckpt.run_task(run)
-    assert task.tau_scale[0] == pytest.approx(0.05 * 1.4e-5 / 0.0095)
+    from quad_mj.sim.airframe import AIRFRAMES
+    assert task.tau_scale[0] == pytest.approx(0.05 * AIRFRAMES["crazyflie"].max_body_torques()[0]
+                                              / AIRFRAMES["table1"].max_body_torques()[0])
     with pytest.raises(ValueError, match="env.airframe: unknown airframe"):
         tiny(tmp_path / "x", "env.airframe=mavic")
+    # Flown on another plant: the policy keeps its mixer (L2F's identification) on cf2x's rotors
+    from quad_mj.cli import main as cli
+    assert cli(["eval", f"checkpoint={run}", "airframe=crazyflie_foerster", "episodes=2", "record=false",
+                f"out={tmp_path / 'cf2x'}"]) == 0
+    assert (tmp_path / "cf2x" / "metrics.json").is_file()
+
+
+def test_a_policy_on_another_airframe_keeps_its_mixer_and_flies_the_plants_rotors():
+    from quad_mj.envs.core import QuadTaskCore
+    from quad_mj.sim.airframe import AIRFRAMES
+    l2f, cf2x = AIRFRAMES["crazyflie"], AIRFRAMES["crazyflie_foerster"]
+    task = get_task("goal3d").for_airframe(l2f)
+    core = QuadTaskCore(task, 2, airframe=cf2x, controller_airframe=l2f, seed=0)
+    core.reset()
+    core.step(np.zeros((2, 4)))
+    # a zero action is hover thrust by the controller's model: sqrt(0.0306 g / (4 ct_l2f)) RPM on each rotor
+    np.testing.assert_allclose(core.rpm_command, np.sqrt(0.0306 * 9.81 / (4 * l2f.ct)), rtol=1e-9)
+    # ... turned into thrust by the plant's rotors (cf2x's ct in the model), which carry 27 g: it climbs
+    np.testing.assert_allclose(core.sim.model.actuator_gainprm[:, 0], 3.16e-10)
+    alone = QuadTaskCore(task, 2, airframe=l2f, seed=0)
+    alone.reset()
+    alone.step(np.zeros((2, 4)))
+    np.testing.assert_allclose(alone.rpm_command, core.rpm_command)
 
 
 def test_table2_criterion_flies_the_nominal_pitch_flight(tmp_path):

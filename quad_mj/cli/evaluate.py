@@ -3,6 +3,14 @@
     quad-mj eval policy=pid task=pitch episodes=5 seed=0 start=0,0,0 horizon=20 out=DIR
     quad-mj eval checkpoint=RUN_DIR task=goal3d episodes=100 seed=777 out=DIR
     quad-mj eval checkpoint=RUN_DIR suite=robust out=DIR
+    quad-mj eval checkpoint=RUN_DIR airframe=crazyflie_foerster out=DIR
+
+A trained policy flies its run's airframe; ``airframe=NAME`` flies it on another plant. What
+stays the policy's: its network, its observation (rotor speeds scaled by its airframe's hover
+speed), its decision period, and its controller: the action scaling (hover thrust, torque scale)
+and the Action2RPM mixer of the airframe it was trained on, as the firmware it is exported with
+would. What is the plant's: mass, inertia, arm, rotor coefficients, motor lag and speed limits,
+spin, and the sim-to-real conditions drawn around them (in proportion to it).
 """
 
 from __future__ import annotations
@@ -36,12 +44,14 @@ SPEC = Spec(
         Option("record", "write one .rrd per flight", default="true", choices=("true", "false")),
         Option("alpha_thrust", "built-in policies: the thrust channel spans hover x (1 +- this)", kind=float,
                default_text="the task's"),
-        Option("airframe", "built-in policies: the airframe to fly", choices=tuple(AIRFRAMES),
-               default_text="table1"),
+        Option("airframe", "the plant to fly: a trained policy keeps its network, action scaling and mixer "
+                           "(its run's airframe) and flies this one; a built-in policy is tuned to it",
+               choices=tuple(AIRFRAMES), default_text="the run's (checkpoint), else table1"),
     ),
     examples=("quad-mj eval policy=pid task=pitch start=0,0,0 horizon=20 out=eval_pid",
               "quad-mj eval checkpoint=runs/ppo_goal3d_fast3d_s0 episodes=100 seed=777 out=eval_ppo",
-              "quad-mj eval checkpoint=runs/ppo_goal3d_fast3d_s0 suite=robust out=eval_robust"),
+              "quad-mj eval checkpoint=runs/ppo_goal3d_fast3d_s0 suite=robust out=eval_robust",
+              "quad-mj eval checkpoint=runs/cf_robust_s0 airframe=crazyflie_foerster suite=robust out=eval_cf2x"),
 )
 
 
@@ -61,12 +71,16 @@ def main(args: list[str]) -> int:
     robust = suite == "robust"
     episodes = p["episodes"] if "episodes" in p.given else (100 if robust else 5)
     seed = p["seed"] if "seed" in p.given else (ROBUST_SEED if robust else 0)
-    if checkpoint and ({"alpha_thrust", "airframe"} & p.given):
-        raise UsageError("alpha_thrust= and airframe= apply to built-in policies; a trained policy keeps its run's")
+    if checkpoint and "alpha_thrust" in p.given:
+        raise UsageError("alpha_thrust= applies to built-in policies; a trained policy keeps its run's")
+    controller = None
     if checkpoint:   # the task the run trained on: its observation, action repeat, variants, airframe
         task = suite_task(run_task(checkpoint, p["task"] or ("goal3d" if robust else None)), suite)
         airframe = run_airframe(checkpoint)
         policy, reset = load_policy(checkpoint, task), None
+        if p["airframe"] is not None and get_airframe(p["airframe"]) != airframe:
+            controller, airframe = airframe, get_airframe(p["airframe"])   # the policy's controller, another plant
+            print(f"quad-mj eval: the policy flies the {p['airframe']} airframe with its own action scaling and mixer")
     else:
         airframe = get_airframe(p["airframe"])
         task = suite_task(get_task(p["task"] or ("goal3d" if robust else "hover")), suite)
@@ -78,7 +92,7 @@ def main(args: list[str]) -> int:
     out = p["out"] or f"eval_{task.name}"
     result = evaluate(policy, task, episodes, out=out, record=p["record"] == "true",
                       seed=seed, start=parse_start(p["start"]), horizon=p["horizon"], reset_policy=reset,
-                      airframe=airframe)
+                      airframe=airframe, controller_airframe=controller)
     print(format_table(result["aggregate"]))
     for name, bins in result.get("breakdown", {}).items():
         print(f"  {name}: " + "; ".join(f"{label}: {b['success_rate']:.0%} held, {b['crash_rate']:.0%} crashed "

@@ -151,18 +151,25 @@ class QuadTaskCore:
     ``model`` and ``data`` (one drone): fly an existing MuJoCo model and its MjData (the
     dm_control Physics'), built with :func:`model_options` of the task; ``time_limit=False``:
     no episode ends at the task's horizon (the front end keeps its own time limit).
+
+    ``controller_airframe``: the airframe the controller believes it flies, when it is not the
+    plant's ``airframe`` (a policy flown on another airframe): its mixer turns actions into rotor
+    speeds, and its hover speed scales the observed rotor speeds; the plant, and the conditions'
+    draws around it, are ``airframe``'s.
     """
 
     def __init__(self, task: str | Task, num_envs: int = 1, *, airframe: Airframe | None = None,
                  seed: int | None = None, row_offset: int = 0, nthread: int | None = None,
-                 motor_model: str = "rpm", model=None, data=None, time_limit: bool = True):
+                 motor_model: str = "rpm", model=None, data=None, time_limit: bool = True,
+                 controller_airframe: Airframe | None = None):
         self.task = get_task(task)
         self.num_envs = int(num_envs)
         self.sim = BatchSimulator(airframe, self.num_envs, nthread=nthread, motor_model=motor_model,
                                   model=model, data=data, **model_options(self.task))
         self.airframe = self.sim.airframe
-        self._hover_rpm = self.airframe.hover_rpm      # computed once, not per observation
-        self.mixer = self.task.mixer(self.airframe)
+        self.controller_airframe = controller_airframe or self.airframe
+        self._hover_rpm = self.controller_airframe.hover_rpm      # computed once, not per observation
+        self.mixer = self.task.mixer(self.controller_airframe)
         self.row_offset = int(row_offset)
         n = self.num_envs
         self.goal = np.zeros((n, 3))

@@ -51,14 +51,15 @@ def evaluation_task(task: str | Task, horizon: float | None = None, start=None) 
 def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, start=None,
         horizon: float | None = None, airframe: Airframe | None = None,
         motor_model: str = "rpm", reset_policy: Callable[[], None] | None = None,
-        nthread: int | None = None) -> list[dict]:
+        nthread: int | None = None, controller_airframe: Airframe | None = None) -> list[dict]:
     """Fly ``episodes`` noise-free episodes at once; returns one flight dict per episode.
 
     Starts and goals are the env's first episodes for ``seed`` (the task's samplers, row k's
     generator), or ``start`` for all. A flight holds arrays sampled every Ts from t = 0 (after
     reset): time, position, goal, quaternion, euler, body_velocity, body_rates, rpm_command,
     rotor_rpm, action (NaN at t=0), reward (0 at t=0), reward_terms; and the scalars crashed,
-    end_reason, success, steps.
+    end_reason, success, steps. ``airframe``: the plant; ``controller_airframe``: the airframe
+    whose mixer turns the policy's actions into rotor speeds (default: the plant's).
     """
     if int(episodes) < 1:
         raise ValueError(f"episodes must be at least 1, got {episodes!r}")
@@ -68,7 +69,8 @@ def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, s
     starts, goals = sample_starts(task, episodes, seed)
     if reset_policy is not None:
         reset_policy()
-    rec = fly_batch(policy, task, starts, goals, task.horizon, airframe, motor_model, seed=seed, nthread=nthread)
+    rec = fly_batch(policy, task, starts, goals, task.horizon, airframe, motor_model, seed=seed, nthread=nthread,
+                    controller_airframe=controller_airframe)
     dwell = max(1, int(round(dwell_time / task.control_period)))
     flights = []
     for ep in split_episodes(rec):

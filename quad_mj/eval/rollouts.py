@@ -45,7 +45,7 @@ def _start_dict(start) -> dict:
 
 def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, seconds: float,
               airframe: Airframe | None = None, motor_model: str = "rpm", seed: int = 0,
-              nthread: int | None = None) -> dict:
+              nthread: int | None = None, controller_airframe: Airframe | None = None) -> dict:
     """Fly N drones at once through the env core; returns arrays with a leading time axis.
 
     ``starts``: N entries, each a position (3,) or a dict with any of ``position``, ``euler``,
@@ -59,6 +59,8 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
     seeds the core: under sim-to-real conditions, the plant, wind and sensor draws of each drone
     (the same draws for the same seed, so a suite flies a fixed set). ``nthread``: MuJoCo's threads for the batch (the
     core's default when None); the drones are independent, so the flights do not depend on it.
+    ``controller_airframe``: the mixer's airframe, when the policy flies a plant (``airframe``)
+    it was not made for (:class:`~quad_mj.envs.core.QuadTaskCore`).
 
     Returns a dict: ``time`` (K+1,), ``position``, ``euler``, ``velocity``, ``body_velocity``,
     ``body_rates`` (K+1, N, 3), ``quaternion`` (K+1, N, 4), ``rotor_rpm``, ``rpm_command``
@@ -75,7 +77,8 @@ def fly_batch(policy: Callable, task: str | Task, starts: Sequence, goals, secon
         raise ValueError("fly_batch needs at least one start")
     steps = control_periods(seconds)
     core = QuadTaskCore(task.with_options(dwell_time=math.inf, horizon=steps * CONTROL_PERIOD), n,
-                        airframe=airframe, motor_model=motor_model, seed=seed, nthread=nthread)
+                        airframe=airframe, motor_model=motor_model, seed=seed, nthread=nthread,
+                        controller_airframe=controller_airframe)
     core.reset()
     for i, s in enumerate(starts):
         core.sim.reset([i], **s)

@@ -228,10 +228,10 @@ class Sim2Real:
 
         * the centre-of-mass offset scales with size, the arm length's ratio;
         * the wind, gusts and pushes with weight, m g's ratio (3 % of the weight stays 3 %);
-        * the rotor mismatch with authority: its spread times the ratio of the thrust headroom
-          over hover (thrust to weight - 1), so that a mismatched rotor takes the same share of the
-          torque the airframe can make (the task's torque scale follows that share too,
-          :meth:`quad_mj.tasks.task.Task.for_airframe`);
+        * the rotor mismatch and the motor noise with authority: their spread times the ratio of
+          the thrust headroom over hover (thrust to weight - 1), so that a mismatched or noisy
+          rotor takes the same share of the torque the airframe can make (the task's torque scale
+          follows that share too, :meth:`quad_mj.tasks.task.Task.for_airframe`);
         * an airframe with an identified falling motor lag (``Airframe.motor_time_constant_down``)
           draws it within x (0.8, 1.25) of its identification, not the (1, 2) that stands in
           for an unidentified asymmetry.
@@ -257,7 +257,8 @@ class Sim2Real:
             changes["motor_time_constant_down"] = (0.8, 1.25)
         wind = dataclasses.replace(wind, constant=None if wind.constant is None else tuple(v * weight for v in wind.constant),
                                    gust=wind.gust * weight, push_force=wind.push_force * weight)
-        return dataclasses.replace(self, plant=dataclasses.replace(plant, **changes), wind=wind)
+        return dataclasses.replace(self, plant=dataclasses.replace(plant, **changes), wind=wind,
+                                   motor_noise=self.motor_noise * headroom)
 
     @property
     def active(self) -> bool:

@@ -1,0 +1,47 @@
+# @package _global_
+# A robust policy for the Crazyflie (env.airframe=crazyflie: L2F's identification) in one command
+# (docs/crazyflie.md):
+#   quad-mj train profile=crazyflie_robust seed=S out=DIR
+# PPO on goal3d with the Stage 3 profile (fast3d) in three phases, each warm-started from the one
+# before, each in DIR/NAME; DIR then holds a copy of the last phase's best policy and config
+# (quad-mj eval checkpoint=DIR suite=robust, quad-mj export checkpoint=DIR format=crazyflie). The
+# same command continues a killed schedule. At most 15 minutes of training (5 + 6 + 4); the
+# command line's overrides apply to every phase, after the phase's own. What each phase does:
+#   1. nominal:    the nominal plant, to the Stage 3 criterion (stop_on_success), at most 5 minutes;
+#   2. robust:     every training drone under the sim2real conditions in proportion to the
+#                  Crazyflie (quad_mj.tasks.sim2real.Sim2Real.for_airframe), ramped in from none
+#                  over 2M decisions, observing the position-error integral (a PI prior for its
+#                  input weights), a thrust channel of hover x (1 +- 0.8), 80 % of the roll and
+#                  pitch and 30 % of the yaw torque scale (the preset's draws need up to 0.47, 0.42
+#                  and 0.05 of it to hold level), 6 minutes;
+#   3. decide10ms: the same conditions in full, deciding every 10 ms (env.action_repeat=2, the
+#                  discount per decision 0.998 keeping fast3d's per second), 4 minutes.
+defaults:
+  - fast3d
+  - override /algo: ppo
+  - _self_
+
+task: goal3d
+env:
+  airframe: crazyflie
+
+phases:
+  - name: nominal
+    overrides: [train.max_minutes=5, train.stop_on_success=true]
+  - name: robust
+    overrides:
+      - train.max_minutes=6
+      - train.stop_on_success=false
+      - &conditions
+        - env.sim2real=sim2real
+        - env.alpha_thrust=0.8
+        - network.action_limit=[1.0,0.8,0.8,0.3]
+        - train.curriculum=null
+        - env.error_integral=0.5
+        - env.error_integral_radius=0.3
+        - optim.lr=3e-4
+      - train.init_rescale=true
+      - train.init_integral_gain=1.0
+      - "train.conditions_curriculum={scale_from: 0.0, env_steps: 2000000}"
+  - name: decide10ms
+    overrides: [train.max_minutes=4, train.stop_on_success=false, *conditions, env.action_repeat=2, optim.gamma=0.998]
