@@ -25,6 +25,7 @@ COMMANDS = {
     "export": ("quad_mj.cli.export", "main", "SPEC"),
     "export-mjcf": ("quad_mj.cli.export", "mjcf_main", "mjcf_spec"),
     "bench": ("quad_mj.cli.bench", "main", "SPEC"),
+    "crosscheck": ("quad_mj.cli.crosscheck", "main", "SPEC"),
 }
 """command -> (module, its entry point, its :class:`~quad_mj.cli.args.Spec` or a function returning it)."""
 
@@ -38,6 +39,7 @@ SUMMARIES = {
     "export": "a trained policy as ONNX or one C99 file (checkpoint=RUN format=onnx|c)",
     "export-mjcf": "write the MJCF of an airframe to a file",
     "bench": "env, learner and training speed, each as a ratio to its baseline",
+    "crosscheck": "fly a Crazyflie policy in an independent simulator (sim=l2f: L2F's Crazyflie)",
 }
 
 
