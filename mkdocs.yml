@@ -52,6 +52,7 @@ nav:
   - Sim-to-real:
       - Sim-to-real: sim2real.md
       - The Crazyflie airframe: crazyflie.md
+      - Deploying to a Crazyflie: deploy-crazyflie.md
   - Results:
       - Results: results.md
       - The baseline controller: baseline.md

@@ -310,7 +310,9 @@ def test_the_command_flies_a_checkpoint_in_l2f(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "| Success rate" in text and "quad_mj, same starts" in text and f"wrote {out / 'metrics.json'}" in text
     saved = json.loads((out / "metrics.json").read_text())
-    assert saved["crosscheck"]["steps_per_decision"] == 5 and saved["crosscheck"]["airframe"] == "crazyflie"
+    # 10 ms decisions, 5 ms of sensor latency: L2F's step falls back from 10 ms to 5 ms
+    assert saved["crosscheck"]["steps_per_decision"] == 2 and saved["crosscheck"]["dt"] == 0.005
+    assert saved["crosscheck"]["airframe"] == "crazyflie"
     assert len(list(out.glob("flight_*.rrd"))) == 2
     assert main(["crosscheck", f"checkpoint={POLICY}", "airframe=crazyflie"]) == 2          # a run keeps its own
     assert "apply to built-in policies" in capsys.readouterr().err

@@ -408,6 +408,8 @@ def test_configs_saved_by_older_versions_still_load_resume_and_warm_start(tmp_pa
     current = OmegaConf.to_container(cfg, resolve=True)
     implied = dict(ckpt.IMPLIED_BY_OLDER_CONFIGS)
     maps = [implied.pop(k) for k in ("env.randomization", "env.sensors", "env.wind")]   # None: no entries
+    # older runs flew the conditions absolute; the default scales them, which no Table I run can tell apart
+    assert implied.pop("env.proportional_conditions") is False and cfg.env.proportional_conditions is True
     assert maps == [None] * 3 and {k: OmegaConf.select(cfg, k) for k in implied} == implied   # the paper's
     assert all(v is None for k in ("randomization", "sensors", "wind") for v in cfg.env[k].values())
     task = train_task(cfg)
@@ -447,3 +449,12 @@ def test_configs_saved_by_older_versions_still_load_resume_and_warm_start(tmp_pa
     del current["network"]["critic_memory"]                # the current run's config gets no implied value
     with pytest.raises(MissingConfigKey, match="config key network.critic_memory is missing"):
         ckpt.check_compatible(old_cfg, current, run / ckpt.CHECKPOINT)
+
+
+def test_a_crazyflie_run_of_0_2_flies_the_airframe_it_trained_on():
+    """0.2's ``crazyflie`` is cf2x; a config saved before env.proportional_conditions existed says so."""
+    old = {"env": {"airframe": "crazyflie"}}
+    assert ckpt.saved_config(old).env.airframe == "crazyflie_foerster"
+    assert ckpt.saved_config(old).env.proportional_conditions is False
+    new = {"env": {"airframe": "crazyflie", "proportional_conditions": True}}
+    assert ckpt.saved_config(new).env.airframe == "crazyflie"

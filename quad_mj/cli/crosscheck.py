@@ -29,7 +29,7 @@ SPEC = Spec(
         Option("seed", "the seed of L2F's initial-state sampler", kind=int, minimum=0, default=0),
         Option("horizon", "flight length [s]", kind=float, minimum=0.0, default_text="the task's (10 s)"),
         Option("dt", "L2F's integration step [s]; the decision period must be a whole number of steps",
-               kind=float, minimum=0.0, default_text="L2F's own (0.01)"),
+               kind=float, minimum=0.0, default_text="L2F's own (0.01), or 0.005 where that does not divide the decision period and latency"),
         Option("start_motors", "the motor states at the start: l2f, L2F's sampler's (uniform in [0, 0.5] of "
                                "the command range, each motor on its own); hover, all at the hover command, as "
                                "quad_mj's episodes start", default="l2f", choices=START_MOTORS),

@@ -1,7 +1,10 @@
-"""``quad-mj export``: a trained policy out of the simulator, as ONNX or as one C99 file.
+"""``quad-mj export``: a trained policy out of the simulator, as ONNX, as one C99 file, or as a
+Crazyflie firmware app (:mod:`quad_mj.deploy.crazyflie`, which builds on the C generators here:
+:func:`c_network`, :func:`c_mixer`).
 
     quad-mj export checkpoint=RUN format=onnx out=policy.onnx
     quad-mj export checkpoint=RUN format=c out=policy.c [task=goal3d]
+    quad-mj export checkpoint=RUN format=crazyflie out=DIR [goal=x,y,z]
 
 What leaves is the deterministic actor of the run's best policy, observation -> action: the MLP,
 then the squashing onto the action bounds, ``low + (high - low) (tanh(x) + 1) / 2`` (for SAC and
@@ -25,7 +28,7 @@ from quad_mj.rl.checkpoint import load_actor, run_airframe, run_task
 from quad_mj.rl.normalization import norms_of
 from quad_mj.tasks.task import Task
 
-FORMATS = ("onnx", "c")
+FORMATS = ("onnx", "c", "crazyflie")
 _ACTIVATIONS = {nn.ReLU: "relu", nn.Tanh: "tanh", nn.ELU: "elu", nn.SiLU: "silu"}
 
 
@@ -123,12 +126,10 @@ def _c_array(name: str, values: np.ndarray) -> str:
     return f"static const float {name}{dims} = {body};"
 
 
-def to_c(policy: ExportedPolicy, task: Task, airframe, source: str) -> str:
-    """One dependency-free C99 file: the weights, ``quad_mj_policy`` and ``quad_mj_action_to_rpm``."""
-    layers = list(policy.layers)
-    act = _ACTIVATIONS[type(policy.activation)]
-    obs_dim, action_dim = layers[0].in_features, policy.action_dim
-    width = max(layer.out_features for layer in layers)
+def c_header(policy: ExportedPolicy, task: Task, source: str) -> list[str]:
+    """The comment that opens an exported C file: what ``quad_mj_policy`` takes and returns (the
+    observation layout with its units, the action's scales) and what ``quad_mj_action_to_rpm`` does."""
+    obs_dim, action_dim = policy.layers[0].in_features, policy.action_dim
     parts = ["/* quad_mj policy, exported by `quad-mj export` from " + source + ".",
              " *",
              f" * quad_mj_policy(obs, action): observation ({obs_dim} floats) -> action ({action_dim} floats) of the",
@@ -140,8 +141,23 @@ def to_c(policy: ExportedPolicy, task: Task, airframe, source: str) -> str:
               f"{tuple(task.tau_scale)} N m x a.",
               f" * One decision every {task.action_repeat} x 5 ms; quad_mj_action_to_rpm maps the full action to rotor",
               " * speeds [RPM] as the simulator's mixer does (25)-(29), for the airframe the run was trained on.",
-              " */", "", "#include <math.h>", "",
-              f"#define QUAD_MJ_OBS_DIM {obs_dim}", f"#define QUAD_MJ_ACTION_DIM {action_dim}", ""]
+              " */"]
+    return parts
+
+
+def c_network(policy: ExportedPolicy, static_buffers: bool = False) -> list[str]:
+    """C99 lines of the network: the weights (``static const float``, flash on a microcontroller),
+    the activation, ``dense`` and ``void quad_mj_policy(const float obs[QUAD_MJ_OBS_DIM], float
+    action[QUAD_MJ_ACTION_DIM])`` (the two sizes are macros the including file defines).
+
+    ``static_buffers``: the layer outputs live in static arrays rather than on the stack (a
+    firmware task's stack is small: the Crazyflie's stabilizer task has 1.8 KB), at the cost of
+    that RAM for good and of re-entrancy."""
+    layers = list(policy.layers)
+    act = _ACTIVATIONS[type(policy.activation)]
+    action_dim = policy.action_dim
+    width = max(layer.out_features for layer in layers)
+    parts = []
     for i, layer in enumerate(layers):
         w = layer.weight.detach().numpy()
         b = layer.bias.detach().numpy()
@@ -162,12 +178,20 @@ def to_c(policy: ExportedPolicy, task: Task, airframe, source: str) -> str:
               "    for (int i = 0; i < in; i++) s += w[o * in + i] * x[i];",
               "    y[o] = act ? activation(s) : s;",
               "  }",
-              "}", "",
-              "void quad_mj_policy(const float obs[QUAD_MJ_OBS_DIM], float action[QUAD_MJ_ACTION_DIM]) {",
-              f"  float a[{width}], b[{width}];"]
+              "}", ""]
+    if static_buffers:
+        parts += ["/* The layer outputs, static: no stack beyond a few words. */",
+                  f"static float layer_a[{width}], layer_b[{width}];"]
+        if policy.normalizes:
+            parts.append("static float normalized[QUAD_MJ_OBS_DIM];")
+        parts += ["", "void quad_mj_policy(const float obs[QUAD_MJ_OBS_DIM], float action[QUAD_MJ_ACTION_DIM]) {",
+                  "  float *a = layer_a, *b = layer_b;"]
+    else:
+        parts += ["void quad_mj_policy(const float obs[QUAD_MJ_OBS_DIM], float action[QUAD_MJ_ACTION_DIM]) {",
+                  f"  float a[{width}], b[{width}];"]
     src = "obs"
     if policy.normalizes:
-        parts += ["  float x[QUAD_MJ_OBS_DIM];",
+        parts += ["  float *x = normalized;" if static_buffers else "  float x[QUAD_MJ_OBS_DIM];",
                   "  for (int i = 0; i < QUAD_MJ_OBS_DIM; i++) {",
                   "    float v = (obs[i] - OBS_LOC[i]) / OBS_SCALE[i];",
                   "    x[i] = v < -OBS_CLIP ? -OBS_CLIP : (v > OBS_CLIP ? OBS_CLIP : v);",
@@ -182,30 +206,45 @@ def to_c(policy: ExportedPolicy, task: Task, airframe, source: str) -> str:
     parts += ["  for (int k = 0; k < QUAD_MJ_ACTION_DIM; k++)",
               f"    action[k] = LOW[k] + (HIGH[k] - LOW[k]) * (tanhf({src}[k]) + 1.0f) * 0.5f;",
               "}", ""]
+    return parts
+
+
+def c_mixer(task: Task, airframe) -> list[str]:
+    """C99 lines of ``void quad_mj_action_to_rpm(const float full_action[4], float rpm[4])``:
+    Action2RPM (25)-(29) of ``airframe`` with the task's thrust and torque scales, rotors in
+    quad_mj's order (1 front-left, 2 rear-left, 3 rear-right, 4 front-right for the x layout)."""
     pinv = np.asarray(airframe.allocation_pinv)
-    parts += ["/* (25)-(29): full action (a_T, a_tau_x, a_tau_y, a_tau_z), locked channels 0, -> rotor speeds [RPM]. */",
-              _c_array("PINV", pinv), "",
-              "void quad_mj_action_to_rpm(const float full_action[4], float rpm[4]) {",
-              "  float a[4], u[4];",
-              "  for (int k = 0; k < 4; k++) a[k] = full_action[k] < -1.0f ? -1.0f : (full_action[k] > 1.0f ? 1.0f : full_action[k]);",
-              f"  u[0] = {_c_float(airframe.hover_thrust)} * (1.0f + {_c_float(task.alpha_thrust)} * a[0]);",
-              f"  u[1] = {_c_float(task.tau_scale[0])} * a[1];",
-              f"  u[2] = {_c_float(task.tau_scale[1])} * a[2];",
-              f"  u[3] = {_c_float(task.tau_scale[2])} * a[3];",
-              "  for (int r = 0; r < 4; r++) {",
-              "    float w2 = PINV[r][0] * u[0] + PINV[r][1] * u[1] + PINV[r][2] * u[2] + PINV[r][3] * u[3];",
-              "    float w = sqrtf(w2 > 0.0f ? w2 : 0.0f);",
-              f"    rpm[r] = w < {_c_float(airframe.rpm_min)} ? {_c_float(airframe.rpm_min)} : "
-              f"(w > {_c_float(airframe.rpm_max)} ? {_c_float(airframe.rpm_max)} : w);",
-              "  }",
-              "}", ""]
+    return ["/* (25)-(29): full action (a_T, a_tau_x, a_tau_y, a_tau_z), locked channels 0, -> rotor speeds [RPM]. */",
+            _c_array("PINV", pinv), "",
+            "void quad_mj_action_to_rpm(const float full_action[4], float rpm[4]) {",
+            "  float a[4], u[4];",
+            "  for (int k = 0; k < 4; k++) a[k] = full_action[k] < -1.0f ? -1.0f : (full_action[k] > 1.0f ? 1.0f : full_action[k]);",
+            f"  u[0] = {_c_float(airframe.hover_thrust)} * (1.0f + {_c_float(task.alpha_thrust)} * a[0]);",
+            f"  u[1] = {_c_float(task.tau_scale[0])} * a[1];",
+            f"  u[2] = {_c_float(task.tau_scale[1])} * a[2];",
+            f"  u[3] = {_c_float(task.tau_scale[2])} * a[3];",
+            "  for (int r = 0; r < 4; r++) {",
+            "    float w2 = PINV[r][0] * u[0] + PINV[r][1] * u[1] + PINV[r][2] * u[2] + PINV[r][3] * u[3];",
+            "    float w = sqrtf(w2 > 0.0f ? w2 : 0.0f);",
+            f"    rpm[r] = w < {_c_float(airframe.rpm_min)} ? {_c_float(airframe.rpm_min)} : "
+            f"(w > {_c_float(airframe.rpm_max)} ? {_c_float(airframe.rpm_max)} : w);",
+            "  }",
+            "}", ""]
+
+
+def to_c(policy: ExportedPolicy, task: Task, airframe, source: str) -> str:
+    """One dependency-free C99 file: the weights, ``quad_mj_policy`` and ``quad_mj_action_to_rpm``."""
+    parts = c_header(policy, task, source)
+    parts += ["", "#include <math.h>", "",
+              f"#define QUAD_MJ_OBS_DIM {policy.layers[0].in_features}", f"#define QUAD_MJ_ACTION_DIM {policy.action_dim}", ""]
+    parts += c_network(policy)
+    parts += c_mixer(task, airframe)
     return "\n".join(parts)
 
 
-def export(checkpoint: str | Path, fmt: str, out: str | Path, task_name: str | None = None) -> Path:
-    """Write the run's best policy to ``out`` as ``fmt`` (onnx | c); returns the path."""
-    if fmt not in FORMATS:
-        raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+def load_exported(checkpoint: str | Path, task_name: str | None = None) -> tuple[ExportedPolicy, Task]:
+    """The run's best policy as an :class:`ExportedPolicy`, with the task it flies; refuses a
+    checkpoint whose observation or action size is not the task's (naming both layouts)."""
     task = run_task(checkpoint, task_name)
     actor, saved = load_actor(checkpoint, None)
     if saved["obs_dim"] != task.observation_dim or saved["action_dim"] != task.action_dim:
@@ -213,7 +252,21 @@ def export(checkpoint: str | Path, fmt: str, out: str | Path, task_name: str | N
                          f"{saved['action_dim']}, but task {task.name!r} with this run's observation options has the "
                          f"layout {list(task.observation_layout.names)} ({task.observation_dim} values) and "
                          f"{task.action_dim} actions; export with the task the run was trained on")
-    policy = exported_policy(actor, task.action_dim)
+    return exported_policy(actor, task.action_dim), task
+
+
+def export(checkpoint: str | Path, fmt: str, out: str | Path, task_name: str | None = None, **options) -> Path:
+    """Write the run's best policy to ``out`` as ``fmt`` (onnx | c | crazyflie); returns the path.
+    ``crazyflie`` writes a firmware app into the folder ``out`` (:func:`quad_mj.deploy.crazyflie.export_crazyflie`,
+    which takes the ``options``)."""
+    if fmt not in FORMATS:
+        raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if fmt == "crazyflie":
+        from quad_mj.deploy.crazyflie import export_crazyflie
+        return export_crazyflie(checkpoint, out, task_name, **options).folder
+    if options:
+        raise ValueError(f"format={fmt} takes no options {sorted(options)} (they are format=crazyflie's)")
+    policy, task = load_exported(checkpoint, task_name)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     if fmt == "onnx":

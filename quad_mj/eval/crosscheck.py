@@ -294,6 +294,11 @@ class ObservationBuilder:
                                                      self.task.error_integral, self.task.error_integral_radius)
 
 
+def _divides(seconds: float, dt: float) -> bool:
+    ratio = seconds / dt
+    return abs(ratio - round(ratio)) <= 1e-6 * max(1.0, ratio)
+
+
 def whole_steps(seconds: float, dt: float, what: str) -> int:
     """``seconds`` as a whole number of steps of ``dt``; a ValueError saying what to pass otherwise."""
     ratio = seconds / dt
@@ -399,11 +404,14 @@ def fly_l2f(policy: Policy, task: str | Task, airframe: str | Airframe, episodes
         raise ValueError(f"horizon must be a positive number of seconds, got {horizon!r}")
     n = int(episodes)
     sim = L2FSimulator(n, seed=seed, dt=dt)
+    latency = task.sim2real.sensors.latency
+    if dt is None and not all(_divides(k * CONTROL_PERIOD, sim.dt) for k in (task.action_repeat, latency or 1)):
+        # L2F's own step does not divide the policy's timing: its step halved to the control period
+        sim = L2FSimulator(n, seed=seed, dt=CONTROL_PERIOD)
     parameters = sim.parameters()
     adapter = L2FAdapter.for_airframe(airframe, parameters)
     h = sim.dt
     per_decision = whole_steps(task.action_repeat * CONTROL_PERIOD, h, "the policy's decision period")
-    latency = task.sim2real.sensors.latency
     latency_steps = whole_steps(latency * CONTROL_PERIOD, h, "the observation latency") if latency else 0
     steps = max(1, int(round(seconds / h)))
     dwell_time = task.dwell_time if math.isfinite(task.dwell_time) else 1.0

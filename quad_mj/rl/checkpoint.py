@@ -69,7 +69,7 @@ IMPLIED_BY_OLDER_CONFIGS = {
     "env.airframe": "table1", "network.observation_norm_clip": 10.0, "env.horizon": None, "env.dwell_time": None,
     "env.crash_penalty": 0.0, "env.alpha_thrust": None, "env.sim2real": None, "env.randomization": None,
     "env.sensors": None, "env.wind": None, "env.action_latency": None, "env.motor_noise": None,
-    "env.motor_noise_hold": None}
+    "env.motor_noise_hold": None, "env.proportional_conditions": False}
 """Migration table of saved configs: for each key added to ``experiments/`` after some runs were
 saved, what a config written before the key existed implies (how that older version behaved,
 which the key's value in config.yaml reproduces). It is read for saved configs only (a
@@ -194,6 +194,8 @@ def saved_config(saved: dict) -> DictConfig:
     for dotted, value in IMPLIED_BY_OLDER_CONFIGS.items():
         if _get(saved, dotted) is _ABSENT:
             OmegaConf.update(cfg, dotted, value, force_add=True)
+    if _get(saved, "env.proportional_conditions") is _ABSENT and _get(saved, "env.airframe") == "crazyflie":
+        cfg.env.airframe = "crazyflie_foerster"      # 0.2's crazyflie: cf2x (quad_mj 0.3 names L2F's so)
     return cfg
 
 

@@ -13,13 +13,13 @@ env:
   horizon: null
   dwell_time: null
   crash_penalty: -10000.0
-  action_repeat: 10
+  action_repeat: 2
   position_error_clip: 1.0
-  alpha_thrust: null
+  alpha_thrust: 0.8
   action_history: 0
-  error_integral: 0.0
-  error_integral_radius: null
-  sim2real: null
+  error_integral: 0.5
+  error_integral_radius: 0.3
+  sim2real: sim2real
   proportional_conditions: true
   randomization:
     preset: null
@@ -50,17 +50,15 @@ env:
   motor_noise_hold: null
 train:
   episodes: 1000000
-  max_minutes: 20
+  max_minutes: 4
   threads: null
-  stop_on_success: true
+  stop_on_success: false
   init_rescale: false
   init_integral_gain: 0.0
   success_final_error: 0.1
   success_rate: 0.9
   criterion: null
-  curriculum:
-    goal_scale_from: 0.1
-    env_steps: 3000000
+  curriculum: null
   conditions_curriculum: null
   progress: true
   quiet: true
@@ -80,9 +78,9 @@ collector:
     slurm_mem: null
   ray_address: null
 optim:
-  lr: 0.001
+  lr: 0.0003
   batch_size: 256
-  gamma: 0.99
+  gamma: 0.998
   polyak: 0.005
   utd_ratio: 0.25
   n_steps: 1
@@ -102,9 +100,9 @@ network:
   critic_memory: false
   action_limit:
   - 1.0
-  - 0.2
-  - 0.2
-  - 0.2
+  - 0.8
+  - 0.8
+  - 0.3
   observation_norm: false
   observation_norm_clip: 10.0
   critic_hidden_sizes: null
