@@ -343,6 +343,24 @@ def block_precision(page: Path) -> str:
     return text + "\n\n" + source(page, "precision")
 
 
+def block_crazyflie(page: Path) -> str:
+    d = load("crazyflie")["data"]
+    sched, target = d["schedule"], d["target"]
+    rows = [[f"phase {p['name']}", seconds(p["wall_time_s"]), mega(p["decisions"], 2), p["stop_reason"]]
+            for p in sched["phases"]]
+    text = table(["seed " + str(sched["seed"]), "wall time", "decisions", "ended"], rows, "lrrl")
+    s = sched["suite"]
+    text += (f"\n\nThe robustness suite of its policy: {pct(s['held_pct'])} held, {pct(s['crashed_pct'])} crashed, "
+             f"median final error {cm(s['final_error_median_m'])} (the target: {pct(target['held_pct'])} held, "
+             f"no crash, {cm(target['final_error_median_m'])}).\n\n")
+    rows = [[c["start_motors"], f"{pct(c['l2f']['held_pct'])} / {pct(c['l2f']['crashed_pct'])} / {cm(c['l2f']['final_error_median_m'])}",
+             f"{pct(c['quad_mj_same_starts']['held_pct'])} / {pct(c['quad_mj_same_starts']['crashed_pct'])} / "
+             f"{cm(c['quad_mj_same_starts']['final_error_median_m'])}", pct(c["same_outcome_pct"])] for c in d["crosscheck"]]
+    text += table(["L2F's starts, motors", "in L2F: held / crashed / median error", "in quad_mj, the same starts",
+                   "same outcome"], rows, "lrrr")
+    return text + "\n\n" + source(page, "crazyflie")
+
+
 def suite_cells(s: dict) -> list[str]:
     return [pct(s["held_pct"]), pct(s["crashed_pct"]), metres(s["final_error_median_m"]),
             " / ".join(pct(x) for x in s["held_by_mass_pct"]), " / ".join(pct(x) for x in s["held_pushed_pct"])]
@@ -500,6 +518,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "offpolicy-speed": block_offpolicy_speed,
     "paper-cost": block_paper_cost,
     "checkpoint-cost": block_checkpoint_cost,
+    "crazyflie": block_crazyflie,
 }
 """Block name -> its renderer (the page it goes into, for relative links -> Markdown)."""
 
@@ -510,7 +529,7 @@ SOURCES = {
     "robust-suite": ("robust",), "robust-recipe": ("robust",), "robust-ablation": ("robust_ablation",),
     "bench": ("speed",), "physics_speed": ("physics_speed",),
     "physics_accuracy_speed": ("physics_accuracy_speed",), "offpolicy-speed": ("offpolicy_speed",), "paper-cost": ("training_costs",),
-    "checkpoint-cost": ("training_costs",),
+    "checkpoint-cost": ("training_costs",), "crazyflie": ("crazyflie",),
 }
 """Block name -> the results files it reads."""
 
