@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from quad_mj.eval.evaluation import BASELINE_NAMES, fly, make_policy
-from quad_mj.rl.checkpoint import load_policy, run_task
+from quad_mj.rl.checkpoint import load_policy, run_airframe, run_task
 from quad_mj.rl.evaluate import ROBUST_SEED
 from quad_mj.tasks.sim2real import NOMINAL, ROBUST_SUITE, SensorModel, leave_one_out
 from quad_mj.tasks.task import get_task
@@ -61,6 +61,7 @@ def main(argv: list[str]) -> int:
     if not builtin and not Path(who).is_dir():
         raise SystemExit(f"{who!r} is neither a run directory nor a built-in policy (pid, pid_integral)")
     base = get_task("goal3d") if builtin else run_task(who, "goal3d")
+    airframe = None if builtin else run_airframe(who)          # a run flies its own airframe
     if builtin and len(argv) > 1:
         base = base.with_options(alpha_thrust=float(argv[1]))
     print(f"{who}: robustness suite, seed {ROBUST_SEED}, 100 flights per row")
@@ -69,7 +70,7 @@ def main(argv: list[str]) -> int:
     for name, conditions in {("(all)" if alone else "(none)"): ROBUST_SUITE, **rows}.items():
         task = base.with_options(sim2real=conditions)
         policy, reset = make_policy(who, task) if builtin else (load_policy(who, task), None)
-        r = suite_row(fly(policy, task, 100, seed=ROBUST_SEED, reset_policy=reset))
+        r = suite_row(fly(policy, task, 100, seed=ROBUST_SEED, reset_policy=reset, airframe=airframe))
         print(f"{name:16s} {r['held']:5.0%} {r['crashed']:7.0%} {r['final']:7.3f} {r['offset']:7.3f} {r['wander']:7.3f}",
               flush=True)
     return 0

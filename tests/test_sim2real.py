@@ -209,7 +209,11 @@ def test_conditions_in_proportion_to_the_airframe_by_hand():
     assert scaled.wind.gust == pytest.approx(0.05 * weight) and scaled.wind.push_force == pytest.approx(0.5 * weight)
     assert scaled.motor_noise == pytest.approx(0.005 * headroom)
     assert scaled.plant.motor_time_constant_down == (0.8, 1.25)   # the identified falling lag, +-20 % or so
-    assert (scaled.plant.mass, scaled.plant.ct, scaled.sensors) == (SIM2REAL.plant.mass, SIM2REAL.plant.ct, SIM2REAL.sensors)
+    np.testing.assert_allclose(scaled.plant.mass, (1 - 0.2 * headroom, 1 + 0.2 * headroom))
+    np.testing.assert_allclose(scaled.plant.ct, (1 - 0.1 * headroom, 1 + 0.1 * headroom))
+    np.testing.assert_allclose(scaled.plant.rpm_max, (1 - 0.05 * headroom, 1 + 0.05 * headroom))
+    assert (scaled.plant.inertia, scaled.plant.cq, scaled.plant.motor_time_constant, scaled.sensors) == (
+        SIM2REAL.plant.inertia, SIM2REAL.plant.cq, SIM2REAL.plant.motor_time_constant, SIM2REAL.sensors)
     absolute = dataclasses.replace(SIM2REAL, proportional=False)
     assert absolute.for_airframe(cf) is absolute
 

@@ -12,8 +12,8 @@
 #                  Crazyflie (quad_mj.tasks.sim2real.Sim2Real.for_airframe), ramped in from none
 #                  over 2M decisions, observing the position-error integral (a PI prior for its
 #                  input weights), a thrust channel of hover x (1 +- 0.8), 80 % of the roll and
-#                  pitch and 30 % of the yaw torque scale (the preset's draws need up to 0.47, 0.42
-#                  and 0.05 of it to hold level), 6 minutes;
+#                  pitch and 30 % of the yaw torque scale (the preset's draws need up to 0.38, 0.38
+#                  and 0.04 of it to hold level), 6 minutes;
 #   3. decide10ms: the same conditions in full, deciding every 10 ms (env.action_repeat=2, the
 #                  discount per decision 0.998 keeping fast3d's per second), 4 minutes.
 defaults:

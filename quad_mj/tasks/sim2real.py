@@ -232,12 +232,17 @@ class Sim2Real:
           the thrust headroom over hover (thrust to weight - 1), so that a mismatched or noisy
           rotor takes the same share of the torque the airframe can make (the task's torque scale
           follows that share too, :meth:`quad_mj.tasks.task.Task.for_airframe`);
+        * the draws that move the hover thrust against the thrust there is (the mass, c_t and
+          rpm_max multipliers) with authority too: their spread about 1 times the same ratio, so
+          that the heaviest, thrust-poorest draw takes the same share of the headroom (Table I's
+          +-20 % mass leaves a drone of thrust to weight 4.8 at least 3.3; on a Crazyflie of 1.5
+          it would leave 1.06, which cannot turn);
         * an airframe with an identified falling motor lag (``Airframe.motor_time_constant_down``)
           draws it within x (0.8, 1.25) of its identification, not the (1, 2) that stands in
           for an unidentified asymmetry.
 
-        Multipliers (mass, inertia, c_t, ...), the sensors and the latencies stay as they are. The
-        Table I airframe gets ``self`` back."""
+        The other multipliers (inertia, arm, c_q, motor lag, rpm_min), the sensors and the
+        latencies stay as they are. The Table I airframe gets ``self`` back."""
         reference = Airframe()
         if not self.proportional or not self.active:
             return self
@@ -251,8 +256,9 @@ class Sim2Real:
         changes = {}
         if plant.com_offset is not None:
             changes["com_offset"] = tuple(v * size for v in plant.com_offset)
-        if plant.rotor_mismatch is not None:
-            changes["rotor_mismatch"] = tuple(1.0 + (v - 1.0) * headroom for v in plant.rotor_mismatch)
+        for name in ("rotor_mismatch", "mass", "ct", "rpm_max"):
+            if getattr(plant, name) is not None:
+                changes[name] = tuple(1.0 + (v - 1.0) * headroom for v in getattr(plant, name))
         if plant.motor_time_constant_down is not None and airframe.motor_time_constant_down is not None:
             changes["motor_time_constant_down"] = (0.8, 1.25)
         wind = dataclasses.replace(wind, constant=None if wind.constant is None else tuple(v * weight for v in wind.constant),
