@@ -63,7 +63,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from quad_mj.envs.periods import PERIOD_TERMS, PeriodKernel, kinematics_now
-from quad_mj.eval.evaluation import flight_metrics
+from quad_mj.eval.evaluation import flight_metrics, json_default
 from quad_mj.eval.metrics import aggregate
 from quad_mj.eval.recording import safe_record_flight
 from quad_mj.eval.rollouts import episodes as split_episodes
@@ -619,7 +619,7 @@ def crosscheck(policy: Policy, task: str | Task, airframe: str | Airframe, episo
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(result, indent=2, default=_json_default))
+        (out / "metrics.json").write_text(json.dumps(result, indent=2, default=json_default))
         write_rows(out / "flights.csv", rows, result.get("quad_mj", {}).get("episodes"))
         if record:
             af = AIRFRAMES[setup["airframe"]] if not isinstance(airframe, Airframe) else airframe
@@ -673,10 +673,3 @@ def write_rows(path: Path, rows: list[dict], same: list[dict] | None = None) -> 
                         f"{np.linalg.norm(s['angular_velocity']):.3f}",
                         *((o["success"], o["crashed"], f"{o['final_error']:.4f}") if o else ("", "", ""))])
 
-
-def _json_default(value):
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON serializable: {type(value).__name__}")

@@ -155,7 +155,7 @@ def evaluate(policy: Policy, task: str | Task, episodes: int = 5, *, out: str | 
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "metrics.json").write_text(json.dumps(result, indent=2, default=_json_default))
+        (out / "metrics.json").write_text(json.dumps(result, indent=2, default=json_default))
         if record:
             result["recordings"] = record_flights(flights, out, get_task(task).name)
     result["flights"] = flights
@@ -173,7 +173,8 @@ def record_flights(flights: list[dict], out: Path, task_name: str, prefix: str =
     return paths
 
 
-def _json_default(value):
+def json_default(value):
+    """``json.dumps(default=...)`` for numpy scalars and arrays."""
     if isinstance(value, (np.floating, np.integer, np.bool_)):
         return value.item()
     if isinstance(value, np.ndarray):
