@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from pathlib import Path
 
 import pytest
 import torch
@@ -97,3 +98,16 @@ def test_a_truncated_checkpoint_says_so(run, tmp_path):
     bad.write_bytes((run / ckpt.CHECKPOINT).read_bytes()[:1000])
     with pytest.raises(ValueError, match="corrupt or truncated"):
         ckpt.safe_torch_load(bad)
+
+
+def test_a_checkpoint_whose_observation_layout_differs_is_refused_naming_the_fields(tmp_path):
+    """Four rotor speeds and one earlier action are both four numbers: the size alone cannot tell them apart."""
+    from quad_mj.rl.checkpoint import load_actor, run_task
+    run = Path(__file__).parent / "data" / "crazyflie_policy"
+    task = run_task(run)
+    load_actor(run, task)                                   # its own layout loads
+    assert task.rotor_speed_observation and task.action_history == 0
+    other = task.with_options(rotor_speed_observation=False, action_history=1)
+    assert other.observation_dim == task.observation_dim
+    with pytest.raises(ValueError, match=r"rotor_speed \(4\).*action_history \(4\)"):
+        load_actor(run, other)

@@ -264,6 +264,13 @@ def load_actor(run_dir: str | Path, task: Task | None = None):
     if task is not None and (task.observation_dim != obs_dim or task.action_dim != action_dim):
         raise ValueError(f"run {run_dir} was trained with obs/action dims ({obs_dim}, {action_dim}); "
                          f"task {task.name!r} has ({task.observation_dim}, {task.action_dim})")
+    if task is not None:     # the same size is not enough: the same fields, in the same order
+        trained = list(train_task(cfg).observation_layout)
+        if trained != list(task.observation_layout):
+            show = lambda fields: ", ".join(f"{name} ({size})" for name, size in fields)
+            raise ValueError(f"run {run_dir} observes [{show(trained)}]; task {task.name!r} observes "
+                             f"[{show(task.observation_layout)}]: fly it with the run's own observation options "
+                             "(env.rotor_speed_observation, env.action_history, env.error_integral)")
     make = make_stochastic_actor if cfg.algo.name in ("sac", "ppo") else make_deterministic_actor
     actor = make(obs_dim, action_dim, cfg)
     actor.load_state_dict(saved["actor"] if "actor" in saved else _actor_state(saved["loss"]))
