@@ -175,12 +175,13 @@ def test_the_crazyflie_robust_profile_is_one_command_of_at_most_15_minutes_on_it
     from quad_mj.rl.train import warn_unholdable_plants
     overrides = ["profile=crazyflie_robust", "seed=3", f"out={tmp_path}"]
     configs = phase_configs(load_config(overrides), overrides)
-    assert [name for name, _ in configs] == ["nominal", "robust", "decide10ms"]
+    assert [name for name, _ in configs] == ["nominal", "robust"]
     assert sum(c.train.max_minutes for _, c in configs) <= 15
-    assert [c.env.action_repeat for _, c in configs] == [10, 10, 2]
+    assert [c.env.action_repeat for _, c in configs] == [10, 10]
+    assert configs[0][1].train.stop_on_success and not configs[1][1].train.stop_on_success
     for name, cfg in configs:
         assert cfg.env.airframe == "crazyflie" and cfg.algo.name == "ppo" and cfg.task == "goal3d", name
         assert airframe_of(cfg).mass == 0.0306
         warn_unholdable_plants(train_task(cfg), cfg)     # silent: the bound holds every draw of the preset
     assert capsys.readouterr().err == ""
-    assert configs[0][1].env.sim2real is None and configs[2][1].env.sim2real == "sim2real"
+    assert configs[0][1].env.sim2real is None and configs[1][1].env.sim2real == "sim2real"

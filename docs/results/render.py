@@ -345,17 +345,23 @@ def block_precision(page: Path) -> str:
 
 def block_crazyflie(page: Path) -> str:
     d = load("crazyflie")["data"]
-    sched, target = d["schedule"], d["target"]
-    rows = [[f"phase {p['name']}", seconds(p["wall_time_s"]), mega(p["decisions"], 2), p["stop_reason"]]
-            for p in sched["phases"]]
-    text = table(["seed " + str(sched["seed"]), "wall time", "decisions", "ended"], rows, "lrrl")
-    s = sched["suite"]
-    text += (f"\n\nThe robustness suite of its policy: {pct(s['held_pct'])} held, {pct(s['crashed_pct'])} crashed, "
-             f"median final error {cm(s['final_error_median_m'])} (the target: {pct(target['held_pct'])} held, "
-             f"no crash, {cm(target['final_error_median_m'])}).\n\n")
+    target = d["target"]
+    rows = []
+    for r in d["seeds"]:
+        phase = {p["name"]: p for p in r["phases"]}
+        s = r["suite"]
+        rows.append([str(r["seed"]), f"{seconds(phase['nominal']['wall_time_s'])} ({phase['nominal']['stop_reason']})",
+                     seconds(phase["robust"]["wall_time_s"]), mega(r["decisions"], 2), pct(s["held_pct"]),
+                     pct(s["crashed_pct"]), cm(s["final_error_median_m"]), "yes" if r["meets_target"] else "no"])
+    text = table(["seed", "nominal phase", "robust phase", "decisions", "held", "crashed", "median final error",
+                  "meets the target"], rows, "lrrrrrrl")
+    met = sum(r["meets_target"] for r in d["seeds"])
+    text += (f"\n\nThe target: {pct(target['held_pct'])} held, no crash, median final error at most "
+             f"{cm(target['final_error_median_m'])}; met on {met} of {len(d['seeds'])} seeds.\n\n")
     rows = [[c["start_motors"], f"{pct(c['l2f']['held_pct'])} / {pct(c['l2f']['crashed_pct'])} / {cm(c['l2f']['final_error_median_m'])}",
              f"{pct(c['quad_mj_same_starts']['held_pct'])} / {pct(c['quad_mj_same_starts']['crashed_pct'])} / "
              f"{cm(c['quad_mj_same_starts']['final_error_median_m'])}", pct(c["same_outcome_pct"])] for c in d["crosscheck"]]
+    text += f"In L2F ({d['crosscheck_policy']}), 100 of L2F's starts:\n\n"
     text += table(["L2F's starts, motors", "in L2F: held / crashed / median error", "in quad_mj, the same starts",
                    "same outcome"], rows, "lrrr")
     return text + "\n\n" + source(page, "crazyflie")

@@ -2,20 +2,26 @@
 # A robust policy for the Crazyflie (env.airframe=crazyflie: L2F's identification) in one command
 # (docs/crazyflie.md):
 #   quad-mj train profile=crazyflie_robust seed=S out=DIR
-# PPO on goal3d with the Stage 3 profile (fast3d) in three phases, each warm-started from the one
-# before, each in DIR/NAME; DIR then holds a copy of the last phase's best policy and config
+# PPO on goal3d with the Stage 3 profile (fast3d) in two phases, the second warm-started from the
+# first, each in DIR/NAME; DIR then holds a copy of the last phase's best policy and config
 # (quad-mj eval checkpoint=DIR suite=robust, quad-mj export checkpoint=DIR format=crazyflie). The
-# same command continues a killed schedule. At most 15 minutes of training (5 + 6 + 4); the
-# command line's overrides apply to every phase, after the phase's own. What each phase does:
-#   1. nominal:    the nominal plant, to the Stage 3 criterion (stop_on_success), at most 5 minutes;
-#   2. robust:     every training drone under the sim2real conditions in proportion to the
-#                  Crazyflie (quad_mj.tasks.sim2real.Sim2Real.for_airframe), ramped in from none
-#                  over 2M decisions, observing the position-error integral (a PI prior for its
-#                  input weights), a thrust channel of hover x (1 +- 0.8), 80 % of the roll and
-#                  pitch and 30 % of the yaw torque scale (the preset's draws need up to 0.38, 0.38
-#                  and 0.04 of it to hold level), 6 minutes;
-#   3. decide10ms: the same conditions in full, deciding every 10 ms (env.action_repeat=2, the
-#                  discount per decision 0.998 keeping fast3d's per second), 4 minutes.
+# same command continues a killed schedule. At most 15 minutes of training (5 + 10); the command
+# line's overrides apply to every phase, after the phase's own. What each phase does:
+#   1. nominal: the nominal plant, to the Stage 3 criterion (stop_on_success), at most 5 minutes;
+#   2. robust:  every training drone under the sim2real conditions in proportion to the Crazyflie
+#               (quad_mj.tasks.sim2real.Sim2Real.for_airframe), ramped in from none over 2M
+#               decisions (train.conditions_curriculum; latencies are on from the start),
+#               observing the position-error integral (env.error_integral, growing only within
+#               0.3 m of the goal; a PI prior for its input weights: train.init_integral_gain), a
+#               thrust channel of hover x (1 +- 0.8), 80 % of the roll and pitch and 30 % of the
+#               yaw torque scale (the preset's draws need up to 0.38, 0.38 and 0.04 of it to hold
+#               level, quad_mj.tasks.sim2real.holding_command), the warm-started actor's mean rows
+#               scaled so that it first commands what the nominal one did (train.init_rescale),
+#               PPO's learning rate at 3e-4, deciding every 50 ms as fast3d does, and a crash
+#               penalty of -100000 (fast3d's -10000 is less than a 10 s flight far from its goal
+#               under the conditions costs: on seed 0 the policy learnt to crash at once); 10 minutes.
+#               On the tuning seed a phase deciding every 10 ms after it gained nothing the
+#               robust phase could not reach in the same minutes (docs/results-log.md).
 defaults:
   - fast3d
   - override /algo: ppo
@@ -30,18 +36,16 @@ phases:
     overrides: [train.max_minutes=5, train.stop_on_success=true]
   - name: robust
     overrides:
-      - train.max_minutes=6
+      - train.max_minutes=10
       - train.stop_on_success=false
-      - &conditions
-        - env.sim2real=sim2real
-        - env.alpha_thrust=0.8
-        - network.action_limit=[1.0,0.8,0.8,0.3]
-        - train.curriculum=null
-        - env.error_integral=0.5
-        - env.error_integral_radius=0.3
-        - optim.lr=3e-4
+      - env.crash_penalty=-100000.0
+      - env.sim2real=sim2real
+      - env.alpha_thrust=0.8
+      - network.action_limit=[1.0,0.8,0.8,0.3]
+      - train.curriculum=null
+      - env.error_integral=0.5
+      - env.error_integral_radius=0.3
+      - optim.lr=3e-4
       - train.init_rescale=true
       - train.init_integral_gain=1.0
       - "train.conditions_curriculum={scale_from: 0.0, env_steps: 2000000}"
-  - name: decide10ms
-    overrides: [train.max_minutes=4, train.stop_on_success=false, *conditions, env.action_repeat=2, optim.gamma=0.998]
