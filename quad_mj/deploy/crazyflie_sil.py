@@ -28,7 +28,7 @@ from quad_mj.deploy.crazyflie import MOTOR_QUADRANTS, THRUST_MAX, TICK
 from quad_mj.envs.periods import kinematics_now
 from quad_mj.sim.model import CONTROL_PERIOD, ROTOR_NAMES, build_model
 from quad_mj.sim.physics import act_from_rpm, quat_from_euler_zyx, rotor_rpm_from_act
-from quad_mj.tasks.task import Task, integrate_error, observation
+from quad_mj.tasks.task import Task, integrate_error, observation, shift_action_history
 
 HARNESS_C = r"""/* quad_mj SIL harness: one stabilizer tick of the exported controller from flat arrays. */
 #include <string.h>
@@ -262,8 +262,7 @@ def fly_python(policy, task: Task, airframe, start: dict, goal, seconds: float, 
             action = np.asarray(policy(obs), float).reshape(1, task.action_dim)
             full, rpm = mixer.command(action)
             if history is not None:
-                history[:, 1:] = history[:, :-1]
-                history[:, 0] = previous
+                shift_action_history(history, previous)
             previous = full
             actions.append(full[0].copy())
             data.ctrl[:] = act_from_rpm(rpm[0], airframe.ct, motor_model)

@@ -25,7 +25,7 @@ from quad_mj.envs.periods import PERIOD_TERMS, DecisionOutcome, PeriodKernel, ki
 from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.sim.physics import BatchSimulator, Periods
 from quad_mj.tasks.layout import Layout
-from quad_mj.tasks.task import EndReason, Task, get_task, integrate_error, observation
+from quad_mj.tasks.task import EndReason, Task, get_task, integrate_error, observation, shift_action_history
 
 
 @dataclasses.dataclass(frozen=True)
@@ -310,8 +310,7 @@ class QuadTaskCore:
         # refuses a NaN or inf action before writing anything; the history moves only after it.
         self._mix()                         # self._action -> self.previous_action, self._rpm
         if before is not None:              # the actions before the previous one
-            self.action_history[:, 1:] = self.action_history[:, :-1]
-            self.action_history[:, 0] = before
+            shift_action_history(self.action_history, before)
         k = self.task.action_repeat if periods is None else int(periods)
         conditions = self.conditions
         active = conditions.active                  # on the nominal plant: none of its calls

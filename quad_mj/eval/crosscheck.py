@@ -73,7 +73,8 @@ from quad_mj.sim.mixer import check_action
 from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.sim.physics import Periods, body_velocity, euler_zyx
 from quad_mj.tasks.sim2real import NOMINAL, SensorModel
-from quad_mj.tasks.task import EndReason, Task, crashed, get_task, integrate_error, observation
+from quad_mj.tasks.task import (EndReason, Task, crashed, get_task, integrate_error, observation,
+                             shift_action_history)
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -271,8 +272,7 @@ class ObservationBuilder:
     def act(self, full_action: np.ndarray) -> None:
         """A decision's full (clipped) action: the actions before it move down the history."""
         if self.action_history is not None:
-            self.action_history[:, 1:] = self.action_history[:, :-1]
-            self.action_history[:, 0] = self.previous_action
+            shift_action_history(self.action_history, self.previous_action)
         self.previous_action[:] = full_action
 
     def measure(self, step_kinematics: np.ndarray, last: int | None = None) -> np.ndarray:
@@ -301,12 +301,10 @@ def _divides(seconds: float, dt: float) -> bool:
 
 def whole_steps(seconds: float, dt: float, what: str) -> int:
     """``seconds`` as a whole number of steps of ``dt``; a ValueError saying what to pass otherwise."""
-    ratio = seconds / dt
-    k = int(round(ratio))
-    if abs(ratio - k) > 1e-6 * max(1.0, ratio):
+    if not _divides(seconds, dt):
         raise ValueError(f"{what} ({seconds * 1e3:g} ms) is not a whole number of L2F steps of {dt * 1e3:g} ms: "
                          f"give dt= a step that divides it (dt={CONTROL_PERIOD:g} divides every decision period)")
-    return k
+    return int(round(seconds / dt))
 
 
 # ---- the simulator ----------------------------------------------------------------------------

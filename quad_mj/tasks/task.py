@@ -393,6 +393,14 @@ def observation(position_error: np.ndarray, euler: np.ndarray, body_velocity: np
     return np.concatenate(parts, axis=-1, out=np.empty(n + (layout.size,), np.float32), casting="same_kind")
 
 
+def shift_action_history(history: np.ndarray, previous: np.ndarray) -> None:
+    """One decision's move of the action history (n, h, 4), in place: every entry one older, the
+    full action before this decision's (``previous``, (n, 4)) in front. The env core, the L2F
+    crosscheck and the firmware controller's reference keep the memory this one way."""
+    history[:, 1:] = history[:, :-1]
+    history[:, 0] = previous
+
+
 def integrate_error(integral: np.ndarray, position_error: np.ndarray, dt: float, clip: float,
                     radius: float = math.inf) -> np.ndarray:
     """One decision's step of the observed position-error integral (N, 3) [m s]: ``integral +
