@@ -27,13 +27,20 @@ env:
   dwell_time: null     # a training episode ends as a success after this long in the goal ball [s];
                        # null = the task's (1 s); inf = never (episodes run the horizon, as evaluations do)
   crash_penalty: 0.0   # reward on an out-of-bounds step; 0 = the paper's reward (docs/tasks.md)
+  reward_weights: null # a reward variant: any of quad_mj.tasks.reward.RewardWeights' fields over the paper's,
+                       # e.g. {beta: 10.0} (a narrower distance well, docs/tasks.md); null = the paper's weights
   action_repeat: 1     # control periods each action is held; 1 = the paper (docs/tasks.md)
   position_error_clip: null  # observed position error clipped to this norm [m]; null = the paper
+  torque_scale: null   # multipliers (roll, pitch, yaw) of the task's full-scale torques of (26); null = the task's
   alpha_thrust: null   # alpha_T of (25): the thrust channel spans hover x (1 +- alpha_T); null = the task's
                        # (the paper's 0.2); 0.5 leaves authority for a +-20 % mass error (docs/sim2real.md)
   action_history: 0    # observation option: the full actions before the previous one (L2F: 16-32)
   error_integral: 0.0  # observation option: the position-error integral [m s], clipped to +-this; 0 = off
   error_integral_radius: null  # the integral grows only while the error norm is within this [m]; null = always
+  initial_state: null  # the starts drawn in training, over the task's (quad_mj.tasks.InitialStateSampler):
+                       # any of position_std, euler_std, rate_std, velocity_std (x, y, z), rotation_max [rad],
+                       # rotor_speed [low, high] x hover; e.g. L2F's starts (docs/crazyflie.md). The suites
+                       # of quad-mj eval fly the task's own starts
   # Sim-to-real conditions (docs/sim2real.md), all off by default: the paper's exact plant.
   # env.sim2real=sim2real turns on the documented preset of every one; each can also be set alone.
   sim2real: null
@@ -137,6 +144,8 @@ optim:
                        # module's own parameters (native), or the module called as it is (docs/training.md)
   compile: false       # torch.compile of the loss computation: false | true | a mode | a backend name;
                        # 7-13 s of warm-up, worth it for PPO runs beyond ~2 minutes
+  lr_end: null         # the learning rate goes linearly from lr to this over the run's budget (train.episodes
+                       # or train.max_minutes, whichever ends first); null = lr throughout
   fused_adam: true     # the fused CPU Adam kernel (same algorithm)
 
 network:

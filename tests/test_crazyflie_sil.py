@@ -24,7 +24,7 @@ import yaml
 from quad_mj.deploy import crazyflie
 from quad_mj.deploy.crazyflie import THRUST_MAX, export_crazyflie, motor_rotor_order
 from quad_mj.deploy.crazyflie_sil import (SilController, compile_app, compiler, fly_firmware, fly_python,
-                                          motor_actuators, rounding_envelope)
+                                          motor_actuators)
 from quad_mj.deploy.export import export
 from quad_mj.envs.core import QuadTaskCore
 from quad_mj.envs.periods import kinematics_now

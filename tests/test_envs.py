@@ -15,6 +15,7 @@ from quad_mj import suite
 from quad_mj.envs.core import QuadTaskCore
 from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
 from quad_mj.envs.periods import kinematics_now
+from quad_mj.sim.airframe import get_airframe
 from quad_mj.sim.physics import BatchSimulator, body_velocity, euler_zyx
 from quad_mj.rl.config import load_config, train_task
 from quad_mj.tasks.sim2real import SIM2REAL
@@ -488,3 +489,52 @@ def test_dm_control_with_action_repeat_equals_the_gym_env(task):
             assert ts.last() and ts.discount == (0.0 if terminated else 1.0)
             break
     assert denv.physics.data.time == pytest.approx(genv.core.sim.time[0])
+
+
+def test_wider_starts_draw_l2fs_rotation_and_rotor_speeds_after_the_documented_stream():
+    """rotation_max: an angle uniform in [0, max] about a uniform axis (checked through the
+    rotation matrix of the Euler angles the sampler returns); rotor_speed: each rotor in
+    [low, high] x hover. The position, rate and velocity draws come first, as without them."""
+    base = InitialStateSampler(position_mean=(0, 0, 1), position_std=(1, 1, 1), rate_std=(1, 1, 1),
+                               velocity_std=(1, 1, 1), distribution="uniform")
+    wide = dataclasses.replace(base, rotation_max=1.0, rotor_speed=(0.2, 0.7))
+    angles, axes = [], []
+    for seed in range(400):
+        plain, drawn = base.sample(np.random.default_rng(seed)), wide.sample(np.random.default_rng(seed), 1000.0)
+        for key in ("position", "body_rates", "velocity"):
+            np.testing.assert_array_equal(drawn[key], plain[key])
+        assert drawn["rotor_rpm"].shape == (4,) and np.all((drawn["rotor_rpm"] >= 200) & (drawn["rotor_rpm"] <= 700))
+        phi, theta, psi = drawn["euler"]                  # R = Rz(psi) Ry(theta) Rx(phi), written out
+        cx, sx, cy, sy, cz, sz = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
+        rot = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]]) @ np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]]) \
+            @ np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+        angle = np.arccos(np.clip((np.trace(rot) - 1) / 2, -1, 1))
+        angles.append(angle)
+        axes.append(np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]]) / (2 * np.sin(angle)))
+    angles = np.array(angles)
+    assert angles.max() <= 1.0 + 1e-9 and angles.max() > 0.97
+    assert abs(np.mean(angles) - 0.5) < 0.05            # uniform in [0, 1]
+    assert np.all(np.abs(np.mean(axes, axis=0)) < 0.1)  # no preferred axis
+    with pytest.raises(ValueError, match="hover_rpm"):
+        wide.sample(np.random.default_rng(0))
+    with pytest.raises(ValueError, match="euler_std"):
+        dataclasses.replace(wide, euler_std=(0.1, 0.1, 0.1))
+    with pytest.raises(ValueError, match="rotor_speed"):
+        dataclasses.replace(wide, rotor_speed=(0.7, 0.2))
+
+
+def test_env_initial_state_sets_the_training_starts_and_the_suites_keep_the_tasks():
+    from quad_mj.eval.evaluation import suite_task
+    task = train_task(load_config(["task=goal3d", "env.airframe=crazyflie",
+                                   "env.initial_state={rotation_max: 1.0, rotor_speed: [0.2, 0.7]}"]))
+    assert task.initial_state.rotation_max == 1.0 and task.initial_state.euler_std == (0.0, 0.0, 0.0)
+    assert task.initial_state.rate_std == get_task("goal3d").initial_state.rate_std
+    core = QuadTaskCore(task, 16, airframe=get_airframe("crazyflie"), seed=3)
+    core.reset()
+    hover = core.airframe.hover_rpm
+    assert np.all(core.sim.rotor_rpm >= 0.2 * hover - 1e-6) and np.all(core.sim.rotor_rpm <= 0.7 * hover + 1e-6)
+    assert np.ptp(core.sim.rotor_rpm) > 0.2 * hover       # drawn per rotor, not one speed for all
+    for suite_name in ("nominal", "robust"):
+        assert suite_task(task, suite_name).initial_state == get_task("goal3d").initial_state
+    with pytest.raises(ValueError, match=r"env.initial_state has unknown keys \['tilt'\]"):
+        train_task(load_config(["task=goal3d", "env.initial_state={tilt: 1.0}"]))

@@ -89,3 +89,15 @@ def test_bad_weights_rejected():
         RewardWeights(kappa=(1.0, 2.0))
     with pytest.raises(ValueError, match="w_d"):
         RewardWeights(w_d=float("nan"))
+
+
+def test_env_reward_weights_is_the_kernels_reward_variant():
+    """env.reward_weights={beta: 10}: the training task's kernel rewards a 3 cm error with
+    30 e^(-0.3), where the paper's beta = 3 gives 30 e^(-0.09); unknown fields are refused by name."""
+    from quad_mj.rl.config import load_config, train_task
+    weights = train_task(load_config(["task=goal3d", "env.reward_weights={beta: 10.0}"])).reward_weights
+    assert weights == RewardWeights(beta=10.0)
+    _, terms = kernel_reward([0.03, 0.0, 0.0], np.zeros(3), np.zeros(3), np.zeros(3), weights=weights)
+    assert terms["distance"] == pytest.approx(30 * math.exp(-0.3), rel=1e-12)
+    with pytest.raises(ValueError, match=r"env.reward_weights has unknown keys \['bet'\]"):
+        train_task(load_config(["task=goal3d", "env.reward_weights={bet: 10.0}"]))

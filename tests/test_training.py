@@ -13,7 +13,7 @@ import torch
 
 from quad_mj.rl import checkpoint as ckpt
 from quad_mj.rl.agents import make_agent, numpy_policy
-from quad_mj.rl.checkpoint import channel_command_scale, restore, save_checkpoint, warm_start
+from quad_mj.rl.checkpoint import BEST_POLICY, channel_command_scale, restore, save_checkpoint, warm_start
 from quad_mj.rl.config import load_config, train_task
 from quad_mj.envs.core import GoalCurriculum, QuadTaskCore
 from quad_mj.rl.train import set_threads, train
@@ -241,13 +241,13 @@ def test_init_integral_gain_starts_the_actor_as_a_pi_form_of_its_source(tmp_path
 
 
 def test_warm_start_with_init_rescale_commands_what_the_source_commanded(tmp_path):
-    """init_from into a wider thrust channel and torque limit: without init_rescale the actor's
+    """init_from into a wider thrust channel, torque limit and torque scale: without init_rescale the actor's
     outputs are the source's, so its commands grow with the scale; with it the mean rows are
     scaled down and, where the tanh is linear, it commands the source's thrust and torques."""
     extra = ["algo.steps_per_env=50", "algo.epochs=2", "algo.minibatch_size=64"]
     train(tiny(tmp_path / "src", "algo=ppo", "task=goal3d", "train.episodes=8", *extra,
                "network.action_limit=[1.0,0.2,0.2,0.2]"))
-    wider = ["env.alpha_thrust=0.4", "network.action_limit=[1.0,0.5,0.5,0.5]"]
+    wider = ["env.alpha_thrust=0.4", "network.action_limit=[1.0,0.5,0.5,0.5]", "env.torque_scale=[2,2,1]"]
     src_task = ckpt.run_task(tmp_path / "src")
     src_actor, _ = ckpt.load_actor(tmp_path / "src")
     obs = 0.01 * torch.randn(256, src_task.observation_dim)        # near hover: small outputs
@@ -256,6 +256,7 @@ def test_warm_start_with_init_rescale_commands_what_the_source_commanded(tmp_pat
         cfg = tiny(tmp_path / f"dst{rescale}", "algo=ppo", "task=goal3d", "train.episodes=8", *extra, *wider,
                    f"init_from={tmp_path / 'src'}", f"train.init_rescale={str(rescale).lower()}")
         dst_task = train_task(cfg)
+        np.testing.assert_allclose(dst_task.tau_scale, np.array(src_task.tau_scale) * [2, 2, 1], rtol=1e-12)
         agent = make_agent("ppo", dst_task.observation_dim, dst_task.action_dim, cfg)
         warm_start(agent, tmp_path / "src", dst_task, cfg)
         cmd = numpy_policy(agent.actor)(obs.numpy()) * channel_command_scale(dst_task, torch.ones(4))
@@ -263,7 +264,7 @@ def test_warm_start_with_init_rescale_commands_what_the_source_commanded(tmp_pat
         if rescale:
             np.testing.assert_allclose(gain, 1.0, rtol=0.05)
         else:
-            np.testing.assert_allclose(gain, [2.0, 2.5, 2.5, 2.5], rtol=0.05)   # 0.4/0.2, 0.5/0.2
+            np.testing.assert_allclose(gain, [2.0, 5.0, 5.0, 2.5], rtol=0.05)   # 0.4/0.2, 2 x 0.5/0.2, 0.5/0.2
 
 
 def test_sigterm_stops_cleanly_with_a_final_checkpoint(tmp_path):
@@ -665,3 +666,41 @@ def test_progress_counts_toward_the_budget_that_ends_the_run_and_the_summary_is_
     assert "load_average" not in line and "{" not in line
     assert summary_sentence("max_minutes", {**counters, "solved_at": None}, None, tmp_path).startswith(
         "quad-mj train: reached train.max_minutes after 30 s (589,824 decisions, 100 episodes); run in")
+
+
+def test_lr_end_anneals_every_optimizer_linearly_over_the_budget(tmp_path):
+    """optim.lr_end: the rate of each optimizer follows lr -> lr_end with the share of the
+    episode budget spent (read back from the checkpoint the run leaves)."""
+    from quad_mj.rl.checkpoint import CHECKPOINT, safe_torch_load
+    from quad_mj.rl.train import annealed_lr
+    cfg = tiny(tmp_path, "algo=sac", "task=hover", "train.episodes=24", "optim.lr=1e-3", "optim.lr_end=1e-4")
+    summary = train(cfg)
+    saved = safe_torch_load(tmp_path / CHECKPOINT)
+    rates = {k: [g["lr"] for g in o["param_groups"]] for k, o in saved["optimizers"].items()}
+    assert set(rates) == {"actor", "critic", "alpha"}
+    # set before the last update, from the counters after the last batch arrived (the final ones)
+    want = 1e-3 + (1e-4 - 1e-3) * min(1.0, summary["episodes"] / 24)
+    for name, groups in rates.items():
+        assert groups and all(abs(r - want) < 1e-15 for r in groups), (name, groups, want)
+    assert want < 1e-3
+    assert annealed_lr(cfg, 0.0) == 1e-3 and annealed_lr(cfg, 1.0) == 1e-4 and annealed_lr(cfg, 2.0) == 1e-4
+    assert abs(annealed_lr(cfg, 0.5) - 5.5e-4) < 1e-15
+    with pytest.raises(ValueError, match="optim.lr_end"):
+        train(tiny(tmp_path / "bad", "algo=sac", "task=hover", "optim.lr_end=-1"))
+
+
+def test_the_policy_at_the_end_of_the_budget_is_evaluated_and_can_be_the_best(tmp_path):
+    """Evaluations every 40 episodes, a budget of 60: the run evaluates after 40 and once more at
+    its end (64 episodes, 16 short of the next), and best_policy.pt is whichever ranks higher."""
+    import csv
+    from quad_mj.rl.checkpoint import safe_torch_load
+    from quad_mj.rl.evaluate import evaluation_score
+    cfg = tiny(tmp_path, "algo=td3", "task=hover", "train.episodes=60", "eval.every_episodes=40")
+    summary = train(cfg)
+    rows = list(csv.DictReader(open(tmp_path / "eval.csv")))
+    assert [int(r["episodes"]) for r in rows] == [int(rows[0]["episodes"]), summary["episodes"]]
+    assert int(rows[0]["episodes"]) < summary["episodes"]
+    best = safe_torch_load(tmp_path / BEST_POLICY)["evaluation"]
+    scores = [evaluation_score({k: float(v) for k, v in r.items() if k.startswith("eval_") and v}, cfg) for r in rows]
+    later_wins = scores[1] > scores[0] or (rows[1]["solved"] == "True" and rows[0]["solved"] != "True")
+    assert int(best["episodes"]) == int(rows[1 if later_wins else 0]["episodes"])

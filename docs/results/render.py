@@ -358,12 +358,17 @@ def block_crazyflie(page: Path) -> str:
     met = sum(r["meets_target"] for r in d["seeds"])
     text += (f"\n\nThe target: {pct(target['held_pct'])} held, no crash, median final error at most "
              f"{cm(target['final_error_median_m'])}; met on {met} of {len(d['seeds'])} seeds.\n\n")
-    rows = [[c["start_motors"], f"{pct(c['l2f']['held_pct'])} / {pct(c['l2f']['crashed_pct'])} / {cm(c['l2f']['final_error_median_m'])}",
-             f"{pct(c['quad_mj_same_starts']['held_pct'])} / {pct(c['quad_mj_same_starts']['crashed_pct'])} / "
-             f"{cm(c['quad_mj_same_starts']['final_error_median_m'])}", pct(c["same_outcome_pct"])] for c in d["crosscheck"]]
-    text += f"In L2F ({d['crosscheck_policy']}), 100 of L2F's starts:\n\n"
-    text += table(["L2F's starts, motors", "in L2F: held / crashed / median error", "in quad_mj, the same starts",
-                   "same outcome"], rows, "lrrr")
+    def outcome(part: dict) -> str:
+        return f"{pct(part['held_pct'])} / {pct(part['crashed_pct'])} / {cm(part['final_error_median_m'])}"
+
+    checks = [(r["seed"], c) for r in d["seeds"] for c in r.get("crosscheck", [])]
+    if checks:
+        rows = [[str(seed), c["start_motors"], outcome(c["l2f"]),
+                 outcome(c["quad_mj_same_starts"]) if "quad_mj_same_starts" in c else "-",
+                 pct(c["same_outcome_pct"]) if "same_outcome_pct" in c else "-"] for seed, c in checks]
+        text += "Each seed's policy in L2F, from 100 of L2F's starts (held / crashed / median final error):\n\n"
+        text += table(["seed", "L2F's starts, motors", "in L2F", "in quad_mj, the same starts", "same outcome"],
+                      rows, "llrrr")
     return text + "\n\n" + source(page, "crazyflie")
 
 

@@ -5,9 +5,10 @@
 # PPO on goal3d with the Stage 3 profile (fast3d) in two phases, the second warm-started from the
 # first, each in DIR/NAME; DIR then holds a copy of the last phase's best policy and config
 # (quad-mj eval checkpoint=DIR suite=robust, quad-mj export checkpoint=DIR format=crazyflie). The
-# same command continues a killed schedule. At most 15 minutes of training (5 + 10); the command
+# same command continues a killed schedule. At most 15 minutes of training (3.5 + 11.5); the command
 # line's overrides apply to every phase, after the phase's own. What each phase does:
-#   1. nominal: the nominal plant, to the Stage 3 criterion (stop_on_success), at most 5 minutes;
+#   1. nominal: the nominal plant, to the Stage 3 criterion (stop_on_success), at most 3.5 minutes
+#               (seeds 1-5 met it after 104-174 s);
 #   2. robust:  every training drone under the sim2real conditions in proportion to the Crazyflie
 #               (quad_mj.tasks.sim2real.Sim2Real.for_airframe), ramped in from none over 2M
 #               decisions (train.conditions_curriculum; latencies are on from the start),
@@ -17,11 +18,17 @@
 #               yaw torque scale (the preset's draws need up to 0.38, 0.38 and 0.04 of it to hold
 #               level, quad_mj.tasks.sim2real.holding_command), the warm-started actor's mean rows
 #               scaled so that it first commands what the nominal one did (train.init_rescale),
-#               PPO's learning rate at 3e-4, deciding every 50 ms as fast3d does, and a crash
-#               penalty of -100000 (fast3d's -10000 is less than a 10 s flight far from its goal
-#               under the conditions costs: on seed 0 the policy learnt to crash at once); 10 minutes.
-#               On the tuning seed a phase deciding every 10 ms after it gained nothing the
-#               robust phase could not reach in the same minutes (docs/results-log.md).
+#               PPO's learning rate at 3e-4 (annealed to 5e-5 over the phase, optim.lr_end, seed 1
+#               held 77 % of the suite where the constant rate held 98 %), deciding every 50 ms as
+#               fast3d does, and a crash penalty of -100000 (fast3d's -10000 is less than a 10 s
+#               flight far from its goal under the conditions costs: on seed 0 the policy learnt
+#               to crash at once); 11.5 minutes, evaluated every 2000 episodes (about 35 s; every
+#               500 took 14 % of the phase) and at its end.
+#               The policy is still improving when the phase ends: on tuning seed 0, 3 more
+#               minutes took the suite's median final error from 3.1 to 2.8 cm, and a narrower
+#               reward well (env.reward_weights={beta: 10}) for those minutes did not (3.2 cm).
+#               A phase deciding every 10 ms after it gained nothing the robust phase could not
+#               reach in the same minutes (docs/results-log.md).
 defaults:
   - fast3d
   - override /algo: ppo
@@ -33,10 +40,10 @@ env:
 
 phases:
   - name: nominal
-    overrides: [train.max_minutes=5, train.stop_on_success=true]
+    overrides: [train.max_minutes=3.5, train.stop_on_success=true]
   - name: robust
     overrides:
-      - train.max_minutes=10
+      - train.max_minutes=11.5
       - train.stop_on_success=false
       - env.crash_penalty=-100000.0
       - env.sim2real=sim2real
@@ -49,3 +56,4 @@ phases:
       - train.init_rescale=true
       - train.init_integral_gain=1.0
       - "train.conditions_curriculum={scale_from: 0.0, env_steps: 2000000}"
+      - eval.every_episodes=2000

@@ -29,7 +29,7 @@ from quad_mj.eval.metrics import PAPER_SAC_STAGE2, aggregate, table2_metrics
 from quad_mj.eval.rollouts import episodes as split_episodes
 from quad_mj.eval.rollouts import fly_batch, sample_starts
 from quad_mj.tasks.sim2real import NOMINAL, ROBUST_SUITE
-from quad_mj.tasks.task import InitialStateSampler, Task, get_task
+from quad_mj.tasks.task import TASKS, InitialStateSampler, Task, get_task
 from quad_mj.eval.recording import safe_record_flight
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -66,7 +66,7 @@ def fly(policy: Policy, task: str | Task, episodes: int = 5, *, seed: int = 0, s
     base = get_task(task)
     dwell_time = base.dwell_time if math.isfinite(base.dwell_time) else 1.0
     task = evaluation_task(base, horizon, start)
-    starts, goals = sample_starts(task, episodes, seed)
+    starts, goals = sample_starts(task, episodes, seed, airframe)
     if reset_policy is not None:
         reset_policy()
     rec = fly_batch(policy, task, starts, goals, task.horizon, airframe, motor_model, seed=seed, nthread=nthread,
@@ -236,9 +236,12 @@ def suite_task(task: Task, suite: str = "nominal") -> Task:
     """The task of an evaluation suite: ``nominal`` (the paper's exact plant, noise-free: any
     sim-to-real conditions a run trained under are off) or ``robust`` (the held-out robustness
     suite: goal3d flights under :data:`quad_mj.tasks.sim2real.ROBUST_SUITE`, whatever the task's own
-    sim-to-real conditions). Both keep the policy's observation and action scaling."""
+    sim-to-real conditions). Both keep the policy's observation and action scaling, and fly the
+    named task's own starts (a run may have trained on wider ones: ``env.initial_state``)."""
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; known: {', '.join(SUITES)}")
+    if task.name in TASKS and task.initial_state != TASKS[task.name].initial_state:
+        task = task.with_options(initial_state=TASKS[task.name].initial_state)
     if suite == "nominal":
         return task if not task.sim2real.active else task.with_options(sim2real=NOMINAL)
     return task.with_options(sim2real=ROBUST_SUITE)

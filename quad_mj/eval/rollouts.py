@@ -23,7 +23,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from quad_mj.sim.airframe import Airframe
+from quad_mj.sim.airframe import Airframe, get_airframe
 from quad_mj.envs.core import QuadTaskCore, row_generators
 from quad_mj.envs.periods import PERIOD_TERMS
 from quad_mj.sim.mixer import check_action
@@ -221,16 +221,19 @@ def episodes(rec: dict) -> list[dict]:
     return [_episode(rec, i) for i in range(len(rec["length"]))]
 
 
-def sample_starts(task: str | Task, num: int, seed: int = 0) -> tuple[list[dict], np.ndarray]:
+def sample_starts(task: str | Task, num: int, seed: int = 0, airframe: Airframe | None = None
+                  ) -> tuple[list[dict], np.ndarray]:
     """``num`` (start, goal) pairs from the task's samplers, drawn as the env draws them.
 
     Row k uses the generator the batched env gives row k for ``seed``
     (:func:`quad_mj.envs.core.row_generators`), so these are the env's first episodes.
+    ``airframe`` (default Table I): whose hover speed a sampler's ``rotor_speed`` is in units of.
     """
     task = get_task(task)
+    hover_rpm = get_airframe(airframe).hover_rpm
     starts, goals = [], []
     for rng in row_generators(seed, range(num)):
-        s = task.initial_state.sample(rng)
+        s = task.initial_state.sample(rng, hover_rpm)
         starts.append(s)
         goals.append(task.goal.sample(rng, s["position"]))
     return starts, np.stack(goals)

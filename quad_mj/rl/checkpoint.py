@@ -59,7 +59,7 @@ MUST_MATCH = ("algo.name", "task", "network.hidden_sizes", "network.activation",
               "env.rotor_speed_observation", "env.action_repeat", "network.action_limit",
               "env.position_error_clip", "env.action_history", "env.error_integral", "env.error_integral_radius",
               "network.asymmetric_critic", "network.critic_memory",
-              "env.airframe", "network.observation_norm", "network.critic_hidden_sizes", "network.critic_layer_norm",
+              "env.airframe", "env.torque_scale", "network.observation_norm", "network.critic_hidden_sizes", "network.critic_layer_norm",
               "optim.n_steps")
 IMPLIED_BY_OLDER_CONFIGS = {
     "network.observation_norm": False, "network.critic_hidden_sizes": None,
@@ -69,7 +69,8 @@ IMPLIED_BY_OLDER_CONFIGS = {
     "env.airframe": "table1", "network.observation_norm_clip": 10.0, "env.horizon": None, "env.dwell_time": None,
     "env.crash_penalty": 0.0, "env.alpha_thrust": None, "env.sim2real": None, "env.randomization": None,
     "env.sensors": None, "env.wind": None, "env.action_latency": None, "env.motor_noise": None,
-    "env.motor_noise_hold": None, "env.proportional_conditions": False}
+    "env.motor_noise_hold": None, "env.proportional_conditions": False, "env.initial_state": None,
+    "optim.lr_end": None, "env.torque_scale": None, "env.reward_weights": None}
 """Migration table of saved configs: for each key added to ``experiments/`` after some runs were
 saved, what a config written before the key existed implies (how that older version behaved,
 which the key's value in config.yaml reproduces). It is read for saved configs only (a

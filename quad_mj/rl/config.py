@@ -23,9 +23,10 @@ from omegaconf.errors import OmegaConfBaseException
 from quad_mj.sim.airframe import Airframe, get_airframe
 from quad_mj.rl.agents import ALGOS
 from quad_mj.rl.config_keys import EXPERIMENTS, check_complete, reads_config
+from quad_mj.tasks.reward import RewardWeights
 from quad_mj.tasks.sim2real import Sim2Real
 from quad_mj.tasks.sim2real import from_config as sim2real_from_config
-from quad_mj.tasks.task import Task, get_task
+from quad_mj.tasks.task import InitialStateSampler, Task, get_task
 
 GROUPS = ("algo", "profile")
 """Config groups whose choice is a file name under ``experiments/<group>/``."""
@@ -125,6 +126,7 @@ def validate(cfg: DictConfig) -> None:
     train_task(cfg)
     criterion_of(cfg)
     checks = [("env.num_envs", cfg.env.num_envs >= 1), ("optim.lr", cfg.optim.lr > 0),
+              ("optim.lr_end", cfg.optim.lr_end is None or cfg.optim.lr_end >= 0),
               ("optim.batch_size", cfg.optim.batch_size >= 1), ("optim.utd_ratio", cfg.optim.utd_ratio > 0),
               ("optim.gamma", 0 < cfg.optim.gamma <= 1), ("optim.polyak", 0 < cfg.optim.polyak <= 1),
               ("collector.frames_per_batch", cfg.collector.frames_per_batch >= cfg.env.num_envs),
@@ -206,6 +208,8 @@ def train_task(cfg: DictConfig) -> Task:
         task = task.with_options(rotor_speed_observation=True)
     if env.crash_penalty:
         task = task.with_options(crash_penalty=float(env.crash_penalty))
+    if env.reward_weights:
+        task = task.with_options(reward_weights=reward_weights_of(env.reward_weights, task.reward_weights))
     if env.horizon:
         task = task.with_options(horizon=float(env.horizon))
     if env.dwell_time is not None:
@@ -216,6 +220,12 @@ def train_task(cfg: DictConfig) -> Task:
         task = task.with_options(position_error_clip=float(env.position_error_clip))
     if env.alpha_thrust is not None:
         task = task.with_options(alpha_thrust=float(env.alpha_thrust))
+    if env.torque_scale is not None:
+        scale = list(env.torque_scale) if OmegaConf.is_list(env.torque_scale) else None
+        if scale is None or len(scale) != 3 or not all(isinstance(v, (int, float)) and v > 0 for v in scale):
+            raise ValueError(f"config: env.torque_scale is three positive multipliers (roll, pitch, yaw) of the "
+                             f"task's full-scale torques, e.g. [4, 4, 2], got {env.torque_scale!r}")
+        task = task.with_options(tau_scale=tuple(float(t) * float(m) for t, m in zip(task.tau_scale, scale)))
     if env.action_history:
         task = task.with_options(action_history=int(env.action_history))
     if env.error_integral:
@@ -225,10 +235,47 @@ def train_task(cfg: DictConfig) -> Task:
             raise ValueError("env.error_integral_radius bounds the error integral's growth: it needs "
                              "env.error_integral (the integral's clip [m s]) set too")
         task = task.with_options(error_integral_radius=float(env.error_integral_radius))
+    if env.initial_state:
+        task = task.with_options(initial_state=initial_state_of(env.initial_state, task.initial_state))
     conditions = sim2real_of(env)
     if conditions.active:
         task = task.with_options(sim2real=conditions)
     return task
+
+
+def reward_weights_of(section, base: RewardWeights) -> RewardWeights:
+    """``base`` with the fields an ``env.reward_weights`` section gives."""
+    known = [f.name for f in dataclasses.fields(RewardWeights)]
+    if not isinstance(section, (dict, DictConfig)):
+        raise ValueError(f"config: env.reward_weights is a map of {', '.join(known)}, got {section!r}")
+    given = {k: (tuple(v) if OmegaConf.is_list(v) else v) for k, v in section.items() if v is not None}
+    unknown = sorted(set(given) - set(known))
+    if unknown:
+        raise ValueError(f"config: env.reward_weights has unknown keys {unknown}; known: {', '.join(known)}")
+    try:
+        return dataclasses.replace(base, **given)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"config: env.reward_weights: {err}") from err
+
+
+INITIAL_STATE_KEYS = ("position_std", "euler_std", "rate_std", "velocity_std", "rotation_max", "rotor_speed")
+"""The fields of the task's :class:`~quad_mj.tasks.InitialStateSampler` that ``env.initial_state`` sets."""
+
+
+def initial_state_of(section, base: InitialStateSampler) -> InitialStateSampler:
+    """``base`` with the fields an ``env.initial_state`` section gives (:data:`INITIAL_STATE_KEYS`)."""
+    if not isinstance(section, (dict, DictConfig)):
+        raise ValueError(f"config: env.initial_state is a map of {', '.join(INITIAL_STATE_KEYS)}, got {section!r}")
+    given = {k: (tuple(v) if OmegaConf.is_list(v) or isinstance(v, list) else v) for k, v in section.items()}
+    unknown = sorted(set(given) - set(INITIAL_STATE_KEYS))
+    if unknown:
+        raise ValueError(f"config: env.initial_state has unknown keys {unknown}; known: {', '.join(INITIAL_STATE_KEYS)}")
+    if given.get("rotation_max") and "euler_std" not in given:
+        given["euler_std"] = (0.0, 0.0, 0.0)        # the rotation replaces the task's Euler draw
+    try:
+        return dataclasses.replace(base, **{k: v for k, v in given.items() if v is not None})
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"config: env.initial_state: {err}") from err
 
 
 @reads_config

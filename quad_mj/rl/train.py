@@ -165,6 +165,21 @@ def budget_share(counters: dict, budget: int, max_seconds: float | None) -> floa
     return min(1.0, share)
 
 
+@reads_config
+def annealed_lr(cfg: DictConfig, share: float) -> float:
+    """The learning rate after ``share`` (0-1) of the run's budget: ``optim.lr`` to ``optim.lr_end``
+    linearly (:func:`budget_share`; a resumed run goes on from where its counters are)."""
+    share = min(1.0, max(0.0, share))
+    return (1.0 - share) * float(cfg.optim.lr) + share * float(cfg.optim.lr_end)
+
+
+def set_learning_rate(agent, lr: float) -> None:
+    """Every optimizer of ``agent`` at ``lr``."""
+    for optimizer in agent.optimizers.values():
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+
+
 def _length(metres: float) -> str:
     return f"{100 * metres:.1f} cm" if metres < 1.0 else f"{metres:.2f} m"
 
@@ -277,6 +292,7 @@ def train(cfg: DictConfig) -> dict:
                         bar_format="{desc} {percentage:3.0f}% of budget|{bar}| {elapsed}<{remaining} {postfix}")
     report = progress.write if progress is not None else say
     last_train, last_result, fractional, next_loss_log = float("nan"), None, 0.0, 1
+    evaluated_at = None                 # the episode count of this process's last evaluation
     start, wall0, steps0 = time.time(), counters["wall_time"], counters["env_steps"]
     checkpoint_every = 60.0 * float(cfg.train.checkpoint_minutes or math.inf)
     last_checkpoint = time.time()
@@ -295,6 +311,8 @@ def train(cfg: DictConfig) -> dict:
                                     "train_return": last_train}, counters["env_steps"])
 
             data["next", "reward"] = data["next", "reward"] * cfg.optim.reward_scale
+            if cfg.optim.lr_end is not None:      # the linear anneal toward optim.lr_end over the budget
+                set_learning_rate(agent, annealed_lr(cfg, budget_share(counters, budget, max_seconds)))
             if off_policy:
                 buffer.extend(n_step_transitions(data, n_steps, cfg.optim.gamma).reshape(-1))
                 if len(buffer) >= learn_from:
@@ -323,6 +341,7 @@ def train(cfg: DictConfig) -> dict:
             while counters["episodes"] >= counters["next_eval"]:
                 eval_start = time.time()
                 result = last_result = evaluate_and_keep_best(agent, task, cfg, run_dir, counters, log)
+                evaluated_at = counters["episodes"]
                 save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
                 last_checkpoint = time.time()
                 counters["eval_wall_time"] = counters.get("eval_wall_time", 0.0) + last_checkpoint - eval_start
@@ -352,6 +371,10 @@ def train(cfg: DictConfig) -> dict:
     if not (run_dir / BEST_POLICY).is_file():  # no evaluation happened yet
         result = evaluate_agent(agent, task, cfg, run_dir, counters["episodes"])
         save_best_policy(run_dir, agent, cfg, task, result, counters)
+    elif stop_reason in ("budget", "max_minutes") and evaluated_at is not None and counters["episodes"] > evaluated_at:
+        # the policy at the end of the budget trained on after the last evaluation: it competes too
+        counters["next_eval"] = counters["episodes"]
+        report(eval_line(counters, evaluate_and_keep_best(agent, task, cfg, run_dir, counters, log)))
     save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
     log.close()
     summary = {"run_dir": str(run_dir), "stop_reason": stop_reason, "last_losses": learner.stats(),

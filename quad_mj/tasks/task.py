@@ -27,6 +27,7 @@ import numpy as np
 from quad_mj.sim.airframe import Airframe
 from quad_mj.sim.mixer import Mixer
 from quad_mj.sim.model import CONTROL_PERIOD
+from quad_mj.sim.physics import euler_zyx
 from quad_mj.tasks.layout import Layout
 from quad_mj.tasks.reward import PAPER_WEIGHTS, RewardWeights
 from quad_mj.tasks.sim2real import NOMINAL, Sim2Real
@@ -91,6 +92,16 @@ class InitialStateSampler:
     deviations; ``'uniform'``: position ~ U(mean - std, mean + std). Euler angles, body rates
     and inertial velocities are drawn the same way around zero. Draws use a fixed order
     (position, euler, rates, velocity) from the generator given, one drone at a time.
+
+    Two wider starts, drawn after those twelve numbers (so a sampler without them draws the
+    same stream), as L2F's initial-state sampler draws them (docs/crazyflie.md):
+
+    * ``rotation_max`` [rad] > 0: the attitude is a rotation by an angle uniform in
+      [0, rotation_max] about a uniformly drawn axis (instead of the Euler draw, so
+      ``euler_std`` must then be zero);
+    * ``rotor_speed`` (low, high): each rotor spins, and is commanded, at a speed uniform in
+      [low, high] x the airframe's hover speed (None: at hover). L2F's motor states of
+      [0, 0.5] are 0.22-0.67 of a Crazyflie's hover speed.
     """
 
     position_mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -100,6 +111,8 @@ class InitialStateSampler:
     velocity_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
     distribution: str = "normal"
     clip: float = 2.5
+    rotation_max: float = 0.0
+    rotor_speed: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.distribution not in ("normal", "uniform"):
@@ -111,16 +124,41 @@ class InitialStateSampler:
                 raise ValueError(f"InitialStateSampler.{name} must be three finite numbers")
             if name != "position_mean" and np.any(value < 0):
                 raise ValueError(f"InitialStateSampler.{name} must be >= 0")
+        if not (isinstance(self.rotation_max, (int, float)) and 0.0 <= self.rotation_max <= math.pi):
+            raise ValueError(f"InitialStateSampler.rotation_max is the largest start rotation [rad], in "
+                             f"[0, pi] (0: the Euler draw), got {self.rotation_max!r}")
+        if self.rotation_max > 0 and any(self.euler_std):
+            raise ValueError("InitialStateSampler.rotation_max replaces the Euler draw: set euler_std to "
+                             f"(0, 0, 0), got {tuple(self.euler_std)}")
+        if self.rotor_speed is not None:
+            speed = np.asarray(self.rotor_speed, dtype=float)
+            if speed.shape != (2,) or not np.all(np.isfinite(speed)) or not 0.0 <= speed[0] <= speed[1]:
+                raise ValueError(f"InitialStateSampler.rotor_speed is (low, high) of the hover speed with "
+                                 f"0 <= low <= high (or None: at hover), got {self.rotor_speed!r}")
 
-    def sample(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    def sample(self, rng: np.random.Generator, hover_rpm: float | None = None) -> dict[str, np.ndarray]:
+        """One start: position, euler, body_rates, velocity, and ``rotor_rpm`` when
+        :attr:`rotor_speed` is set (which needs the airframe's ``hover_rpm``)."""
         # One draw of 12 numbers is the same stream as four draws of 3 in the fixed order.
         spread = self._spread
         if self.distribution == "uniform":
             draw = rng.uniform(-1.0, 1.0, (4, 3)) * spread
         else:
             draw = np.clip(rng.standard_normal((4, 3)), -self.clip, self.clip) * spread
-        return {"position": self._position_mean + draw[0], "euler": draw[1], "body_rates": draw[2],
-                "velocity": draw[3]}
+        start = {"position": self._position_mean + draw[0], "euler": draw[1], "body_rates": draw[2],
+                 "velocity": draw[3]}
+        if self.rotation_max > 0:
+            axis = rng.standard_normal(3)
+            axis /= max(float(np.linalg.norm(axis)), 1e-12)
+            angle = rng.uniform(0.0, self.rotation_max)
+            quat = np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
+            start["euler"] = euler_zyx(quat)
+        if self.rotor_speed is not None:
+            if hover_rpm is None:
+                raise ValueError("InitialStateSampler.rotor_speed draws speeds in units of the hover speed: "
+                                 "sample(rng, hover_rpm=airframe.hover_rpm)")
+            start["rotor_rpm"] = rng.uniform(self.rotor_speed[0], self.rotor_speed[1], 4) * float(hover_rpm)
+        return start
 
     @functools.cached_property
     def _spread(self) -> np.ndarray:
