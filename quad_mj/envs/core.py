@@ -243,7 +243,8 @@ class QuadTaskCore:
                 self.goal_scale = self.curriculum.scale_at(self.episodes, self.env_steps)
             if self.conditions_curriculum is not None:
                 self.conditions.scale = self.conditions_curriculum.scale_at(self.episodes, self.env_steps)
-            samples = [self.task.initial_state.sample(self._rngs[i], self.sim.airframe.hover_rpm) for i in idx]
+            hover_rpm = self.airframe.hover_rpm       # the plant's: the unit of a sampler's rotor_speed
+            samples = [self.task.initial_state.sample(self._rngs[i], hover_rpm) for i in idx]
             starts = {k: np.array([s[k] for s in samples]) for k in samples[0]}
             goals = np.array([self.task.goal.sample(self._rngs[i], starts["position"][j])
                               for j, i in enumerate(idx)], dtype=np.float64).reshape(-1, 3)

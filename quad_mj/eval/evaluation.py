@@ -240,7 +240,7 @@ def suite_task(task: Task, suite: str = "nominal") -> Task:
     named task's own starts (a run may have trained on wider ones: ``env.initial_state``)."""
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; known: {', '.join(SUITES)}")
-    if task.name in TASKS and task.initial_state != TASKS[task.name].initial_state:
+    if task.name in TASKS:
         task = task.with_options(initial_state=TASKS[task.name].initial_state)
     if suite == "nominal":
         return task if not task.sim2real.active else task.with_options(sim2real=NOMINAL)

@@ -243,19 +243,26 @@ def train_task(cfg: DictConfig) -> Task:
     return task
 
 
-def reward_weights_of(section, base: RewardWeights) -> RewardWeights:
-    """``base`` with the fields an ``env.reward_weights`` section gives."""
-    known = [f.name for f in dataclasses.fields(RewardWeights)]
+def fields_over(section, base, key: str, allowed: tuple[str, ...] | None = None):
+    """``base`` (a frozen dataclass) with the fields a config map ``key`` gives (lists as tuples,
+    nulls left as they are); unknown fields, or values the dataclass refuses, raise a ValueError
+    naming ``key``. ``allowed``: the fields the key may set (default: all)."""
+    known = allowed or tuple(f.name for f in dataclasses.fields(base))
     if not isinstance(section, (dict, DictConfig)):
-        raise ValueError(f"config: env.reward_weights is a map of {', '.join(known)}, got {section!r}")
+        raise ValueError(f"config: {key} is a map of {', '.join(known)}, got {section!r}")
     given = {k: (tuple(v) if OmegaConf.is_list(v) else v) for k, v in section.items() if v is not None}
     unknown = sorted(set(given) - set(known))
     if unknown:
-        raise ValueError(f"config: env.reward_weights has unknown keys {unknown}; known: {', '.join(known)}")
+        raise ValueError(f"config: {key} has unknown keys {unknown}; known: {', '.join(known)}")
     try:
         return dataclasses.replace(base, **given)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"config: env.reward_weights: {err}") from err
+        raise ValueError(f"config: {key}: {err}") from err
+
+
+def reward_weights_of(section, base: RewardWeights) -> RewardWeights:
+    """``base`` with the fields an ``env.reward_weights`` section gives."""
+    return fields_over(section, base, "env.reward_weights")
 
 
 INITIAL_STATE_KEYS = ("position_std", "euler_std", "rate_std", "velocity_std", "rotation_max", "rotor_speed")
@@ -263,19 +270,11 @@ INITIAL_STATE_KEYS = ("position_std", "euler_std", "rate_std", "velocity_std", "
 
 
 def initial_state_of(section, base: InitialStateSampler) -> InitialStateSampler:
-    """``base`` with the fields an ``env.initial_state`` section gives (:data:`INITIAL_STATE_KEYS`)."""
-    if not isinstance(section, (dict, DictConfig)):
-        raise ValueError(f"config: env.initial_state is a map of {', '.join(INITIAL_STATE_KEYS)}, got {section!r}")
-    given = {k: (tuple(v) if OmegaConf.is_list(v) or isinstance(v, list) else v) for k, v in section.items()}
-    unknown = sorted(set(given) - set(INITIAL_STATE_KEYS))
-    if unknown:
-        raise ValueError(f"config: env.initial_state has unknown keys {unknown}; known: {', '.join(INITIAL_STATE_KEYS)}")
-    if given.get("rotation_max") and "euler_std" not in given:
-        given["euler_std"] = (0.0, 0.0, 0.0)        # the rotation replaces the task's Euler draw
-    try:
-        return dataclasses.replace(base, **{k: v for k, v in given.items() if v is not None})
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"config: env.initial_state: {err}") from err
+    """``base`` with the fields an ``env.initial_state`` section gives (:data:`INITIAL_STATE_KEYS`);
+    a ``rotation_max`` replaces the task's Euler draw unless ``euler_std`` is given too."""
+    if isinstance(section, (dict, DictConfig)) and section.get("rotation_max") and section.get("euler_std") is None:
+        base = dataclasses.replace(base, euler_std=(0.0, 0.0, 0.0))
+    return fields_over(section, base, "env.initial_state", INITIAL_STATE_KEYS)
 
 
 @reads_config
