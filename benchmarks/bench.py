@@ -15,7 +15,11 @@ timed block of each in turn, the median of ``repeats`` blocks), never an absolut
   project's exported MJCF (``do_simulation``, observation = qpos and qvel, a one-line reward),
   each wrapped like the row it is compared with.
 * ``learner``: gradient updates/s of each algorithm's update as the trainer runs it, against a
-  hand-written PyTorch update of the same networks and batch (:mod:`benchmarks.reference_learners`).
+  hand-written PyTorch update of the same networks and batch (:mod:`benchmarks.reference_learners`);
+  the Stage 3 off-policy learners (``profile=fast3d``, wider LayerNorm critics) against their FLOP
+  limit. Every learner row also gives the time of one gradient step in us and its ratio to the
+  FLOP limit: the step's matmul FLOPs (``torch.utils.flop_counter``) at the rate of a matmul of
+  the step's batch and width measured here.
 * ``training``: whole training runs of the Stage 2 (TD3 ``fast_pitch``) and Stage 3 (PPO
   ``fast3d``) recipes for ``training_s`` seconds each: decisions/s against ``mujoco.rollout``
   (N = 128, nstep = 10, 2 threads) measured in the same run, before and after each training
@@ -24,6 +28,7 @@ timed block of each in turn, the median of ``repeats`` blocks), never an absolut
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import platform
@@ -47,7 +52,7 @@ from quad_mj.cli.args import UsageError
 from quad_mj.envs.gym_env import GYM_IDS, QuadEnv, QuadVectorEnv
 from quad_mj.sim.model import build_model, to_xml
 from quad_mj.rl.config import load_config
-from reference_learners import collector_policy_rows, learner_rows, timed_rate
+from reference_learners import collector_policy_rows, learner_rows, stage3_learner_rows, timed_rate
 from quad_mj.rl.train import train
 
 SECTIONS = ("env", "single", "learner", "training")
@@ -202,7 +207,8 @@ def single_section(min_s: float, repeats: int) -> list[dict]:
 
 def learner_section(min_s: float, repeats: int) -> list[dict]:
     rows = []
-    for row in learner_rows(min_s, repeats) + collector_policy_rows(min_s, repeats):
+    for row in learner_rows(min_s, repeats) + stage3_learner_rows(min_s, repeats) + \
+            collector_policy_rows(min_s, repeats):
         rows.append({"section": "learner", **row})
         _print(rows[-1])
     return rows
@@ -248,7 +254,9 @@ def training_section(seconds: float, min_s: float, repeats: int) -> list[dict]:
 
 def _print(row: dict) -> None:
     print(f"  [{row['section']}] {row['what']:<48} N={row['N']:<5} thr={row['threads']} "
-          f"{row['rate']:>12,.0f} {row['unit']:<12} x{row['ratio']:.2f} of {row['baseline']}", flush=True)
+          f"{row['rate']:>12,.0f} {row['unit']:<12} x{row['ratio']:.2f} of {row['baseline']}"
+          + (f"  {row['us_per_update']:,.0f} us/update, x{row['x_limit']:.1f} of its FLOP limit"
+             if "us_per_update" in row else ""), flush=True)
 
 
 def to_markdown(rows: list[dict]) -> str:
@@ -256,9 +264,14 @@ def to_markdown(rows: list[dict]) -> str:
             f"{os.cpu_count()} CPU cores; Python {platform.python_version()}; mujoco {mujoco.__version__}; "
             f"torch {torch.__version__}",
             "- ratio: the row's rate over its baseline's, measured round-robin in the same run", "",
-            "| section | what | N | threads | rate | baseline | ratio |", "|---|---|---:|---:|---:|---|---:|"]
+            "- us/update: one gradient step's wall time; x FLOP limit: that over the time its matmul FLOPs "
+            "take at this machine's measured matmul rate (1 = compute-bound, the rest is overhead)", "",
+            "| section | what | N | threads | rate | baseline | ratio | us/update | x FLOP limit |",
+            "|---|---|---:|---:|---:|---|---:|---:|---:|"]
     body = [f"| {r['section']} | {r['what']} | {r['N']} | {r['threads']} | {r['rate']:,.0f} {r['unit']} | "
-            f"{r['baseline']} ({r['baseline_rate']:,.0f}) | {r['ratio']:.2f} |" for r in rows]
+            f"{r['baseline']} ({r['baseline_rate']:,.0f}) | {r['ratio']:.2f} | "
+            + (f"{r['us_per_update']:,.0f} | {r['x_limit']:.1f} |" if "us_per_update" in r else " | |")
+            for r in rows]
     notes = [f"- {r['what']}: {r['note']}" for r in rows if r.get("note")]
     return "\n".join(head + body + ([""] + notes if notes else [])) + "\n"
 
@@ -275,6 +288,7 @@ def main(args: list[str]) -> int:
     torch.set_num_threads(1)
     torchrl_logger.setLevel(logging.WARNING)     # the buffers' INFO lines are not results
     rows: list[dict] = []
+    started = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     print("quad-mj bench (ratios to baselines measured round-robin in this run)")
     if "env" in sections:
         rows += env_section([int(s) for s in o["sizes"].split(",")], o["repeat"],
@@ -291,7 +305,30 @@ def main(args: list[str]) -> int:
     if o["out"]:
         Path(o["out"]).write_text(table)
         print(f"wrote {o['out']}")
+    if o["json"]:
+        Path(o["json"]).write_text(json.dumps(results_file(rows, args, o["machine"], started), indent=1) + "\n")
+        print(f"wrote {o['json']}")
     return 0
+
+
+def results_file(rows: list[dict], args: list[str], machine: str | None, started: str) -> dict:
+    """The rows as a docs/results file (docs/results/render.py's REQUIRED keys)."""
+    kept = [a for a in args if not a.startswith(("json=", "machine=", "out="))]
+    load = os.getloadavg()
+    return {"title": "quad-mj bench: each layer's speed as a ratio to its baseline, measured in the same run",
+            "command": ["quad-mj bench" + "".join(f" {a}" for a in kept)],
+            "seeds": None, "wall_time": None, "decisions": None,
+            "machine": machine or (f"{platform.machine()}, {os.cpu_count()} CPU cores; Python "
+                                   f"{platform.python_version()}, mujoco {mujoco.__version__}, torch {torch.__version__}"),
+            "date": started,
+            "notes": ["Each rate is a ratio to the baseline named in its row, measured round-robin in the same run.",
+                      "us_per_update / x_limit (learner rows): one gradient step's time and its ratio to the step's "
+                      "matmul FLOPs at the matmul rate measured in the run.",
+                      f"Load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the end of the run.",
+                      "seeds, wall_time, decisions: a benchmark, not a training result (the training rows say "
+                      "their decisions in their note)."],
+            "data": {"rows": [{("n" if k == "N" else k): (round(v, 3) if isinstance(v, float) else v)
+                               for k, v in r.items()} for r in rows]}}
 
 
 if __name__ == "__main__":

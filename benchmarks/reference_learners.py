@@ -19,12 +19,13 @@ import torch
 import torch.nn.functional as F
 from tensordict import TensorDict
 from torch import nn
+from torch.utils.flop_counter import FlopCounterMode
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from quad_mj.envs.core import PRIVILEGED_DIM
 from quad_mj.rl.agents import make_agent, numpy_policy
-from quad_mj.rl.config import load_config
+from quad_mj.rl.config import load_config, train_task
 from quad_mj.rl.updates import OffPolicyLearner, PPOLearner
 
 # ---- data -------------------------------------------------------------------------------------
@@ -338,6 +339,89 @@ def timed_rate(fn, per_call: int, min_s: float) -> float:
             return calls * per_call / dt
 
 
+# ---- the physical limit: an update's matmul FLOPs at this machine's matmul rate ---------------
+
+def update_flops(fn, units: int = 1) -> float:
+    """Matmul FLOPs per unit of ``fn()``: what :class:`torch.utils.flop_counter.FlopCounterMode`
+    counts (2 per multiply-add of every mm, addmm, bmm and baddbmm, in the forward and the
+    backward pass). Elementwise work (activations, LayerNorm, Adam) is not counted: it is a
+    fraction of a percent of the arithmetic of these networks."""
+    with FlopCounterMode(display=False) as counter:
+        fn()
+    return counter.get_total_flops() / units
+
+
+def matmul_rate(m: int, k: int, n: int, min_s: float = 0.5, repeats: int = 3) -> float:
+    """FLOP/s of one ``[m, k] @ [k, n]`` float32 matmul on this machine, at the current torch
+    thread count (the median of ``repeats`` timed blocks of at least ``min_s`` s)."""
+    gen = torch.Generator().manual_seed(0)
+    a, b = torch.randn(m, k, generator=gen), torch.randn(k, n, generator=gen)
+    out = torch.empty(m, n)
+    torch.mm(a, b, out=out)
+    return 2.0 * m * k * n * statistics.median(timed_rate(lambda: torch.mm(a, b, out=out), 1, min_s)
+                                               for _ in range(repeats))
+
+
+def flop_limit(fn, units: int, batch: int, width: int, min_s: float = 0.5) -> dict:
+    """The update's FLOPs per unit and the time they take at the measured rate of a
+    ``[batch, width] @ [width, width]`` matmul (the shape of the update's hidden layers):
+    ``{"mflop": ..., "matmul_gflops": ..., "limit_us": ...}``."""
+    flops, rate = update_flops(fn, units), matmul_rate(batch, width, width, min_s)
+    return {"mflop": flops / 1e6, "matmul_gflops": rate / 1e9, "limit_us": flops / rate * 1e6}
+
+
+STAGE3_OFF_POLICY = ("ddpg", "td3", "sac")
+"""The Stage 3 off-policy learners of ``profile=fast3d`` (its ``per_algo`` block: [128, 128] actor,
+wider LayerNorm critics on the privileged state, observation normalization, 3-step returns)."""
+
+
+def stage3_replay(obs: int, act: int, n: int = 100_000, n_steps: int = 3) -> ReplayBuffer:
+    """``n`` random transitions as the Stage 3 off-policy collector writes them: the entries of
+    :func:`collector_like`, the privileged state an asymmetric critic reads, and the n-step
+    spacing of ``optim.n_steps``."""
+    gen = torch.Generator().manual_seed(0)
+    data = collector_like(n, obs, act, gen)
+    data["state"] = torch.randn(n, PRIVILEGED_DIM, generator=gen)
+    data["next", "state"] = torch.randn(n, PRIVILEGED_DIM, generator=gen)
+    data["steps_to_next_obs"] = torch.full((n, 1), n_steps, dtype=torch.long)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(n), batch_size=256)
+    buffer.extend(data)
+    return buffer
+
+
+def _widest(cfg) -> int:
+    return max(list(cfg.network.hidden_sizes) + list(cfg.network.critic_hidden_sizes or []))
+
+
+def stage3_learner_rows(min_s: float = 0.5, repeats: int = 5, algos=STAGE3_OFF_POLICY) -> list[dict]:
+    """Updates/s of the trainer's Stage 3 off-policy learners against their FLOP limit: the
+    update's matmul FLOPs (:func:`update_flops`) at the matmul rate of this machine
+    (:func:`matmul_rate` at the update's batch and widest layer, the same threads), measured in
+    this process. There is no hand-written update of these networks (LayerNorm twin critics,
+    normalized inputs, n-step targets), so the limit is the baseline."""
+    rows = []
+    for algo in algos:
+        cfg = load_config([f"algo={algo}", "task=goal3d", "profile=fast3d"])
+        task = train_task(cfg)
+        agent = make_agent(algo, task.observation_dim, task.action_dim, cfg)
+        learner = OffPolicyLearner(agent, cfg)
+        buffer = stage3_replay(task.observation_dim, task.action_dim, n_steps=int(cfg.optim.n_steps))
+        learner.sample_and_update(buffer, 8)
+        limit = flop_limit(lambda: learner.sample_and_update(buffer, 4), 4, int(cfg.optim.batch_size), _widest(cfg),
+                           min_s)
+        rate = statistics.median(timed_rate(lambda: learner.sample_and_update(buffer, 16), 16, min_s)
+                                 for _ in range(repeats))
+        us = 1e6 / rate
+        rows.append({"what": f"{algo} goal3d profile=fast3d learner", "N": int(cfg.optim.batch_size),
+                     "threads": torch.get_num_threads(), "rate": rate, "unit": "updates/s",
+                     "baseline": "FLOP limit (matmul FLOPs at the measured matmul rate)",
+                     "baseline_rate": 1e6 / limit["limit_us"], "ratio": rate * limit["limit_us"] / 1e6,
+                     "us_per_update": us, "limit_us": limit["limit_us"], "x_limit": us / limit["limit_us"],
+                     "note": f"{limit['mflop']:.1f} MFLOP per update at {limit['matmul_gflops']:.1f} GFLOP/s "
+                             f"([{int(cfg.optim.batch_size)}, {_widest(cfg)}] @ [{_widest(cfg)}, {_widest(cfg)}])"})
+    return rows
+
+
 def learner_rows(min_s: float = 0.5, repeats: int = 5, algos=("ddpg", "td3", "sac", "ppo")) -> list[dict]:
     """Updates/s of the trainer's learner (and of TorchRL's objectives called as they are) over
     the hand-written update of the same networks and batch, measured round-robin in this process."""
@@ -382,12 +466,22 @@ def learner_rows(min_s: float = 0.5, repeats: int = 5, algos=("ddpg", "td3", "sa
             for name, fn in fns.items():
                 rates[name].append(timed_rate(fn, per_call, min_s))
         r = {name: statistics.median(v) for name, v in rates.items()}
+        batch = int(cfg.optim.batch_size if algo != "ppo" else cfg.algo.minibatch_size)
+        # time per gradient step: a PPO iteration is epochs x minibatches of them
+        steps = 1 if algo != "ppo" else int(cfg.algo.epochs) * -(-int(cfg.env.num_envs) * int(cfg.algo.steps_per_env)
+                                                                 // batch)
+        limit = flop_limit(fns["learner"], per_call * steps, batch, _widest(cfg), min_s)
         for name, what in (("learner", "trainer's learner (quad_mj.rl.updates)"),
                            ("torchrl", "TorchRL objectives as they are")):
-            rows.append({"what": f"{algo} {what}", "N": int(cfg.optim.batch_size if algo != "ppo" else cfg.algo.minibatch_size),
+            us = 1e6 / (r[name] * steps)
+            rows.append({"what": f"{algo} {what}", "N": batch,
                          "threads": torch.get_num_threads(), "rate": r[name], "unit": unit,
                          "baseline": "hand-written PyTorch update", "baseline_rate": r["hand"],
-                         "ratio": r[name] / r["hand"]})
+                         "ratio": r[name] / r["hand"], "us_per_update": us, "limit_us": limit["limit_us"],
+                         "x_limit": us / limit["limit_us"],
+                         "note": f"{limit['mflop']:.1f} MFLOP per gradient step at {limit['matmul_gflops']:.1f} "
+                                 f"GFLOP/s; the hand-written update {1e6 / (r['hand'] * steps):,.0f} us"
+                                 + (f"; an iteration is {steps} minibatch steps" if steps > 1 else "")})
     return rows
 
 

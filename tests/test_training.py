@@ -81,6 +81,32 @@ def test_checkpoint_round_trip_is_exact(tmp_path):
     torch.testing.assert_close(buffer2.storage[:160]["observation"], buffer.storage[:160]["observation"])
 
 
+def test_a_checkpoint_holds_the_transitions_in_the_buffer_not_its_capacity(tmp_path):
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    cfg = tiny(tmp_path, "algo=td3", "task=hover")
+    task = get_task("hover")
+    agent = make_agent("td3", 16, 1, cfg)
+    env = make_train_env(cfg, task)
+    data = env.rollout(50, break_when_any_done=False).reshape(-1)       # 200 transitions
+    row_bytes = sum(t[0].numel() * t.element_size() for t in data.values(True, True))
+    sizes = {}
+    for capacity in (1_000, 200_000):
+        buffer = ReplayBuffer(storage=LazyTensorStorage(capacity), batch_size=32)
+        buffer.extend(data)
+        counters = {"env_steps": 200, "episodes": 0, "updates": 0, "wall_time": 1.0, "next_eval": 8,
+                    "best_eval": -1.0, "solved_at": None}
+        save_checkpoint(tmp_path / str(capacity), agent, buffer, counters, cfg, task)
+        sizes[capacity] = (tmp_path / str(capacity) / ckpt.CHECKPOINT).stat().st_size
+    # the 200 rows (and the networks) whatever the capacity: 200k rows would be > 200k x row_bytes
+    assert abs(sizes[200_000] - sizes[1_000]) < 1_000
+    assert sizes[200_000] < 200 * row_bytes + 1_000_000
+    restored = ReplayBuffer(storage=LazyTensorStorage(200_000), batch_size=32)
+    restore(tmp_path / "200000", make_agent("td3", 16, 1, cfg), restored, cfg)
+    assert len(restored) == 200
+    torch.testing.assert_close(restored.storage[:200]["observation"], data["observation"], rtol=0, atol=0)
+
+
 def test_corrupt_and_mismatched_checkpoints_give_clear_errors(tmp_path):
     cfg = tiny(tmp_path, "algo=td3", "task=hover", "train.episodes=8")
     train(cfg)
@@ -704,3 +730,25 @@ def test_the_policy_at_the_end_of_the_budget_is_evaluated_and_can_be_the_best(tm
     scores = [evaluation_score({k: float(v) for k, v in r.items() if k.startswith("eval_") and v}, cfg) for r in rows]
     later_wins = scores[1] > scores[0] or (rows[1]["solved"] == "True" and rows[0]["solved"] != "True")
     assert int(best["episodes"]) == int(rows[1 if later_wins else 0]["episodes"])
+
+
+@pytest.mark.parametrize("algo, extra", [("td3", []), ("ddpg", []), ("ddpg", ["algo.noise=ou"])])
+def test_a_constant_exploration_noise_skips_its_step_and_the_step_would_change_nothing(tmp_path, algo, extra):
+    from torchrl.modules import AdditiveGaussianModule
+
+    from quad_mj.rl.agents import exploration_anneals
+
+    cfg = tiny(tmp_path, f"algo={algo}", "task=hover", *extra)
+    agent = make_agent(algo, 16, 1, cfg)
+    before = {k: v.clone() for k, v in agent.exploration.state_dict().items()}
+    agent.exploration.step(256)                   # what the trainer skips: TorchRL's per-frame loop
+    after = agent.exploration.state_dict()
+    assert before.keys() == after.keys()
+    for k in before:
+        torch.testing.assert_close(after[k], before[k], rtol=0, atol=0, msg=k)
+    assert not exploration_anneals(agent.exploration)
+    annealing = AdditiveGaussianModule(spec=agent.exploration.spec["action"], sigma_init=0.3, sigma_end=0.1,
+                                       annealing_num_steps=1000)
+    assert exploration_anneals(annealing) and not exploration_anneals(None)
+    annealing.step(500)
+    assert float(annealing.sigma) == pytest.approx(0.2, abs=1e-5)

@@ -422,9 +422,12 @@ def block_robust_ablation(page: Path) -> str:
 
 def block_speed(page: Path) -> str:
     rows = [[r["section"], r["what"], str(r["n"]), str(r["threads"]), f"{rate(r['rate'])} {r['unit']}",
-             f"{r['baseline']} ({rate(r['baseline_rate'])})", f"{r['ratio']:.2f}"]
+             f"{r['baseline']} ({rate(r['baseline_rate'])})", f"{r['ratio']:.2f}",
+             f"{r['us_per_update']:,.0f}" if "us_per_update" in r else "",
+             f"{r['x_limit']:.1f}" if "x_limit" in r else ""]
             for r in load("speed")["data"]["rows"]]
-    text = table(["section", "what", "N", "threads", "rate", "baseline", "ratio"], rows, "llrrrlr")
+    text = table(["section", "what", "N", "threads", "rate", "baseline", "ratio", "us/update", "x FLOP limit"],
+                 rows, "llrrrlrrr")
     return text + "\n\n" + source(page, "speed")
 
 
@@ -455,6 +458,38 @@ def block_offpolicy_speed(page: Path) -> str:
             rows.append([day_text(rnd["date"]), r["variant"], f"{r['updates_1']:g}", f"{r['updates_2']:g}", samples])
     text = table(["round", "variant", "updates/s, 1 thread", "2 threads", "samples/s, 2 threads"], rows, "llrrr")
     return text + "\n\n" + source(page, "offpolicy_speed")
+
+
+def block_time_split(page: Path) -> str:
+    """Each profile of time_split.json: the share of its samples per part of a step, and, for a
+    ``--native`` profile, what the update's samples were doing."""
+    out = []
+    for p in load("time_split")["data"]["profiles"]:
+        total = p["samples"]
+        native = p.get("native_frames")
+        head = ["part", "share of wall time"] + (["matmul", "thread sync", "dispatch and the rest"] if native else [])
+        rows = []
+        for part, n in p["parts"].items():
+            row = [part, f"{100 * n / total:.1f} %"]
+            if native:
+                c = p["native"].get(part)
+                keys = ("matmul arithmetic", "thread synchronization", "dispatch, autograd, elementwise, allocation")
+                row += [f"{100 * c.get(k, 0) / n:.0f} %" for k in keys] if c else ["", "", ""]
+            rows.append(row)
+        out.append(f"**{p['label']}** (`{p['command']}`; {total:,} samples over {p['seconds']:g} s from its "
+                   f"{p['start_s']:g}th second{', native frames' if native else ''}; load average "
+                   f"{p['load_average'][0]:.2f}):\n\n" + table(head, rows, "lr" + ("rrr" if native else "")))
+    return "\n\n".join(out) + "\n\n" + source(page, "time_split")
+
+
+def block_learner_levers(page: Path) -> str:
+    rows = [[ALGO_NAMES[r["algo"]], r["variant"], str(r["threads"]), f"{r['updates_per_s']:g}",
+             f"{r['us_per_update']:,}", f"{r['ratio']:.2f}", f"{r['x_limit']:.1f}",
+             f"{r['warm_up_s']:g} s" if "compile" in r["variant"] else ""]
+            for r in load("learner_levers")["data"]["rows"]]
+    text = table(["learner", "variant", "threads", "updates/s", "us/update", "vs the trainer's",
+                  "x FLOP limit", "warm-up"], rows, "llrrrrrr")
+    return text + "\n\n" + source(page, "learner_levers")
 
 
 def block_paper_cost(page: Path) -> str:
@@ -530,6 +565,8 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "paper-cost": block_paper_cost,
     "checkpoint-cost": block_checkpoint_cost,
     "crazyflie": block_crazyflie,
+    "time-split": block_time_split,
+    "learner-levers": block_learner_levers,
 }
 """Block name -> its renderer (the page it goes into, for relative links -> Markdown)."""
 
@@ -541,6 +578,7 @@ SOURCES = {
     "bench": ("speed",), "physics_speed": ("physics_speed",),
     "physics_accuracy_speed": ("physics_accuracy_speed",), "offpolicy-speed": ("offpolicy_speed",), "paper-cost": ("training_costs",),
     "checkpoint-cost": ("training_costs",), "crazyflie": ("crazyflie",),
+    "time-split": ("time_split",), "learner-levers": ("learner_levers",),
 }
 """Block name -> the results files it reads."""
 

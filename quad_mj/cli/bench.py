@@ -31,9 +31,12 @@ SPEC = Spec(
         Option("threads", "env section: MuJoCo threads, comma-separated", default="1,2"),
         Option("training_s", "training section: seconds per training run", default=30.0, kind=float, minimum=1.0),
         Option("out", "also write the table (markdown) to this file"),
+        Option("json", "also write the rows as a results file (docs/results/speed.json's format)"),
+        Option("machine", "json: the machine and what else ran on it (default: cores, CPU, versions)"),
     ),
     description="It needs the benchmarks/ folder of a source checkout (the baselines are not installed).",
-    examples=("quad-mj bench", "quad-mj bench sections=learner repeats=3 out=learner.md"),
+    examples=("quad-mj bench", "quad-mj bench sections=learner repeats=3 out=learner.md",
+              "quad-mj bench json=docs/results/speed.json machine='2-core x86_64, nothing else running'"),
 )
 
 

@@ -252,6 +252,21 @@ def sac_target_entropy(action_dim: int, cfg) -> float:
 
 
 @reads_config
+def exploration_anneals(exploration: nn.Module | None) -> bool:
+    """Whether ``exploration.step(frames)`` changes anything: TorchRL's Gaussian and
+    Ornstein-Uhlenbeck modules anneal their noise scale from ``*_init`` to ``*_end`` one frame at a
+    time, in a Python loop over the frames. With equal ends (every module :func:`make_agent` builds:
+    a constant ``algo.exploration_sigma``) each step leaves the scale where it is, so the trainer
+    skips the call. A module this does not know is assumed to anneal."""
+    if exploration is None or not hasattr(exploration, "step"):
+        return False
+    for start, end in (("sigma_init", "sigma_end"), ("eps_init", "eps_end")):
+        a, b = getattr(exploration, start, None), getattr(exploration, end, None)
+        if isinstance(a, torch.Tensor) and isinstance(b, torch.Tensor):
+            return not torch.equal(a, b)
+    return True
+
+
 def make_agent(algo: str, obs_dim: int, action_dim: int, cfg, state_dim: int = PRIVILEGED_DIM) -> Agent:
     """The algorithm's actor, loss, optimizers, target updater and exploration; ``state_dim``:
     the size of the privileged state an asymmetric critic sees."""

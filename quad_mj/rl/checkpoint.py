@@ -213,10 +213,12 @@ def check_compatible(saved_cfg: dict, cfg: dict, path: Path, keys=MUST_MATCH) ->
 # ---- replay buffer ---------------------------------------------------------------------------
 
 def buffer_state(buffer) -> dict | None:
+    """The replay buffer's ``n`` transitions (copies: ``torch.save`` of a view writes the whole
+    storage it views, which is the buffer's full capacity, ``replay.size``) and its writer."""
     if buffer is None or len(buffer) == 0:
         return None
     n = len(buffer)
-    return {"data": buffer.storage[:n].to_dict(), "size": n, "writer": buffer.writer.state_dict()}
+    return {"data": buffer.storage[:n].clone().to_dict(), "size": n, "writer": buffer.writer.state_dict()}
 
 
 def load_buffer_state(buffer, state: dict | None) -> None:

@@ -33,7 +33,7 @@ from tqdm import tqdm
 
 from quad_mj.envs.core import privileged_dim
 from quad_mj.eval.evaluation import TABLE2_TARGETS, beats_table2
-from quad_mj.rl.agents import action_limit, make_agent
+from quad_mj.rl.agents import action_limit, exploration_anneals, make_agent
 from quad_mj.rl.checkpoint import (
     BEST_POLICY,
     CHECKPOINT,
@@ -295,6 +295,7 @@ def train(cfg: DictConfig) -> dict:
     evaluated_at = None                 # the episode count of this process's last evaluation
     start, wall0, steps0 = time.time(), counters["wall_time"], counters["env_steps"]
     checkpoint_every = 60.0 * float(cfg.train.checkpoint_minutes or math.inf)
+    anneals = exploration_anneals(agent.exploration)     # a constant noise scale: its step is a no-op
     last_checkpoint = time.time()
     stop_reason = "budget"
     terminate = _TerminateFlag()
@@ -319,7 +320,7 @@ def train(cfg: DictConfig) -> dict:
                     n_updates, fractional = updates_due(cfg, n_frames, fractional)
                     learner.sample_and_update(buffer, n_updates)
                     counters["updates"] = learner.num_updates
-                if agent.exploration is not None and hasattr(agent.exploration, "step"):
+                if anneals:
                     agent.exploration.step(n_frames)
             else:
                 learner.update(data)
