@@ -251,7 +251,6 @@ def sac_target_entropy(action_dim: int, cfg) -> float:
     return float(-action_dim + torch.log(action_limit(action_dim, cfg)).sum())
 
 
-@reads_config
 def exploration_anneals(exploration: nn.Module | None) -> bool:
     """Whether ``exploration.step(frames)`` changes anything: TorchRL's Gaussian and
     Ornstein-Uhlenbeck modules anneal their noise scale from ``*_init`` to ``*_end`` one frame at a
@@ -267,6 +266,7 @@ def exploration_anneals(exploration: nn.Module | None) -> bool:
     return True
 
 
+@reads_config
 def make_agent(algo: str, obs_dim: int, action_dim: int, cfg, state_dim: int = PRIVILEGED_DIM) -> Agent:
     """The algorithm's actor, loss, optimizers, target updater and exploration; ``state_dim``:
     the size of the privileged state an asymmetric critic sees."""
