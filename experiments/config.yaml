@@ -95,6 +95,9 @@ train:
   conditions_curriculum: null   # e.g. {scale_from: 0.0, env_steps: 5000000}: the env.sim2real conditions
                        # (plant draws toward nominal, noise, bias, wind, pushes) ramped from none to
                        # full over 5M decisions; evaluations fly them in full (docs/sim2real.md)
+  starts_curriculum: null  # e.g. {share_from: 0.0, env_steps: 2000000}: the share of training starts drawn
+                       # from env.initial_state ramped from none to all over 2M decisions, the rest from
+                       # the task's own starts (a curriculum toward wide starts, docs/training.md)
   progress: true       # tqdm progress bar
   quiet: false         # true (or quad-mj train --quiet): no progress bar, no evaluation lines, the summary only
   checkpoint_minutes: 2    # also write RUN_DIR/checkpoint.pt on this wall-clock cadence (null: at evaluations only)

@@ -538,3 +538,34 @@ def test_env_initial_state_sets_the_training_starts_and_the_suites_keep_the_task
         assert suite_task(task, suite_name).initial_state == get_task("goal3d").initial_state
     with pytest.raises(ValueError, match=r"env.initial_state has unknown keys \['tilt'\]"):
         train_task(load_config(["task=goal3d", "env.initial_state={tilt: 1.0}"]))
+
+
+def test_train_starts_curriculum_ramps_the_share_of_wide_starts_and_needs_them():
+    from quad_mj.rl.curriculum import starts_curriculum_of
+    from quad_mj.rl.train_env import make_train_env
+
+    wide = "env.initial_state={rotation_max: 1.0, rotor_speed: [0.2, 0.7]}"
+    cfg = load_config(["task=goal3d", "env.airframe=crazyflie", wide, "env.num_envs=400", "collector.frames_per_batch=400",
+                       "train.starts_curriculum={share_from: 0.0, env_steps: 1000}"])
+    task = train_task(cfg)
+    curriculum = starts_curriculum_of(cfg)
+    assert curriculum.easy == train_task(load_config(["task=goal3d", "env.airframe=crazyflie"])).initial_state
+    assert curriculum.easy.rotor_speed is None and task.initial_state.rotor_speed == (0.2, 0.7)
+    hover = get_airframe("crazyflie").hover_rpm
+
+    def wide_share(progress):
+        env = make_train_env(cfg, task, starts_curriculum=starts_curriculum_of(cfg, offset={"env_steps": progress}))
+        env.reset()
+        rpm = env.base_env.core.sim.rotor_rpm
+        at_hover = np.all(np.abs(rpm - hover) < 1e-6 * hover, axis=1)
+        in_wide = np.all((rpm >= 0.2 * hover - 1e-6) & (rpm <= 0.7 * hover + 1e-6), axis=1)
+        assert np.all(at_hover | in_wide)              # each start is one sampler's or the other's
+        return float(in_wide.mean())
+
+    assert wide_share(0) == 0.0                        # share_from 0: the task's own starts only
+    assert wide_share(1000) == 1.0                     # the ramp's end: env.initial_state's only
+    assert 0.4 < wide_share(500) < 0.6                 # halfway: 400 drones, one draw each
+    with pytest.raises(ValueError, match="train.starts_curriculum ramps in the starts of env.initial_state"):
+        starts_curriculum_of(load_config(["task=goal3d", "train.starts_curriculum={share_from: 0.0, env_steps: 10}"]))
+    with pytest.raises(ValueError, match=r"train.starts_curriculum needs share_from in \[0, 1\]"):
+        starts_curriculum_of(load_config(["task=goal3d", wide, "train.starts_curriculum={share_from: 2, env_steps: 10}"]))

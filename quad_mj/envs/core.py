@@ -25,7 +25,8 @@ from quad_mj.envs.periods import PERIOD_TERMS, DecisionOutcome, PeriodKernel, ki
 from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.sim.physics import BatchSimulator, Periods
 from quad_mj.tasks.layout import Layout
-from quad_mj.tasks.task import EndReason, Task, get_task, integrate_error, observation, shift_action_history
+from quad_mj.tasks.task import (EndReason, InitialStateSampler, Task, get_task, integrate_error, observation,
+                                shift_action_history)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +70,22 @@ class ConditionsCurriculum(GoalCurriculum):
     (:attr:`~quad_mj.envs.conditions.FlightConditions.scale`: plant draws moved toward the
     nominal plant, noise, bias, wind and pushes times ``s``), ``s`` ramped as
     :class:`GoalCurriculum`'s. Evaluations fly the conditions in full."""
+
+
+@dataclasses.dataclass(frozen=True)
+class StartsCurriculum(GoalCurriculum):
+    """Curriculum on the starts: each new episode starts from the task's sampler
+    (``Task.initial_state``) with probability ``s`` and from ``easy`` otherwise, ``s`` ramped as
+    :class:`GoalCurriculum`'s (``scale_from`` is the share of the task's starts at first). The
+    choice is one uniform draw of the drone's generator before its start, so a run without the
+    curriculum draws what it always drew. Evaluations fly the task's starts."""
+
+    easy: InitialStateSampler | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.easy, InitialStateSampler):
+            raise ValueError(f"StartsCurriculum needs the easy starts (an InitialStateSampler), got {self.easy!r}")
 
 
 PRIVILEGED_STATE = Layout(("kinematics", 12), ("rotor_speed", 4), ("previous_action", 4), ("plant", PLANT_STATE_DIM),
@@ -188,6 +205,7 @@ class QuadTaskCore:
         :attr:`curriculum` sets it at every reset when given."""
         self.curriculum: GoalCurriculum | None = None
         self.conditions_curriculum: ConditionsCurriculum | None = None
+        self.starts_curriculum: StartsCurriculum | None = None
         self.env_steps = 0
         """Decisions flown, summed over drones (the curriculum's clock)."""
         self.episodes = 0
@@ -244,7 +262,15 @@ class QuadTaskCore:
             if self.conditions_curriculum is not None:
                 self.conditions.scale = self.conditions_curriculum.scale_at(self.episodes, self.env_steps)
             hover_rpm = self.airframe.hover_rpm       # the plant's: the unit of a sampler's rotor_speed
-            samples = [self.task.initial_state.sample(self._rngs[i], hover_rpm) for i in idx]
+            samplers = [self.task.initial_state] * idx.size
+            if self.starts_curriculum is not None:
+                share = self.starts_curriculum.scale_at(self.episodes, self.env_steps)
+                samplers = [self.task.initial_state if self._rngs[i].random() < share else self.starts_curriculum.easy
+                            for i in idx]
+            samples = [sampler.sample(self._rngs[i], hover_rpm) for sampler, i in zip(samplers, idx)]
+            if any("rotor_rpm" in s for s in samples):          # a sampler without rotor speeds starts at hover
+                for s in samples:
+                    s.setdefault("rotor_rpm", np.full(4, float(hover_rpm)))
             starts = {k: np.array([s[k] for s in samples]) for k in samples[0]}
             goals = np.array([self.task.goal.sample(self._rngs[i], starts["position"][j])
                               for j, i in enumerate(idx)], dtype=np.float64).reshape(-1, 3)

@@ -53,7 +53,7 @@ from quad_mj.rl.config import (
     usable_cores,
 )
 from quad_mj.rl.config_keys import reads_config
-from quad_mj.rl.curriculum import conditions_curriculum_of, curriculum_of
+from quad_mj.rl.curriculum import conditions_curriculum_of, curriculum_of, starts_curriculum_of
 from quad_mj.rl.evaluate import evaluate_agent, evaluation_score
 from quad_mj.rl.normalization import update_observation_norms
 from quad_mj.rl.nstep import n_step_transitions
@@ -277,6 +277,7 @@ def train(cfg: DictConfig) -> dict:
 
     curriculum_of(cfg)                  # a bad train.curriculum fails here, before any worker starts
     conditions_curriculum_of(cfg)
+    starts_curriculum_of(cfg)
     env = TrainEnvFactory(cfg, task, progress=counters)
     frames_per_batch = cfg.algo.steps_per_env * cfg.env.num_envs if not off_policy else int(cfg.collector.frames_per_batch)
     init_random = max(0, int(cfg.collector.init_random_frames) - (len(buffer) if buffer is not None else 0)) \

@@ -11,24 +11,25 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl import torchrl_logger
 from torchrl.envs import Compose, InitTracker, RewardSum, TransformedEnv
 
-from quad_mj.envs.core import ConditionsCurriculum, GoalCurriculum
+from quad_mj.envs.core import ConditionsCurriculum, GoalCurriculum, StartsCurriculum
 from quad_mj.envs.torchrl_env import QuadTorchEnv
 from quad_mj.rl.config import airframe_of
 from quad_mj.rl.config_keys import reads_config
-from quad_mj.rl.curriculum import conditions_curriculum_of, curriculum_of
+from quad_mj.rl.curriculum import conditions_curriculum_of, curriculum_of, starts_curriculum_of
 
 
 @reads_config
 def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offset: int = 0,
                    nthread: int | None = None, curriculum: GoalCurriculum | None = None,
-                   conditions_curriculum: ConditionsCurriculum | None = None):
+                   conditions_curriculum: ConditionsCurriculum | None = None,
+                   starts_curriculum: StartsCurriculum | None = None):
     """The batched training env: ``num_envs`` drones (default ``env.num_envs``) of ``task``.
 
     ``row_offset`` numbers the drones from there, so that a worker holding drones k..k+n-1 of
     a split batch sees the same episodes as those rows of the whole batch (same seed).
     ``nthread``: MuJoCo batch threads (default: 1 below 256 drones, else one per CPU).
-    ``curriculum``, ``conditions_curriculum``: the goal-distance and sim-to-real-conditions
-    curricula the env applies at its resets.
+    ``curriculum``, ``conditions_curriculum``, ``starts_curriculum``: the goal-distance,
+    sim-to-real-conditions and starts curricula the env applies at its resets.
     """
     env = QuadTorchEnv(task, cfg.env.num_envs if num_envs is None else int(num_envs), seed=cfg.seed,
                        airframe=airframe_of(cfg), motor_model=cfg.env.motor_model, nthread=nthread,
@@ -39,6 +40,7 @@ def make_train_env(cfg: DictConfig, task, num_envs: int | None = None, row_offse
         env.core.seed(cfg.seed)
     env.core.curriculum = curriculum
     env.core.conditions_curriculum = conditions_curriculum
+    env.core.starts_curriculum = starts_curriculum
     return TransformedEnv(env, Compose(InitTracker(), RewardSum()))
 
 
@@ -82,4 +84,5 @@ class TrainEnvFactory:
         share = int(cfg.env.num_envs) // self.num_envs       # envs that split the training batch
         return make_train_env(cfg, self.task, self.num_envs, self.row_offset, nthread,
                               curriculum_of(cfg, share, self.progress),
-                              conditions_curriculum_of(cfg, share, self.progress))
+                              conditions_curriculum_of(cfg, share, self.progress),
+                              starts_curriculum_of(cfg, share, self.progress))
