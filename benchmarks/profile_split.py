@@ -33,7 +33,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
-PARTS = ("acting", "env", "collector bookkeeping", "waiting for the collector", "replay sampling",
+PARTS = ("start-up (imports)", "acting", "env", "collector bookkeeping", "waiting for the collector", "replay sampling",
          "update: forward", "update: backward", "update: optimizer step", "update: target update",
          "update: other Python", "evaluation", "checkpoints and logs", "other")
 """The parts of a step, in the order they are printed."""
@@ -48,6 +48,8 @@ def _has(frames: list[str], *needles: str) -> bool:
 
 def part_of(frames: list[str]) -> str:
     """The part of a training step one stack (outermost frame first) belongs to."""
+    if _has(frames, "_find_and_load (<frozen importlib", "<frozen importlib._bootstrap>"):
+        return "start-up (imports)"
     if _has(frames, "quad_mj/rl/evaluate.py", "quad_mj/eval/"):
         return "evaluation"
     if _has(frames, "sample_and_update (quad_mj/rl/updates.py", "PPOLearner.update (quad_mj/rl/updates.py",

@@ -59,11 +59,13 @@ def test_profile_split_assigns_each_stack_to_its_part_and_native_activity():
         upd + ";_sample_tensors (quad_mj/rl/updates.py:655) 5",
         train + ";Collector.rollout (torchrl/collectors/_single.py:2153);QuadVectorEnv.step (quad_mj/envs/vector.py:10) 25",
         train + ";evaluate (quad_mj/rl/evaluate.py:40);fly (quad_mj/eval/rollouts.py:12) 10",
+        "<module> (quad-mj:6);main (quad_mj/cli/__init__.py:101);_find_and_load (<frozen importlib._bootstrap>:1176);"
+        "<module> (torchrl/modules/__init__.py:1) 7",
         "garbage line without a count",
     ])
     r = split(raw)
-    assert r["samples"] == 100 and r["native_frames"]
-    assert r["parts"] == {"env": 25, "replay sampling": 5, "update: forward": 30, "update: backward": 20,
+    assert r["samples"] == 107 and r["native_frames"]
+    assert r["parts"] == {"start-up (imports)": 7, "env": 25, "replay sampling": 5, "update: forward": 30, "update: backward": 20,
                           "update: optimizer step": 10, "evaluation": 10}
     assert r["native"]["update: forward"] == {"matmul arithmetic": 30}
     assert r["native"]["update: backward"] == {"dispatch, autograd, elementwise, allocation": 20}
