@@ -35,7 +35,7 @@ from torchrl import torchrl_logger
 from quad_mj.rl.agents import make_agent
 from quad_mj.rl.config import load_config, train_task
 from quad_mj.rl.updates import OffPolicyLearner
-from reference_learners import _widest, flop_limit, stage3_replay
+from reference_learners import widest_layer, flop_limit, stage3_replay
 
 VARIANTS = {
     "as the trainer runs it": ([], {}),
@@ -87,7 +87,7 @@ def measure(algo: str, names, rounds: int, threads: int) -> list[dict]:
     for t in sorted({threads, 2}):
         torch.set_num_threads(t)
         limit_of[t] = flop_limit(lambda: learner.sample_and_update(buffer, 2), 2, int(cfg.optim.batch_size),
-                                 _widest(cfg), min_s=0.3)
+                                 widest_layer(cfg), min_s=0.3)
     torch.set_num_threads(threads)
     limits = {name: limit_of[2 if name == "2 threads" else threads] for name in built}
     base = statistics.median(rates[names[0]])

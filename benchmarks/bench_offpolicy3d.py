@@ -16,12 +16,10 @@ import sys
 import time
 
 import torch
-from torchrl.data import LazyTensorStorage, ReplayBuffer
 
-from quad_mj.envs.core import PRIVILEGED_DIM
 from quad_mj.rl.agents import make_agent
 from quad_mj.rl.config import load_config, train_task
-from reference_learners import collector_like
+from reference_learners import stage3_replay
 from quad_mj.rl.updates import OffPolicyLearner
 
 VARIANTS = {
@@ -37,19 +35,6 @@ VARIANTS = {
 UPDATES_PER_CALL = 32
 
 
-def replay(obs: int, act: int, n: int = 100_000) -> ReplayBuffer:
-    """``n`` transitions as the collector writes them (:func:`benchmarks.reference_learners.collector_like`),
-    with the privileged state an asymmetric critic reads and the 3-step returns' spacing."""
-    gen = torch.Generator().manual_seed(0)
-    data = collector_like(n, obs, act, gen)
-    data["state"] = torch.randn(n, PRIVILEGED_DIM, generator=gen)
-    data["next", "state"] = torch.randn(n, PRIVILEGED_DIM, generator=gen)
-    data["steps_to_next_obs"] = torch.full((n, 1), 3, dtype=torch.long)
-    buffer = ReplayBuffer(storage=LazyTensorStorage(n), batch_size=256)
-    buffer.extend(data)
-    return buffer
-
-
 def main(argv: list[str]) -> int:
     names = argv[0].split(",") if argv else list(VARIANTS)
     threads = [int(t) for t in argv[1].split(",")] if len(argv) > 1 else [1, 2]
@@ -61,7 +46,7 @@ def main(argv: list[str]) -> int:
         cfg = load_config([*VARIANTS[name], "task=goal3d", "profile=fast3d"])
         task = train_task(cfg)
         agent = make_agent(cfg.algo.name, task.observation_dim, task.action_dim, cfg)
-        learners[name] = (OffPolicyLearner(agent, cfg), replay(task.observation_dim, task.action_dim),
+        learners[name] = (OffPolicyLearner(agent, cfg), stage3_replay(task.observation_dim, task.action_dim, n_steps=int(cfg.optim.n_steps)),
                           int(cfg.optim.batch_size))
     rates: dict[tuple[str, int], list[float]] = {}
     for t in threads:

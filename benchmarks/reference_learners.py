@@ -389,7 +389,8 @@ def stage3_replay(obs: int, act: int, n: int = 100_000, n_steps: int = 3) -> Rep
     return buffer
 
 
-def _widest(cfg) -> int:
+def widest_layer(cfg) -> int:
+    """The widest hidden layer of the actor and critics of ``cfg`` (the FLOP limit's matmul width)."""
     return max(list(cfg.network.hidden_sizes) + list(cfg.network.critic_hidden_sizes or []))
 
 
@@ -407,8 +408,8 @@ def stage3_learner_rows(min_s: float = 0.5, repeats: int = 5, algos=STAGE3_OFF_P
         learner = OffPolicyLearner(agent, cfg)
         buffer = stage3_replay(task.observation_dim, task.action_dim, n_steps=int(cfg.optim.n_steps))
         learner.sample_and_update(buffer, 8)
-        limit = flop_limit(lambda: learner.sample_and_update(buffer, 4), 4, int(cfg.optim.batch_size), _widest(cfg),
-                           min_s)
+        width = widest_layer(cfg)
+        limit = flop_limit(lambda: learner.sample_and_update(buffer, 4), 4, int(cfg.optim.batch_size), width, min_s)
         rate = statistics.median(timed_rate(lambda: learner.sample_and_update(buffer, 16), 16, min_s)
                                  for _ in range(repeats))
         us = 1e6 / rate
@@ -418,7 +419,7 @@ def stage3_learner_rows(min_s: float = 0.5, repeats: int = 5, algos=STAGE3_OFF_P
                      "baseline_rate": 1e6 / limit["limit_us"], "ratio": rate * limit["limit_us"] / 1e6,
                      "us_per_update": us, "limit_us": limit["limit_us"], "x_limit": us / limit["limit_us"],
                      "note": f"{limit['mflop']:.1f} MFLOP per update at {limit['matmul_gflops']:.1f} GFLOP/s "
-                             f"([{int(cfg.optim.batch_size)}, {_widest(cfg)}] @ [{_widest(cfg)}, {_widest(cfg)}])"})
+                             f"([{int(cfg.optim.batch_size)}, {width}] @ [{width}, {width}])"})
     return rows
 
 
@@ -470,7 +471,7 @@ def learner_rows(min_s: float = 0.5, repeats: int = 5, algos=("ddpg", "td3", "sa
         # time per gradient step: a PPO iteration is epochs x minibatches of them
         steps = 1 if algo != "ppo" else int(cfg.algo.epochs) * -(-int(cfg.env.num_envs) * int(cfg.algo.steps_per_env)
                                                                  // batch)
-        limit = flop_limit(fns["learner"], per_call * steps, batch, _widest(cfg), min_s)
+        limit = flop_limit(fns["learner"], per_call * steps, batch, widest_layer(cfg), min_s)
         for name, what in (("learner", "trainer's learner (quad_mj.rl.updates)"),
                            ("torchrl", "TorchRL objectives as they are")):
             us = 1e6 / (r[name] * steps)
