@@ -1,13 +1,15 @@
-"""The speed levers of the Stage 3 off-policy learners, one at a time: what each of the learner's
+"""The speed levers of the off-policy learners, one at a time: what each of the learner's
 speed-ups gives (taken out one by one), what ``torch.compile`` and a second thread add, and how
 far each is from the update's FLOP limit.
 
     python benchmarks/bench_levers.py                                  # ddpg, td3, sac; ~4 min on 2 cores
     python benchmarks/bench_levers.py --algos td3 --no-compile
     python benchmarks/bench_levers.py --json docs/results/learner_levers.json --machine "2-core x86_64, nothing else running"
+    python benchmarks/bench_levers.py --profile fast --json docs/results/learner_levers_fast.json   # Stage 1's 64x64
 
 Each learner is :class:`quad_mj.rl.updates.OffPolicyLearner` with the ``fast3d`` profile's
-per-algorithm block (``quad-mj train algo=A task=goal3d profile=fast3d``) on 100k random
+per-algorithm block (``quad-mj train algo=A task=goal3d profile=fast3d``; ``--profile fast``: Stage 1's
+64x64 networks, ``task=hover profile=fast``) on 100k random
 transitions (:func:`reference_learners.stage3_replay`). The variants of one algorithm run in
 interleaved rounds (A, B, C, A, B, C, ...), the median of ``--rounds`` reported, each against the
 learner as the trainer runs it (``ratio``) and against its FLOP limit (``x_limit``: the time of an
@@ -39,31 +41,34 @@ from reference_learners import widest_layer, flop_limit, stage3_replay
 
 VARIANTS = {
     "as the trainer runs it": ([], {}),
-    "- fused Adam": (["optim.fused_adam=false"], {}),
+    "- fused Adam (DirectAdam with it)": (["optim.fused_adam=false"], {}),
     "- batched replay sampling": ([], {"batched_sampling": False}),
     "- foreach target update": ([], {"foreach_targets": False}),
+    "- DirectAdam (backward, each opt.step)": ([], {"direct_adam": False}),
     "TorchRL's loss modules (vmap twin critics)": (["optim.learner=torchrl"], {}),
     "+ torch.compile (Inductor)": (["optim.compile=true"], {}),
     "2 threads": ([], {}),
 }
-"""name -> (config overrides, OffPolicyLearner options) over the algorithm's fast3d block."""
+"""name -> (config overrides, OffPolicyLearner options) over the algorithm's recipe."""
+PROFILES = {"fast3d": "goal3d", "fast": "hover"}
+"""--profile -> its task: fast3d's Stage 3 per-algorithm block, or Stage 1's 64x64 networks."""
 UPDATES_PER_CALL = 32
 
 
-def build(algo: str, overrides, options):
-    cfg = load_config([f"algo={algo}", "task=goal3d", "profile=fast3d", *overrides])
+def build(algo: str, overrides, options, profile: str = "fast3d"):
+    cfg = load_config([f"algo={algo}", f"task={PROFILES[profile]}", f"profile={profile}", *overrides])
     task = train_task(cfg)
     agent = make_agent(algo, task.observation_dim, task.action_dim, cfg)
     learner = OffPolicyLearner(agent, cfg, **options)
     return cfg, learner, stage3_replay(task.observation_dim, task.action_dim, n_steps=int(cfg.optim.n_steps))
 
 
-def measure(algo: str, names, rounds: int, threads: int) -> list[dict]:
+def measure(algo: str, names, rounds: int, threads: int, profile: str = "fast3d") -> list[dict]:
     built, warm = {}, {}
     for name in names:
         overrides, options = VARIANTS[name]
         try:
-            built[name] = build(algo, overrides, options)
+            built[name] = build(algo, overrides, options, profile)
         except ValueError as err:          # e.g. TD3's asymmetric critic needs the native learner
             print(f"  {algo}: {name}: not measured ({err})", flush=True)
             continue
@@ -95,7 +100,7 @@ def measure(algo: str, names, rounds: int, threads: int) -> list[dict]:
     for name in built:
         rate = statistics.median(rates[name])
         us = 1e6 / rate
-        rows.append({"algo": algo, "variant": name, "threads": 2 if name == "2 threads" else threads,
+        rows.append({"algo": algo, "profile": profile, "variant": name, "threads": 2 if name == "2 threads" else threads,
                      "updates_per_s": round(rate, 1), "us_per_update": round(us), "ratio": round(rate / base, 3),
                      "mflop_per_update": round(limits[name]["mflop"], 1),
                      "matmul_gflops": round(limits[name]["matmul_gflops"], 1),
@@ -113,6 +118,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds; the median is reported (default 3)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads of every row but '2 threads' (default 1)")
     ap.add_argument("--no-compile", action="store_true", help="leave out the torch.compile row (its warm-up is long)")
+    ap.add_argument("--profile", default="fast3d", choices=sorted(PROFILES),
+                    help="fast3d (default): the Stage 3 per-algorithm block; fast: Stage 1's 64x64 networks")
     ap.add_argument("--json", help="write the rows as a docs/results file")
     ap.add_argument("--machine", default=None, help="the machine and what else ran on it, for --json")
     a = ap.parse_args(argv)
@@ -127,14 +134,16 @@ def main(argv: list[str]) -> int:
     started = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     rows = []
     for algo in algos:
-        rows += measure(algo, names, a.rounds, a.threads)
+        rows += measure(algo, names, a.rounds, a.threads, a.profile)
     if a.json:
-        out = {"title": "The Stage 3 off-policy learners' speed levers, one at a time, and their FLOP limit",
+        stage = "Stage 3" if a.profile == "fast3d" else "Stage 1"
+        out = {"title": f"The {stage} off-policy learners' speed levers, one at a time, and their FLOP limit",
                "command": [("python benchmarks/bench_levers.py " + shlex.join(argv)).strip()],
                "seeds": None, "wall_time": None, "decisions": None,
                "machine": a.machine or f"{os.cpu_count()}-core {platform.machine()}",
                "date": started,
-               "notes": ["Each row: OffPolicyLearner with the fast3d per_algo block on 100k random transitions, "
+               "notes": [f"Each row: OffPolicyLearner with profile={a.profile} (task={PROFILES[a.profile]}) on 100k "
+                         "random transitions, "
                          "interleaved rounds, the median reported; ratio: over the row 'as the trainer runs it'; "
                          "x_limit: the time of an update over its matmul FLOPs at the measured matmul rate.",
                          f"Load average {load[0]:.2f} at the start.",

@@ -17,6 +17,7 @@ another machine updates only those; the heatmaps read the kept cells from the fi
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 from pathlib import Path
 
@@ -29,11 +30,17 @@ STAGES = (("hover", "Stage 1 (hover)"), ("pitch", "Stage 2 (pitch)"), ("goal3d",
 BUDGET_MIN = {"hover": 3, "pitch": 10, "goal3d": 20}
 
 
+def _day(path: Path) -> str:
+    """The UTC date a file was written (a criterion.json: when its cell finished)."""
+    return datetime.datetime.fromtimestamp(path.stat().st_mtime, datetime.timezone.utc).date().isoformat()
+
+
 def collect(out: Path) -> dict:
     cells = {}
     for task, _ in STAGES:
         for algo in ALGOS:
-            rows = [json.loads(p.read_text()) for p in sorted((out / task).glob(f"{algo}_s*/criterion.json"))]
+            rows = [{"date": _day(p), **json.loads(p.read_text())}
+                    for p in sorted((out / task).glob(f"{algo}_s*/criterion.json"))]
             if rows:
                 cells[(task, algo)] = rows
     return cells
@@ -63,6 +70,9 @@ def json_cell(task: str, algo: str, rows: list[dict]) -> dict:
             "load": None if s["load"] is None else round(s["load"], 1)}
     if len(times) > 1:
         cell["time_range_s"] = [round(min(times), 1), round(max(times), 1)]
+    days = sorted({r["date"] for r in rows if r.get("date")})
+    if days:
+        cell["date"] = days[0] if len(days) == 1 else f"{days[0]} to {days[-1]}"
     return cell
 
 

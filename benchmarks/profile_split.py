@@ -56,11 +56,12 @@ def part_of(frames: list[str]) -> str:
             "OffPolicyLearner.update (quad_mj/rl/updates.py"):
         if _has(frames, "_sample_tensors (quad_mj/rl/updates.py", "ReplayBuffer.sample"):
             return "replay sampling"
-        if _has(frames, "Tensor.backward (torch/_tensor.py", "backward (torch/autograd/__init__.py"):
+        if _has(frames, "Tensor.backward (torch/_tensor.py", "backward (torch/autograd/__init__.py",
+                " grad (torch/autograd/__init__.py"):      # DirectAdam's gradients: torch.autograd.grad
             return "update: backward"
         if _has(frames, "_TargetLerp", "foreach_lerp", "SoftUpdate"):
             return "update: target update"
-        if _has(frames, "torch/optim/", "clip_grad_norm"):
+        if _has(frames, "torch/optim/", "clip_grad_norm", "DirectAdam.step (quad_mj/rl/updates.py"):
             return "update: optimizer step"
         if _has(frames, "_losses (quad_mj/rl/updates.py", "_MLP.__call__", "Actor.__call__",
                 "torchrl/objectives/", "value_estimator", "_minibatch_step", "_gae"):

@@ -13,7 +13,7 @@ task: hover            # hover | pitch | goal3d
 seed: 0
 out: null              # run directory; default runs/<algo>_<task>_<profile>_s<seed>
 resume: false          # continue the run in `out` from its last checkpoint
-init_from: null        # warm start from another run's best policy (curriculum: pitch <- hover)
+init_from: null        # warm start from another run's networks as it ended, its checkpoint.pt (curriculum: pitch <- hover)
 phases: null           # a schedule of runs, each warm-started from the last: [{name: NAME, overrides: [key=value, ...]}]
                        # (a profile's, e.g. profile=robust3d); each trains in OUT/NAME, OUT gets the last one's policy
 device: cpu

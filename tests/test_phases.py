@@ -54,9 +54,11 @@ def test_a_schedule_trains_each_phase_from_the_last_and_out_flies_the_last(tmp_p
     assert first.init_from is None and second.init_from == str(out / "first")
     assert second.optim.lr == 5e-4 and first.optim.lr != 5e-4 and second.phases is None
     assert set(starts) == {"second"} and starts["second"][0] == str(out / "first")
-    best_first = safe_torch_load(out / "first" / "best_policy.pt")["actor"]
-    assert starts["second"][1].keys() == best_first.keys()
-    assert all(torch.equal(starts["second"][1][k], best_first[k]) for k in best_first)
+    # a warm start copies the source's networks as its run ended (checkpoint.pt), not its best policy
+    last_first = {k[len("actor_network_params."):]: v for k, v in
+                  safe_torch_load(out / "first" / "checkpoint.pt")["loss"].items() if k.startswith("actor_network_params.")}
+    assert starts["second"][1].keys() == last_first.keys()
+    assert all(torch.equal(starts["second"][1][k], last_first[k]) for k in last_first)
     for name in ("config.yaml", "best_policy.pt"):    # OUT is the last phase's policy
         assert (out / name).read_bytes() == (out / "second" / name).read_bytes()
 

@@ -236,7 +236,8 @@ def test_public_replacements_agree_with_the_private_members():
 def _calls(fn_name):
     """A call of each fenced function on an object that has none of the members it reads."""
     bare = types.SimpleNamespace()
-    return {"soft_update_pairs": lambda: tp.soft_update_pairs(bare),
+    return {"optimizer_step_hooks": lambda: tp.optimizer_step_hooks(bare),
+            "soft_update_pairs": lambda: tp.soft_update_pairs(bare),
             "value_estimator_if_made": lambda: tp.value_estimator_if_made(bare),
             "ppo_entropy_coeff_map": lambda: tp.ppo_entropy_coeff_map(bare),
             "ppo_entropy": lambda: tp.ppo_entropy(bare, None, torch.Size([1])),
@@ -246,6 +247,7 @@ def _calls(fn_name):
 
 
 MISSING = [
+    ("optimizer_step_hooks", "Optimizer._optimizer_step_pre_hooks", "torch"),
     ("soft_update_pairs", "SoftUpdate._sources", "torchrl"),
     ("value_estimator_if_made", "LossModule._value_estimator", "torchrl"),
     ("ppo_entropy_coeff_map", "PPOLoss._entropy_coeff_map", "torchrl"),
@@ -266,7 +268,40 @@ def test_a_missing_member_is_named_with_the_pinned_version(fn_name, member, pack
 
 
 def test_every_fenced_function_is_tested_for_a_missing_member():
-    assert {name for name, _, _ in MISSING} | {"foreach_lerp_"} == set(tp.FENCED)      # foreach_lerp_: below
+    assert {name for name, _, _ in MISSING} | {"foreach_lerp_", "foreach_add_", "fused_adam_"} == set(tp.FENCED)
+
+
+@pytest.mark.parametrize("member,call", [
+    ("_foreach_add_", lambda: tp.foreach_add_([torch.zeros(1)], 1)),
+    ("_fused_adam_", lambda: tp.fused_adam_([torch.zeros(1)], [torch.ones(1)], [torch.zeros(1)], [torch.zeros(1)],
+                                            [torch.ones(())], lr=1e-3, beta1=0.9, beta2=0.999, weight_decay=0.0,
+                                            eps=1e-8))])
+def test_missing_adam_kernels_are_named(monkeypatch, member, call):
+    """DirectAdam's kernels (torchrl_private.foreach_add_, fused_adam_) name what went."""
+    monkeypatch.delattr(torch, member)
+    with pytest.raises(tp.PrivateAPIChanged, match=rf"^torch 2\.13\.0's torch\.{member} is gone "):
+        call()
+
+
+def test_fused_adam_is_torchs_adam_step():
+    """torchrl_private.fused_adam_ after foreach_add_ of the step counts moves a parameter and its
+    moments exactly as torch.optim.Adam(fused=True).step() does, from a state of a few steps."""
+    g = torch.Generator().manual_seed(0)
+    p1 = torch.randn(5, 3, generator=g).requires_grad_()
+    p2 = p1.detach().clone().requires_grad_()
+    opt = torch.optim.Adam([p1], lr=3e-3, betas=(0.8, 0.99), eps=1e-7, weight_decay=0.01, fused=True)
+    grads = [torch.randn(5, 3, generator=g) for _ in range(4)]
+    state = {"exp_avg": torch.zeros(5, 3), "exp_avg_sq": torch.zeros(5, 3), "step": torch.zeros(())}
+    for grad in grads:
+        p1.grad = grad.clone()
+        opt.step()
+        tp.foreach_add_([state["step"]], 1)
+        with torch.no_grad():
+            tp.fused_adam_([p2], [grad.clone()], [state["exp_avg"]], [state["exp_avg_sq"]], [state["step"]],
+                           lr=3e-3, beta1=0.8, beta2=0.99, weight_decay=0.01, eps=1e-7)
+    assert torch.equal(p1, p2)
+    for key in state:
+        assert torch.equal(opt.state[p1][key], state[key]), key
 
 
 def test_missing_foreach_lerp_is_named(monkeypatch):

@@ -622,6 +622,38 @@ def test_the_collectors_tanh_normal_sampler_draws_what_the_actor_draws(algo, lim
     assert not torch.equal(moved["action"], got["action"])
 
 
+@pytest.mark.parametrize("algo,limit,norm", [("td3", "[1.0,0.2,0.2,0.5]", "false"), ("ddpg", "null", "true")])
+def test_the_deterministic_numpy_policy_equals_the_actor(algo, limit, norm):
+    """numpy_policy of a DDPG/TD3 actor (agents.tanh_head: no TensorDict per call) against the
+    actor itself on the same observations: equal bit for bit, saturated tanh included, at the
+    actor's bounds and at full range, with an observation norm in front; it follows the actor's
+    parameters as they move (an optimizer step, a checkpoint loaded in place)."""
+    from tensordict import TensorDict
+    from quad_mj.rl.agents import tanh_head
+
+    cfg = load_config([f"algo={algo}", "task=goal3d", f"network.action_limit={limit}",
+                       f"network.observation_norm={norm}"])
+    agent = make_agent(algo, 12, 4, cfg)
+    assert tanh_head(agent.actor) is not None
+    with torch.no_grad():
+        for p in agent.actor.parameters():
+            p.mul_(3.0)
+    obs = torch.randn(500, 12) * 4
+
+    def actor_action():
+        with torch.no_grad():
+            return agent.actor(TensorDict(observation=obs, batch_size=[500]))["action"].numpy().astype(np.float64)
+    policy = numpy_policy(agent.actor)
+    want = actor_action()
+    np.testing.assert_array_equal(policy(obs.numpy()), want)
+    assert np.abs(want).max() > 0.99 * float(agent.actor.module[1].action_high.max())
+    with torch.no_grad():
+        next(agent.actor.parameters()).add_(0.5)
+    np.testing.assert_array_equal(policy(obs.numpy()), actor_action())
+    assert not np.array_equal(policy(obs.numpy()), want)
+    assert tanh_head(agent.loss) is None                  # anything else takes the TensorDict path
+
+
 def test_a_narrowed_actor_narrows_td3s_target_smoothing_and_sacs_entropy_target():
     """With network.action_limit, TD3's smoothed target actions (6) are clamped to the actor's
     bounds, optionally with the noise in units of each entry's range; SAC's automatic entropy

@@ -353,3 +353,53 @@ def test_compiled_updates_match_today():
     torch.manual_seed(5)
     lrn.update(data.clone())
     assert max_diff(today, fast) < ATOL
+
+
+@pytest.mark.parametrize("algo", ["td3", "ddpg", "sac"])
+def test_direct_adam_steps_as_torchs_adam_bit_for_bit(algo):
+    """The learner's DirectAdam (torch.autograd.grad into one fused Adam kernel call) against the
+    same learner through zero_grad, backward and each optimizer's step(): 12 updates from the
+    same start on the same batches and random draws leave every parameter, target, Adam moment
+    and step count bit-equal, across a learning-rate change and an optimizer state_dict round
+    trip (a resume) half-way; the first step, which creates the state, included."""
+    from quad_mj.rl.updates import DirectAdam
+    cfg, plain, direct = twins(algo, PITCH, [])
+    slow = OffPolicyLearner(plain, cfg, learner="native")
+    slow._direct = None
+    fast = OffPolicyLearner(direct, cfg, learner="native")
+    assert isinstance(fast._direct, DirectAdam)
+    for i in range(12):
+        if i == 6:
+            for agent in (plain, direct):
+                for o in agent.optimizers.values():
+                    o.load_state_dict(copy.deepcopy(o.state_dict()))
+                    _use_fused_adam([o])
+                    for g in o.param_groups:
+                        g["lr"] = 3e-4
+        batch = replay_batch(256, PITCH["obs"], PITCH["act"], seed=i)
+        for lrn in (slow, fast):
+            torch.manual_seed(100 + i)
+            lrn.update(batch.clone())
+    sa, sb = plain.loss.state_dict(), direct.loss.state_dict()
+    for k in sa:
+        assert torch.equal(sa[k], sb[k]), k
+    for name, o in plain.optimizers.items():
+        sa, sb = o.state_dict()["state"], direct.optimizers[name].state_dict()["state"]
+        assert sa.keys() == sb.keys() and len(sa) > 0
+        for idx in sa:
+            for key in ("step", "exp_avg", "exp_avg_sq"):
+                assert torch.equal(sa[idx][key], sb[idx][key]), (name, idx, key)
+    assert float(next(iter(plain.optimizers["critic"].state.values()))["step"]) == 12
+    assert all(p.grad is None for o in direct.optimizers.values() for g in o.param_groups for p in g["params"])
+
+
+def test_direct_adam_is_not_used_where_it_does_not_apply():
+    """Gradient clipping reads .grad, and an optimizer with amsgrad is not the fused kernel
+    DirectAdam calls: both keep PyTorch's own step."""
+    from quad_mj.rl.updates import DirectAdam
+    cfg, _, agent = twins("td3", PITCH, ["optim.max_grad_norm=0.5"])
+    assert OffPolicyLearner(agent, cfg)._direct is None
+    opt = torch.optim.Adam([torch.zeros(3, requires_grad=True)], amsgrad=True, fused=True)
+    assert not DirectAdam.covers(opt)
+    with pytest.raises(ValueError, match="does not cover"):
+        DirectAdam([opt])

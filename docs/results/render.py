@@ -483,13 +483,19 @@ def block_time_split(page: Path) -> str:
 
 
 def block_learner_levers(page: Path) -> str:
-    rows = [[ALGO_NAMES[r["algo"]], r["variant"], str(r["threads"]), f"{r['updates_per_s']:g}",
-             f"{r['us_per_update']:,}", f"{r['ratio']:.2f}", f"{r['x_limit']:.1f}",
-             f"{r['warm_up_s']:g} s" if "compile" in r["variant"] else ""]
-            for r in load("learner_levers")["data"]["rows"]]
-    text = table(["learner", "variant", "threads", "updates/s", "us/update", "vs the trainer's",
-                  "x FLOP limit", "warm-up"], rows, "llrrrrrr")
-    return text + "\n\n" + source(page, "learner_levers")
+    parts = []
+    for name in ("learner_levers_fast", "learner_levers"):     # Stage 1's 64x64 networks, then Stage 3's block
+        if not (HERE / f"{name}.json").is_file():
+            continue
+        doc = load(name)
+        rows = [[ALGO_NAMES[r["algo"]], r["variant"], str(r["threads"]), f"{r['updates_per_s']:g}",
+                 f"{r['us_per_update']:,}", f"{r['ratio']:.2f}", f"{r['x_limit']:.1f}",
+                 f"{r['warm_up_s']:g} s" if "compile" in r["variant"] else ""]
+                for r in doc["data"]["rows"]]
+        text = f"**{doc['title']}**\n\n" + table(["learner", "variant", "threads", "updates/s", "us/update",
+                                                   "vs the trainer's", "x FLOP limit", "warm-up"], rows, "llrrrrrr")
+        parts.append(text + "\n\n" + source(page, name))
+    return "\n\n".join(parts)
 
 
 def block_paper_cost(page: Path) -> str:
@@ -578,7 +584,7 @@ SOURCES = {
     "bench": ("speed",), "physics_speed": ("physics_speed",),
     "physics_accuracy_speed": ("physics_accuracy_speed",), "offpolicy-speed": ("offpolicy_speed",), "paper-cost": ("training_costs",),
     "checkpoint-cost": ("training_costs",), "crazyflie": ("crazyflie",),
-    "time-split": ("time_split",), "learner-levers": ("learner_levers",),
+    "time-split": ("time_split",), "learner-levers": ("learner_levers", "learner_levers_fast"),
 }
 """Block name -> the results files it reads."""
 

@@ -327,17 +327,50 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg, state_dim: int = P
     return Agent(algo, actor, policy, loss, optimizers, SoftUpdate(loss, tau=o.polyak), exploration)
 
 
+def tanh_head(actor: TensorDictModule):
+    """The deterministic actor of :func:`make_deterministic_actor` as one function of the
+    observation tensor: its network, then ``TanhModule.forward``'s steps (tanh, the clamp, the
+    map onto the bounds) as plain tensor operations, with no TensorDict per call; None for any
+    other actor. The same numbers as ``actor(td)["action"]`` (tests/test_training.py)."""
+    if not isinstance(actor, TensorDictSequential) or len(actor.module) != 2:
+        return None
+    head, squash = actor.module
+    if not isinstance(head, TensorDictModule) or not isinstance(squash, TanhModule) \
+            or list(head.in_keys) != ["observation"] or list(head.out_keys) != ["param"] \
+            or list(squash.in_keys) != ["param"] or list(squash.out_keys) != ["action"]:
+        return None
+    net = head.module
+
+    def action(observation: torch.Tensor) -> torch.Tensor:
+        feature = net(observation).tanh()
+        if squash.clamp:
+            eps = torch.finfo(feature.dtype).resolution
+            feature = feature.clamp(-1 + eps, 1 - eps)
+        if squash.non_trivial:         # the bounds as the module holds them now (a checkpoint loads in place)
+            low, high = squash.action_low, squash.action_high
+            feature = low + (high - low) * (feature + 1) / 2
+        return feature
+    return action
+
+
 def numpy_policy(actor: TensorDictModule):
     """``actor`` as a deterministic numpy policy, (N, obs_dim) float32 -> (N, k) float64.
     A stochastic actor's deterministic action (the transform of the tanh-normal's mean) is
-    computed by its :class:`TanhNormalSampler`: the same numbers, without the log-probability
-    and the TensorDict dispatch that the actor computes alongside."""
+    computed by its :class:`TanhNormalSampler`, a deterministic one's by :func:`tanh_head`: the
+    same numbers, without the log-probability and the TensorDict dispatch that the actor
+    computes alongside (a 10 s evaluation flight makes 200-2000 calls)."""
     sampler = tanh_normal_sampler(actor)
     if sampler is not None:
         def fast(obs: np.ndarray) -> np.ndarray:
             with torch.no_grad():
                 return sampler.deterministic(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
         return fast
+    head = tanh_head(actor)
+    if head is not None:
+        def fast_deterministic(obs: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                return head(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
+        return fast_deterministic
 
     def policy(obs: np.ndarray) -> np.ndarray:
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):

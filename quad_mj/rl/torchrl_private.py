@@ -25,7 +25,8 @@ import torch
 from tensordict import TensorDictBase
 from torch import Tensor
 
-__all__ = ["PINNED", "PrivateAPIChanged", "foreach_lerp_", "ppo_entropy", "ppo_entropy_coeff_map",
+__all__ = ["PINNED", "PrivateAPIChanged", "foreach_add_", "foreach_lerp_", "fused_adam_", "optimizer_step_hooks",
+           "ppo_entropy", "ppo_entropy_coeff_map",
            "sampler_generator", "soft_update_pairs", "tensor_storage_data", "transform_cache_size",
            "value_estimator_if_made", "format1_checkpoint_types"]
 
@@ -106,6 +107,39 @@ def foreach_lerp_(targets: list[Tensor], sources: list[Tensor], weight: float) -
 
 
 # ---- loss modules ------------------------------------------------------------------------------
+
+def foreach_add_(tensors: list[Tensor], value: float) -> None:
+    """``t.add_(value)`` for every tensor, in one call (in place): ``torch._foreach_add_``, what
+    torch's fused Adam calls on its step counts; torch 2.13.0 has no public multi-tensor add."""
+    add = getattr(torch, "_foreach_add_", None)
+    if not callable(add):
+        raise changed("torch", "torch._foreach_add_", "foreach_add_")
+    add(tensors, value)
+
+
+def fused_adam_(params: list[Tensor], grads: list[Tensor], exp_avgs: list[Tensor], exp_avg_sqs: list[Tensor],
+                steps: list[Tensor], *, lr: float, beta1: float, beta2: float, weight_decay: float,
+                eps: float) -> None:
+    """One Adam step of every parameter in place, with its moments and its (already counted)
+    step: ``torch._fused_adam_``, the kernel that ``torch.optim.Adam(fused=True).step()`` ends in,
+    called as :func:`torch.optim.adam._fused_adam` calls it (no amsgrad, no maximize, no grad
+    scaling). :class:`quad_mj.rl.updates.DirectAdam` calls it without the rest of
+    ``Optimizer.step``."""
+    kernel = getattr(torch, "_fused_adam_", None)
+    if not callable(kernel):
+        raise changed("torch", "torch._fused_adam_", "fused_adam_")
+    kernel(params, grads, exp_avgs, exp_avg_sqs, [], steps, amsgrad=False, lr=lr, beta1=beta1, beta2=beta2,
+           weight_decay=weight_decay, eps=eps, maximize=False, grad_scale=None, found_inf=None)
+
+
+def optimizer_step_hooks(optimizer) -> int:
+    """How many step hooks (pre and post, ``Optimizer._optimizer_step_pre_hooks`` and
+    ``_optimizer_step_post_hooks``) ``optimizer`` has: a learner that steps it without
+    ``step()`` must not skip any."""
+    pre = _member(optimizer, "_optimizer_step_pre_hooks", "torch", "Optimizer", "optimizer_step_hooks")
+    post = _member(optimizer, "_optimizer_step_post_hooks", "torch", "Optimizer", "optimizer_step_hooks")
+    return len(pre) + len(post)
+
 
 def value_estimator_if_made(loss):
     """The value estimator of ``loss`` if one has been made (``make_value_estimator``), else None.
@@ -199,8 +233,8 @@ def sampler_generator(sampler) -> torch.Generator | None:
 
 
 FENCED: dict[str, Callable] = {f.__name__: f for f in (
-    soft_update_pairs, foreach_lerp_, value_estimator_if_made, ppo_entropy_coeff_map, ppo_entropy,
-    transform_cache_size, tensor_storage_data, sampler_generator)}
+    soft_update_pairs, foreach_lerp_, foreach_add_, fused_adam_, optimizer_step_hooks, value_estimator_if_made,
+    ppo_entropy_coeff_map, ppo_entropy, transform_cache_size, tensor_storage_data, sampler_generator)}
 """Every function of this module that reads a private member (tests/test_torchrl_private.py)."""
 
 

@@ -42,7 +42,11 @@ pinned version when an upgrade removes or changes one. How an update is driven
   run at 1.3x to 1.5x with no warm-up (``benchmarks/bench_updates.py``, one thread).
 * **Optimizers**: the agent's Adam optimizers are switched to PyTorch's fused CPU kernel
   (``fused=True``: the same algorithm in one kernel per step, equal to float rounding;
-  ``optim.fused_adam``).
+  ``optim.fused_adam``), and the off-policy learners step them through :class:`DirectAdam`:
+  ``torch.autograd.grad`` straight into one ``torch._fused_adam_`` call for all the optimizers
+  due, without ``zero_grad`` or ``Optimizer.step``'s Python (bit-equal to ``opt.step()``;
+  1.07x to 1.14x per 64x64 update, ``benchmarks/bench_levers.py --profile fast``). With
+  ``optim.max_grad_norm`` (clipping reads ``.grad``) they step as PyTorch does.
 * **Targets**: Polyak averaging as one foreach lerp (``torch._foreach_lerp_``, through
   :func:`quad_mj.rl.torchrl_private.foreach_lerp_`) over the tensors TorchRL's ``SoftUpdate``
   updates, with its weight ``1 - eps``.
@@ -87,7 +91,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from quad_mj.rl.agents import normal_log_prob
 from quad_mj.rl.config_keys import reads_config
 from quad_mj.rl.normalization import ObservationNorm, normalize
-from quad_mj.rl.torchrl_private import (foreach_lerp_, ppo_entropy, ppo_entropy_coeff_map, sampler_generator,
+from quad_mj.rl.torchrl_private import (foreach_add_, foreach_lerp_, fused_adam_, optimizer_step_hooks, ppo_entropy, ppo_entropy_coeff_map, sampler_generator,
                                         soft_update_pairs, tensor_storage_data, transform_cache_size,
                                         value_estimator_if_made)
 
@@ -115,7 +119,9 @@ class LearnerOptions:
     ``fused_adam``: use the fused Adam kernel (same algorithm).
     ``foreach_targets``: one foreach lerp for the target networks (else TorchRL's SoftUpdate).
     ``batched_sampling``: ``sample_and_update`` gathers all batches at once from the storage
-    (else one ``buffer.sample()`` per update, as today).
+    (else one ``buffer.sample()`` per update).
+    ``direct_adam``: the off-policy learners' gradients by ``torch.autograd.grad`` into
+    :class:`DirectAdam` (else ``zero_grad``, ``backward`` and each optimizer's ``step``).
     """
 
     learner: str = "auto"
@@ -123,6 +129,7 @@ class LearnerOptions:
     fused_adam: bool = True
     foreach_targets: bool = True
     batched_sampling: bool = True
+    direct_adam: bool = True
 
 
 @reads_config
@@ -178,6 +185,102 @@ def _use_fused_adam(optimizers) -> None:
 
 def _params_of(optimizer) -> list[Tensor]:
     return [p for g in optimizer.param_groups for p in g["params"]]
+
+
+def _laid_out(grad: Tensor, param: Tensor) -> Tensor:
+    """``grad`` in ``param``'s memory layout, as AccumulateGrad writes ``.grad``: a transposed
+    matmul's gradient comes back from ``torch.autograd.grad`` transposed, and the fused Adam
+    kernel reads memory in order."""
+    return grad if grad.stride() == param.stride() else torch.empty_like(param).copy_(grad)
+
+
+class DirectAdam:
+    """``opt.step()`` of fused-mode ``torch.optim.Adam`` optimizers, given the gradients, as the
+    kernel calls the step ends in: one ``add_`` of each optimizer's step counts, then one
+    ``torch._fused_adam_`` over every parameter whose optimizers share their hyperparameters.
+
+    It is the algorithm of :func:`torch.optim.adam._fused_adam`, on the optimizers' own state
+    (``exp_avg``, ``exp_avg_sq``, ``step``: a checkpoint saves and loads it as before), without
+    the per-step Python of ``Optimizer.step`` (hooks, grouping by device and dtype, the state
+    checks): about 100 µs of a 3-5 ms update of 64x64 networks per optimizer, and the
+    ``zero_grad`` before it (the gradients come from ``torch.autograd.grad``, no ``.grad`` is
+    written). The parameters, their moments and step counts end bit-equal to ``opt.step()``'s
+    (tests/test_updates.py). :meth:`covers` says which optimizers it can take: one param group,
+    fused, no amsgrad, maximize, capturable or differentiable, a float learning rate. A parameter
+    without state yet (the first step) goes through ``opt.step()`` itself, which creates it."""
+
+    def __init__(self, optimizers):
+        self.optimizers = list(optimizers)
+        if not all(self.covers(o) for o in self.optimizers):
+            raise ValueError("DirectAdam: an optimizer it does not cover (see DirectAdam.covers)")
+        self._counts: dict[int, tuple[Tensor, list[Tensor]]] = {}
+
+    def _step_counts(self, i: int, counts: list[Tensor]) -> tuple[Tensor, list[Tensor]]:
+        """Optimizer ``i``'s step counts as views of one tensor, so that one ``add_`` counts
+        the step of all its parameters (PyTorch's ``_foreach_add_`` on CPU adds to each 0-d
+        count in turn). The state holds the views, so a checkpoint saves the same counts; a
+        state loaded since (new tensors) is joined up again."""
+        joined = self._counts.get(i)
+        if joined is None or len(joined[1]) != len(counts) or any(a is not b for a, b in zip(counts, joined[1])):
+            whole = torch.stack(counts)
+            joined = (whole, list(whole.unbind(0)))
+            self._counts[i] = joined
+        return joined
+
+    @staticmethod
+    def covers(opt) -> bool:
+        if type(opt) is not torch.optim.Adam or len(opt.param_groups) != 1:
+            return False
+        g = opt.param_groups[0]
+        return (bool(g.get("fused")) and not g["amsgrad"] and not g["maximize"] and not g["capturable"]
+                and not g["differentiable"] and not g.get("decoupled_weight_decay", False)
+                and isinstance(g["lr"], float) and not optimizer_step_hooks(opt)
+                and all(p.device.type == "cpu" and p.dtype == torch.float32 for p in g["params"]))
+
+    def step(self, pairs) -> None:
+        """One Adam step of each optimizer over ``pairs``: its (parameters, gradients), in the
+        optimizer's parameter order; a None gradient leaves its parameter as ``opt.step()`` does."""
+        calls: dict[tuple, tuple[list[Tensor], ...]] = {}
+        counted: list[Tensor] = []           # step counts added to as one tensor per optimizer
+        for i, (opt, (params, grads)) in enumerate(zip(self.optimizers, pairs)):
+            if not params:
+                continue
+            group, state = opt.param_groups[0], opt.state
+            states = [state.get(p) for p in params]
+            if any(st is None for st, g in zip(states, grads) if g is not None):   # the first step creates it
+                live = [(p, _laid_out(g, p)) for p, g in zip(params, grads) if g is not None]
+                for p, g in live:
+                    p.grad = g
+                opt.step()
+                for p, _ in live:
+                    p.grad = None
+                continue
+            beta1, beta2 = group["betas"]
+            key = (group["lr"], beta1, beta2, group["weight_decay"], group["eps"])
+            ps, gs, m1, m2, steps, loose = calls.setdefault(key, ([], [], [], [], [], []))
+            whole = None
+            if all(g is not None for g in grads):
+                whole, views = self._step_counts(i, [st["step"] for st in states])
+                for st, v in zip(states, views):
+                    st["step"] = v
+                counted.append(whole)
+            for p, g, st in zip(params, grads, states):
+                if g is None:
+                    continue
+                if whole is None:
+                    loose.append(st["step"])
+                ps.append(p)
+                gs.append(_laid_out(g, p))
+                m1.append(st["exp_avg"])
+                m2.append(st["exp_avg_sq"])
+                steps.append(st["step"])
+        for whole in counted:
+            whole.add_(1)
+        for (lr, beta1, beta2, weight_decay, eps), (params, grads, exp_avgs, exp_avg_sqs, steps, loose) in calls.items():
+            if loose:
+                foreach_add_(loose, 1)
+            fused_adam_(params, grads, exp_avgs, exp_avg_sqs, steps, lr=lr, beta1=beta1, beta2=beta2,
+                        weight_decay=weight_decay, eps=eps)
 
 
 class _TargetLerp:
@@ -455,6 +558,10 @@ class OffPolicyLearner:
         if self.opts.fused_adam:
             _use_fused_adam(self._optimizers)
         self._target = _TargetLerp(agent.target_updater) if self.opts.foreach_targets else agent.target_updater
+        # the gradients by torch.autograd.grad straight into DirectAdam (no zero_grad, no .grad),
+        # where it covers the optimizers and no gradient clipping reads .grad
+        self._direct = DirectAdam(self._optimizers) if self.opts.direct_adam and self.opts.fused_adam \
+            and not self.max_grad_norm and all(DirectAdam.covers(o) for o in self._optimizers) else None
 
         self.native = False
         if self.opts.learner in ("native", "auto"):
@@ -592,6 +699,11 @@ class OffPolicyLearner:
         update_actor = self.algo != "td3" or self.num_updates % self.policy_delay == 0
         losses = self._losses(obs, act, rew, nobs, term, done, cobs, ncobs, steps, update_actor)
         opt, clip = self.agent.optimizers, self.max_grad_norm
+        if self._direct is not None:
+            self._direct_step(losses, update_actor)
+            self._last.update({k: v.detach() for k, v in losses.items()})
+            self.num_updates += 1
+            return
         for o in self._optimizers:
             o.zero_grad(set_to_none=True)
         if self.algo == "sac":
@@ -614,6 +726,29 @@ class OffPolicyLearner:
                 self._target.step()
         self._last.update({k: v.detach() for k, v in losses.items()})
         self.num_updates += 1
+
+    def _direct_step(self, losses: dict[str, Tensor], update_actor: bool) -> None:
+        """The optimizer part of :meth:`_step` through :class:`DirectAdam`: the same losses
+        summed, the same optimizers stepped, then the targets (SAC at every update; DDPG and
+        TD3 with the actor)."""
+        names = list(self.agent.optimizers)
+        if self.algo == "sac":
+            total, due = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"], names
+        else:
+            critic_loss = losses["loss_qvalue" if self.algo == "td3" else "loss_value"]
+            total = critic_loss + losses["loss_actor"] if update_actor else critic_loss
+            due = ["critic", "actor"] if update_actor else ["critic"]
+        params = [self._param_lists[k] for k in due]
+        flat = [p for ps in params for p in ps]
+        grads = list(torch.autograd.grad(total, flat, allow_unused=True))
+        pairs, i = [], 0
+        for ps in params:
+            pairs.append((ps, grads[i:i + len(ps)]))
+            i += len(ps)
+        by_name = dict(zip(due, pairs))
+        self._direct.step([by_name.get(k, ((), ())) for k in names])
+        if self.algo == "sac" or update_actor:
+            self._target.step()
 
     def update(self, batch) -> None:
         """One gradient update on ``batch`` (a TensorDict of ``optim.batch_size`` transitions)."""
