@@ -57,11 +57,10 @@ def test_profile_split_assigns_each_stack_to_its_part_and_native_activity():
         upd + ";OffPolicyLearner._step (quad_mj/rl/updates.py:613);Adam.step (torch/optim/adam.py:248);"
               "gomp_team_barrier_wait_end (libgomp.so.1) 10",
         upd + ";_sample_tensors (quad_mj/rl/updates.py:655) 5",
-        upd + ";OffPolicyLearner._step (quad_mj/rl/updates.py:700);OffPolicyLearner._direct_step "
-              "(quad_mj/rl/updates.py:741); grad (torch/autograd/__init__.py:503);at::native::add (libtorch_cpu.so) 4",
-        upd + ";OffPolicyLearner._step (quad_mj/rl/updates.py:700);OffPolicyLearner._direct_step "
-              "(quad_mj/rl/updates.py:748);DirectAdam.step (quad_mj/rl/updates.py:250);at::native::_fused_adam_kernel "
-              "(libtorch_cpu.so) 3",
+        upd + ";OffPolicyLearner._step (quad_mj/rl/updates.py:716); grad (torch/autograd/__init__.py:503);"
+              "at::native::add (libtorch_cpu.so) 4",
+        upd + ";OffPolicyLearner._step (quad_mj/rl/updates.py:717);DirectAdam.step (quad_mj/rl/updates.py:250);"
+              "at::native::_fused_adam_kernel (libtorch_cpu.so) 3",
         train + ";Collector.rollout (torchrl/collectors/_single.py:2153);QuadVectorEnv.step (quad_mj/envs/vector.py:10) 25",
         train + ";evaluate (quad_mj/rl/evaluate.py:40);fly (quad_mj/eval/rollouts.py:12) 10",
         "<module> (quad-mj:6);main (quad_mj/cli/__init__.py:101);_find_and_load (<frozen importlib._bootstrap>:1176);"

@@ -268,23 +268,19 @@ def test_a_missing_member_is_named_with_the_pinned_version(fn_name, member, pack
 
 
 def test_every_fenced_function_is_tested_for_a_missing_member():
-    assert {name for name, _, _ in MISSING} | {"foreach_lerp_", "foreach_add_", "fused_adam_"} == set(tp.FENCED)
+    assert {name for name, _, _ in MISSING} | {"foreach_lerp_", "fused_adam_"} == set(tp.FENCED)
 
 
-@pytest.mark.parametrize("member,call", [
-    ("_foreach_add_", lambda: tp.foreach_add_([torch.zeros(1)], 1)),
-    ("_fused_adam_", lambda: tp.fused_adam_([torch.zeros(1)], [torch.ones(1)], [torch.zeros(1)], [torch.zeros(1)],
-                                            [torch.ones(())], lr=1e-3, beta1=0.9, beta2=0.999, weight_decay=0.0,
-                                            eps=1e-8))])
-def test_missing_adam_kernels_are_named(monkeypatch, member, call):
-    """DirectAdam's kernels (torchrl_private.foreach_add_, fused_adam_) name what went."""
-    monkeypatch.delattr(torch, member)
-    with pytest.raises(tp.PrivateAPIChanged, match=rf"^torch 2\.13\.0's torch\.{member} is gone "):
-        call()
+def test_a_missing_adam_kernel_is_named(monkeypatch):
+    """DirectAdam's kernel (torchrl_private.fused_adam_) names what went."""
+    monkeypatch.delattr(torch, "_fused_adam_")
+    with pytest.raises(tp.PrivateAPIChanged, match=r"^torch 2\.13\.0's torch\._fused_adam_ is gone "):
+        tp.fused_adam_([torch.zeros(1)], [torch.ones(1)], [torch.zeros(1)], [torch.zeros(1)], [torch.ones(())],
+                       lr=1e-3, beta1=0.9, beta2=0.999, weight_decay=0.0, eps=1e-8)
 
 
 def test_fused_adam_is_torchs_adam_step():
-    """torchrl_private.fused_adam_ after foreach_add_ of the step counts moves a parameter and its
+    """torchrl_private.fused_adam_ after the step count's add_ moves a parameter and its
     moments exactly as torch.optim.Adam(fused=True).step() does, from a state of a few steps."""
     g = torch.Generator().manual_seed(0)
     p1 = torch.randn(5, 3, generator=g).requires_grad_()
@@ -295,7 +291,7 @@ def test_fused_adam_is_torchs_adam_step():
     for grad in grads:
         p1.grad = grad.clone()
         opt.step()
-        tp.foreach_add_([state["step"]], 1)
+        state["step"].add_(1)
         with torch.no_grad():
             tp.fused_adam_([p2], [grad.clone()], [state["exp_avg"]], [state["exp_avg_sq"]], [state["step"]],
                            lr=3e-3, beta1=0.8, beta2=0.99, weight_decay=0.01, eps=1e-7)

@@ -327,6 +327,18 @@ def make_agent(algo: str, obs_dim: int, action_dim: int, cfg, state_dim: int = P
     return Agent(algo, actor, policy, loss, optimizers, SoftUpdate(loss, tau=o.polyak), exploration)
 
 
+def tanh_map(param: torch.Tensor, low, high, clamp: bool, non_trivial: bool = True) -> torch.Tensor:
+    """``TanhModule.forward``'s map of a network output onto ``[low, high]``, step for step: the
+    tanh, the clamp to ``1 - resolution`` when ``clamp``, the affine map when ``non_trivial``."""
+    feature = param.tanh()
+    if clamp:
+        eps = torch.finfo(feature.dtype).resolution
+        feature = feature.clamp(-1 + eps, 1 - eps)
+    if non_trivial:
+        feature = low + (high - low) * (feature + 1) / 2
+    return feature
+
+
 def tanh_head(actor: TensorDictModule):
     """The deterministic actor of :func:`make_deterministic_actor` as one function of the
     observation tensor: its network, then ``TanhModule.forward``'s steps (tanh, the clamp, the
@@ -341,15 +353,8 @@ def tanh_head(actor: TensorDictModule):
         return None
     net = head.module
 
-    def action(observation: torch.Tensor) -> torch.Tensor:
-        feature = net(observation).tanh()
-        if squash.clamp:
-            eps = torch.finfo(feature.dtype).resolution
-            feature = feature.clamp(-1 + eps, 1 - eps)
-        if squash.non_trivial:         # the bounds as the module holds them now (a checkpoint loads in place)
-            low, high = squash.action_low, squash.action_high
-            feature = low + (high - low) * (feature + 1) / 2
-        return feature
+    def action(observation: torch.Tensor) -> torch.Tensor:     # the bounds as the module holds them now
+        return tanh_map(net(observation), squash.action_low, squash.action_high, squash.clamp, squash.non_trivial)
     return action
 
 

@@ -25,7 +25,7 @@ import torch
 from tensordict import TensorDictBase
 from torch import Tensor
 
-__all__ = ["PINNED", "PrivateAPIChanged", "foreach_add_", "foreach_lerp_", "fused_adam_", "optimizer_step_hooks",
+__all__ = ["PINNED", "PrivateAPIChanged", "foreach_lerp_", "fused_adam_", "optimizer_step_hooks",
            "ppo_entropy", "ppo_entropy_coeff_map",
            "sampler_generator", "soft_update_pairs", "tensor_storage_data", "transform_cache_size",
            "value_estimator_if_made", "format1_checkpoint_types"]
@@ -107,15 +107,6 @@ def foreach_lerp_(targets: list[Tensor], sources: list[Tensor], weight: float) -
 
 
 # ---- loss modules ------------------------------------------------------------------------------
-
-def foreach_add_(tensors: list[Tensor], value: float) -> None:
-    """``t.add_(value)`` for every tensor, in one call (in place): ``torch._foreach_add_``, what
-    torch's fused Adam calls on its step counts; torch 2.13.0 has no public multi-tensor add."""
-    add = getattr(torch, "_foreach_add_", None)
-    if not callable(add):
-        raise changed("torch", "torch._foreach_add_", "foreach_add_")
-    add(tensors, value)
-
 
 def fused_adam_(params: list[Tensor], grads: list[Tensor], exp_avgs: list[Tensor], exp_avg_sqs: list[Tensor],
                 steps: list[Tensor], *, lr: float, beta1: float, beta2: float, weight_decay: float,
@@ -233,7 +224,7 @@ def sampler_generator(sampler) -> torch.Generator | None:
 
 
 FENCED: dict[str, Callable] = {f.__name__: f for f in (
-    soft_update_pairs, foreach_lerp_, foreach_add_, fused_adam_, optimizer_step_hooks, value_estimator_if_made,
+    soft_update_pairs, foreach_lerp_, fused_adam_, optimizer_step_hooks, value_estimator_if_made,
     ppo_entropy_coeff_map, ppo_entropy, transform_cache_size, tensor_storage_data, sampler_generator)}
 """Every function of this module that reads a private member (tests/test_torchrl_private.py)."""
 

@@ -88,10 +88,10 @@ from torchrl.modules.distributions import TanhNormal
 from torchrl.objectives.common import AUTO_LOSS_MASK_KEYS
 from torchrl.objectives.sac import compute_rsample_log_prob
 
-from quad_mj.rl.agents import normal_log_prob
+from quad_mj.rl.agents import normal_log_prob, tanh_map
 from quad_mj.rl.config_keys import reads_config
 from quad_mj.rl.normalization import ObservationNorm, normalize
-from quad_mj.rl.torchrl_private import (foreach_add_, foreach_lerp_, fused_adam_, optimizer_step_hooks, ppo_entropy, ppo_entropy_coeff_map, sampler_generator,
+from quad_mj.rl.torchrl_private import (foreach_lerp_, fused_adam_, optimizer_step_hooks, ppo_entropy, ppo_entropy_coeff_map, sampler_generator,
                                         soft_update_pairs, tensor_storage_data, transform_cache_size,
                                         value_estimator_if_made)
 
@@ -210,22 +210,24 @@ class DirectAdam:
     without state yet (the first step) goes through ``opt.step()`` itself, which creates it."""
 
     def __init__(self, optimizers):
-        self.optimizers = list(optimizers)
-        if not all(self.covers(o) for o in self.optimizers):
+        if not all(self.covers(o) for o in optimizers):
             raise ValueError("DirectAdam: an optimizer it does not cover (see DirectAdam.covers)")
         self._counts: dict[int, tuple[Tensor, list[Tensor]]] = {}
 
-    def _step_counts(self, i: int, counts: list[Tensor]) -> tuple[Tensor, list[Tensor]]:
-        """Optimizer ``i``'s step counts as views of one tensor, so that one ``add_`` counts
-        the step of all its parameters (PyTorch's ``_foreach_add_`` on CPU adds to each 0-d
-        count in turn). The state holds the views, so a checkpoint saves the same counts; a
-        state loaded since (new tensors) is joined up again."""
-        joined = self._counts.get(i)
+    def _step_counts(self, opt, states: list[dict]) -> Tensor:
+        """The step counts of ``opt``'s parameters (their ``states``) as views of one tensor,
+        which the states then hold, so that one ``add_`` counts the step of all of them
+        (PyTorch's ``_foreach_add_`` on CPU adds to each 0-d count in turn). A checkpoint saves
+        the same counts; a state loaded since (new tensors) is joined up again."""
+        counts = [st["step"] for st in states]
+        joined = self._counts.get(id(opt))
         if joined is None or len(joined[1]) != len(counts) or any(a is not b for a, b in zip(counts, joined[1])):
             whole = torch.stack(counts)
             joined = (whole, list(whole.unbind(0)))
-            self._counts[i] = joined
-        return joined
+            self._counts[id(opt)] = joined
+            for st, view in zip(states, joined[1]):
+                st["step"] = view
+        return joined[0]
 
     @staticmethod
     def covers(opt) -> bool:
@@ -237,48 +239,32 @@ class DirectAdam:
                 and isinstance(g["lr"], float) and not optimizer_step_hooks(opt)
                 and all(p.device.type == "cpu" and p.dtype == torch.float32 for p in g["params"]))
 
-    def step(self, pairs) -> None:
-        """One Adam step of each optimizer over ``pairs``: its (parameters, gradients), in the
-        optimizer's parameter order; a None gradient leaves its parameter as ``opt.step()`` does."""
+    def step(self, updates) -> None:
+        """One Adam step of each ``(optimizer, parameters, gradients)`` in ``updates``. An
+        optimizer whose state is not made yet (its first step) or with a None gradient (a
+        parameter the loss did not reach) steps through ``opt.step()`` on those gradients."""
         calls: dict[tuple, tuple[list[Tensor], ...]] = {}
-        counted: list[Tensor] = []           # step counts added to as one tensor per optimizer
-        for i, (opt, (params, grads)) in enumerate(zip(self.optimizers, pairs)):
-            if not params:
-                continue
-            group, state = opt.param_groups[0], opt.state
-            states = [state.get(p) for p in params]
-            if any(st is None for st, g in zip(states, grads) if g is not None):   # the first step creates it
-                live = [(p, _laid_out(g, p)) for p, g in zip(params, grads) if g is not None]
-                for p, g in live:
+        for opt, params, grads in updates:
+            grads = [None if g is None else _laid_out(g, p) for p, g in zip(params, grads)]
+            states = [opt.state.get(p) for p in params]
+            if any(st is None for st in states) or any(g is None for g in grads):
+                for p, g in zip(params, grads):
                     p.grad = g
                 opt.step()
-                for p, _ in live:
+                for p in params:
                     p.grad = None
                 continue
+            group = opt.param_groups[0]
             beta1, beta2 = group["betas"]
-            key = (group["lr"], beta1, beta2, group["weight_decay"], group["eps"])
-            ps, gs, m1, m2, steps, loose = calls.setdefault(key, ([], [], [], [], [], []))
-            whole = None
-            if all(g is not None for g in grads):
-                whole, views = self._step_counts(i, [st["step"] for st in states])
-                for st, v in zip(states, views):
-                    st["step"] = v
-                counted.append(whole)
-            for p, g, st in zip(params, grads, states):
-                if g is None:
-                    continue
-                if whole is None:
-                    loose.append(st["step"])
-                ps.append(p)
-                gs.append(_laid_out(g, p))
-                m1.append(st["exp_avg"])
-                m2.append(st["exp_avg_sq"])
-                steps.append(st["step"])
-        for whole in counted:
-            whole.add_(1)
-        for (lr, beta1, beta2, weight_decay, eps), (params, grads, exp_avgs, exp_avg_sqs, steps, loose) in calls.items():
-            if loose:
-                foreach_add_(loose, 1)
+            self._step_counts(opt, states).add_(1)
+            ps, gs, m1, m2, steps = calls.setdefault(
+                (group["lr"], beta1, beta2, group["weight_decay"], group["eps"]), ([], [], [], [], []))
+            ps += params
+            gs += grads
+            m1 += [st["exp_avg"] for st in states]
+            m2 += [st["exp_avg_sq"] for st in states]
+            steps += [st["step"] for st in states]
+        for (lr, beta1, beta2, weight_decay, eps), (params, grads, exp_avgs, exp_avg_sqs, steps) in calls.items():
             fused_adam_(params, grads, exp_avgs, exp_avg_sqs, steps, lr=lr, beta1=beta1, beta2=beta2,
                         weight_decay=weight_decay, eps=eps)
 
@@ -412,11 +398,7 @@ class _DeterministicActor:
 
     def __call__(self, obs: Tensor) -> tuple[Tensor, Tensor]:
         param = self.mlp(obs)
-        feature = param.tanh()
-        if self.clamp:
-            eps = torch.finfo(feature.dtype).resolution
-            feature = feature.clamp(-1 + eps, 1 - eps)
-        return param, self.low + (self.high - self.low) * (feature + 1) / 2
+        return param, tanh_map(param, self.low, self.high, self.clamp)
 
 
 class _StochasticActor:
@@ -560,8 +542,8 @@ class OffPolicyLearner:
         self._target = _TargetLerp(agent.target_updater) if self.opts.foreach_targets else agent.target_updater
         # the gradients by torch.autograd.grad straight into DirectAdam (no zero_grad, no .grad),
         # where it covers the optimizers and no gradient clipping reads .grad
-        self._direct = DirectAdam(self._optimizers) if self.opts.direct_adam and self.opts.fused_adam \
-            and not self.max_grad_norm and all(DirectAdam.covers(o) for o in self._optimizers) else None
+        self._direct = DirectAdam(self._optimizers) if self.opts.direct_adam and not self.max_grad_norm \
+            and all(DirectAdam.covers(o) for o in self._optimizers) else None
 
         self.native = False
         if self.opts.learner in ("native", "auto"):
@@ -698,57 +680,32 @@ class OffPolicyLearner:
         steps = extra.pop(0) if self.n_steps > 1 else None
         update_actor = self.algo != "td3" or self.num_updates % self.policy_delay == 0
         losses = self._losses(obs, act, rew, nobs, term, done, cobs, ncobs, steps, update_actor)
-        opt, clip = self.agent.optimizers, self.max_grad_norm
-        if self._direct is not None:
-            self._direct_step(losses, update_actor)
-            self._last.update({k: v.detach() for k, v in losses.items()})
-            self.num_updates += 1
-            return
-        for o in self._optimizers:
-            o.zero_grad(set_to_none=True)
+        # the losses summed and the optimizers due: SAC all three at every update; DDPG and TD3 the
+        # critic, and the actor (with the targets) when it updates
         if self.algo == "sac":
-            (losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]).backward()
-            if clip:
-                for params in self._param_lists.values():
-                    torch.nn.utils.clip_grad_norm_(params, clip)
-            for o in self._optimizers:
-                o.step()
-            self._target.step()
-        else:
-            critic_loss = losses["loss_qvalue" if self.algo == "td3" else "loss_value"]
-            (critic_loss + losses["loss_actor"] if update_actor else critic_loss).backward()
-            if clip:
-                torch.nn.utils.clip_grad_norm_(self._param_lists["critic"], clip)
-                torch.nn.utils.clip_grad_norm_(self._param_lists["actor"], clip)
-            opt["critic"].step()
-            if update_actor:
-                opt["actor"].step()
-                self._target.step()
-        self._last.update({k: v.detach() for k, v in losses.items()})
-        self.num_updates += 1
-
-    def _direct_step(self, losses: dict[str, Tensor], update_actor: bool) -> None:
-        """The optimizer part of :meth:`_step` through :class:`DirectAdam`: the same losses
-        summed, the same optimizers stepped, then the targets (SAC at every update; DDPG and
-        TD3 with the actor)."""
-        names = list(self.agent.optimizers)
-        if self.algo == "sac":
-            total, due = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"], names
+            total, due = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"], list(self.agent.optimizers)
         else:
             critic_loss = losses["loss_qvalue" if self.algo == "td3" else "loss_value"]
             total = critic_loss + losses["loss_actor"] if update_actor else critic_loss
             due = ["critic", "actor"] if update_actor else ["critic"]
-        params = [self._param_lists[k] for k in due]
-        flat = [p for ps in params for p in ps]
-        grads = list(torch.autograd.grad(total, flat, allow_unused=True))
-        pairs, i = [], 0
-        for ps in params:
-            pairs.append((ps, grads[i:i + len(ps)]))
-            i += len(ps)
-        by_name = dict(zip(due, pairs))
-        self._direct.step([by_name.get(k, ((), ())) for k in names])
+        if self._direct is not None:
+            params = [p for k in due for p in self._param_lists[k]]
+            grads = iter(torch.autograd.grad(total, params, allow_unused=True))
+            self._direct.step([(self.agent.optimizers[k], self._param_lists[k],
+                                [next(grads) for _ in self._param_lists[k]]) for k in due])
+        else:
+            for o in self._optimizers:
+                o.zero_grad(set_to_none=True)
+            total.backward()
+            if self.max_grad_norm:
+                for k in due:
+                    torch.nn.utils.clip_grad_norm_(self._param_lists[k], self.max_grad_norm)
+            for k in due:
+                self.agent.optimizers[k].step()
         if self.algo == "sac" or update_actor:
             self._target.step()
+        self._last.update({k: v.detach() for k, v in losses.items()})
+        self.num_updates += 1
 
     def update(self, batch) -> None:
         """One gradient update on ``batch`` (a TensorDict of ``optim.batch_size`` transitions)."""
