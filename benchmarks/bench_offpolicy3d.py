@@ -28,6 +28,8 @@ VARIANTS = {
     "sac": ["algo=sac"],
     "td3 policy_delay 1": ["algo=td3", "algo.policy_delay=1"],
     "td3 critics 128x128": ["algo=td3", "network.critic_hidden_sizes=[128,128]"],
+    "ddpg critics 128x128": ["algo=ddpg", "network.critic_hidden_sizes=[128,128]"],
+    "sac critics 128x128 LayerNorm": ["algo=sac", "network.critic_layer_norm=true"],
     "td3 batch 1024": ["algo=td3", "optim.batch_size=1024"],
     "ddpg critics 128x128 no LayerNorm": ["algo=ddpg", "network.critic_hidden_sizes=[128,128]", "network.critic_layer_norm=false"],
     "sac critics 256x256 LayerNorm": ["algo=sac", "network.critic_hidden_sizes=[256,256]", "network.critic_layer_norm=true"],

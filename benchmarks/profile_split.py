@@ -56,8 +56,8 @@ def part_of(frames: list[str]) -> str:
             "OffPolicyLearner.update (quad_mj/rl/updates.py"):
         if _has(frames, "_sample_tensors (quad_mj/rl/updates.py", "ReplayBuffer.sample"):
             return "replay sampling"
-        if _has(frames, "Tensor.backward (torch/_tensor.py", "backward (torch/autograd/__init__.py",
-                " grad (torch/autograd/__init__.py"):      # DirectAdam's gradients: torch.autograd.grad
+        if _has(frames, "Tensor.backward (torch/_tensor.py", "backward (torch/autograd/__init__.py") or any(
+                f.startswith("grad (torch/autograd/__init__.py") for f in frames):   # DirectAdam's torch.autograd.grad
             return "update: backward"
         if _has(frames, "_TargetLerp", "foreach_lerp", "SoftUpdate"):
             return "update: target update"

@@ -177,6 +177,8 @@ eval:
   seed: 12345
   record: true         # write the first eval rollout of each evaluation as an .rrd
   threads: null        # MuJoCo threads of the in-training evaluation (null: one per core)
+  background: false    # fly the evaluations in a worker process on its own core while training goes
+                       # on (quad_mj.rl.eval_worker); a point that finds it still flying is skipped
 
 logger:
   tensorboard: true

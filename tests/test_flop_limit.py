@@ -57,7 +57,7 @@ def test_profile_split_assigns_each_stack_to_its_part_and_native_activity():
         upd + ";OffPolicyLearner._step (quad_mj/rl/updates.py:613);Adam.step (torch/optim/adam.py:248);"
               "gomp_team_barrier_wait_end (libgomp.so.1) 10",
         upd + ";_sample_tensors (quad_mj/rl/updates.py:655) 5",
-        upd + ";OffPolicyLearner._step (quad_mj/rl/updates.py:716); grad (torch/autograd/__init__.py:503);"
+        upd + ";OffPolicyLearner._step (quad_mj/rl/updates.py:716);grad (torch/autograd/__init__.py:503);"
               "at::native::add (libtorch_cpu.so) 4",
         upd + ";OffPolicyLearner._step (quad_mj/rl/updates.py:717);DirectAdam.step (quad_mj/rl/updates.py:250);"
               "at::native::_fused_adam_kernel (libtorch_cpu.so) 3",
@@ -65,12 +65,13 @@ def test_profile_split_assigns_each_stack_to_its_part_and_native_activity():
         train + ";evaluate (quad_mj/rl/evaluate.py:40);fly (quad_mj/eval/rollouts.py:12) 10",
         "<module> (quad-mj:6);main (quad_mj/cli/__init__.py:101);_find_and_load (<frozen importlib._bootstrap>:1176);"
         "<module> (torchrl/modules/__init__.py:1) 7",
+        upd + ";OffPolicyLearner._step (quad_mj/rl/updates.py:716);_MLP.grad_fn (quad_mj/rl/updates.py:1) 2",
         "garbage line without a count",
     ])
     r = split(raw)
-    assert r["samples"] == 114 and r["native_frames"]
+    assert r["samples"] == 116 and r["native_frames"]
     assert r["parts"] == {"start-up (imports)": 7, "env": 25, "replay sampling": 5, "update: forward": 30, "update: backward": 24,
-                          "update: optimizer step": 13, "evaluation": 10}
+                          "update: optimizer step": 13, "update: other Python": 2, "evaluation": 10}
     assert r["native"]["update: forward"] == {"matmul arithmetic": 30}
     assert r["native"]["update: backward"] == {"dispatch, autograd, elementwise, allocation": 24}
     assert r["native"]["update: optimizer step"] == {"thread synchronization": 10,

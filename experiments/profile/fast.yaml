@@ -56,6 +56,13 @@ eval:
   # (DDPG seed 12: 606 episodes instead of 505) for half the evaluations.
   every_episodes: 20
 per_algo:
+  # The off-policy learners evaluate in a worker process beside training (eval.background,
+  # docs/training.md). Seeds 10-14, one run at a time, alternated (2026-12-21, nothing else
+  # running), time to the criterion at the same decision: DDPG 33.2 / 14.0 / 42.5 / 24.9 / 33.5 s
+  # -> 21.9 / 14.8 / 39.5 / 19.0 / 21.1 s; TD3 18.4 / 20.6 / 26.1 / 12.3 / 20.6 -> 16.7 / 16.7 /
+  # 21.0 / 11.5 / 16.7; SAC 21.8 / 25.2 / 27.0 / 11.6 / 23.9 -> 18.7 / 17.0 / 20.8 / 12.3 / 26.7.
+  # PPO does not: its runs end within the worker's start-up, whose imports on the other core slowed
+  # them (4.0 / 3.8 / 4.3 / 8.8 / 5.5 s -> 7.6 / 5.3 / 4.9 / 7.3 / 6.5 s, the same decisions).
   # Tuned on seeds 10-14 (one run at a time, 2026-12-21, train.max_minutes=3), in gradient updates
   # to the criterion (a run is bit-reproducible; its wall time is the updates at 3-7 ms each on
   # this host, which drifted by 30 % within an hour). Each was solved on all five seeds unless said.
@@ -64,13 +71,17 @@ per_algo:
     # 5248 / 7936 (5568). 3e-3 (seeds 10-12): 4160 / 9984 / 5120. Batch 1024 at 1/16 update per
     # decision (seed 10): 5088 updates, 2.6 times the decisions and 2.9 times the wall time.
     optim: {lr: 2.0e-3}
+    eval: {background: true}
   sac:
     # alpha_init 0.1: 2752 / 3200 / 3584 / 1792 / 3520 updates (median 3200); 1.0: 4736 / 4800 /
     # 4736 / 4416 / 4352 (4736); 0.01 (seeds 10-12): 3392 / 3264 / 3328. lr 2e-3 with alpha_init 1
     # never met the criterion on seed 11 in 3 minutes; with 0.1: 2688 / 3328 / 2944 / 3648 (10-13).
     algo: {alpha_init: 0.1}
+    eval: {background: true}
   # DDPG keeps lr 1e-3: at 2e-3 seed 12 never met the criterion in 3 minutes (the others 2880 /
   # 3136 / 4352 / 6976 updates, against 6976 / 3712 / 8512 / 4096 / 7680 at 1e-3).
+  ddpg:
+    eval: {background: true}
   ppo:
     # 64 decisions per drone per iteration (2048 per batch, about 10 episodes' worth at 50 ms
     # decisions, instead of 256: 8192): with it PPO met the criterion in 2.8-6.0 s on seeds

@@ -71,7 +71,7 @@ IMPLIED_BY_OLDER_CONFIGS = {
     "env.sensors": None, "env.wind": None, "env.action_latency": None, "env.motor_noise": None,
     "env.motor_noise_hold": None, "env.proportional_conditions": False, "env.initial_state": None,
     "optim.lr_end": None, "env.torque_scale": None, "env.reward_weights": None,
-    "train.starts_curriculum": None}
+    "train.starts_curriculum": None, "eval.background": False}
 """Migration table of saved configs: for each key added to ``experiments/`` after some runs were
 saved, what a config written before the key existed implies (how that older version behaved,
 which the key's value in config.yaml reproduces). It is read for saved configs only (a
@@ -308,11 +308,15 @@ def save_checkpoint(run_dir: Path, agent: Agent, buffer, counters: dict, cfg: Di
     atomic_torch_save(state, run_dir / CHECKPOINT)
 
 
-def save_best_policy(run_dir: Path, agent: Agent, cfg: DictConfig, task, evaluation: dict, counters) -> None:
+def save_best_policy(run_dir: Path, agent: Agent, cfg: DictConfig, task, evaluation: dict, counters,
+                     actor_state: dict | None = None) -> None:
+    """RUN/best_policy.pt: the actor (or ``actor_state``, the weights a background evaluation
+    flew) with its config, evaluation and counters."""
     atomic_torch_save({
         "format": FORMAT_VERSION, "config": OmegaConf.to_container(cfg, resolve=True),
         "obs_dim": task.observation_dim, "action_dim": task.action_dim,
-        "actor": agent.actor.state_dict(), "evaluation": evaluation, "counters": dict(counters),
+        "actor": agent.actor.state_dict() if actor_state is None else actor_state,
+        "evaluation": evaluation, "counters": dict(counters),
     }, run_dir / BEST_POLICY)
 
 

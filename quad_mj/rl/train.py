@@ -54,6 +54,7 @@ from quad_mj.rl.config import (
 )
 from quad_mj.rl.config_keys import reads_config
 from quad_mj.rl.curriculum import conditions_curriculum_of, curriculum_of, starts_curriculum_of
+from quad_mj.rl.eval_worker import BackgroundEvaluator, snapshot_state_dict
 from quad_mj.rl.evaluate import evaluate_agent, evaluation_score
 from quad_mj.rl.normalization import update_observation_norms
 from quad_mj.rl.nstep import n_step_transitions
@@ -118,9 +119,21 @@ def evaluate_and_keep_best(agent, task, cfg, run_dir: Path, counters: dict, log:
     :func:`~quad_mj.rl.evaluate.evaluation_score`, or the first that meets the stage criterion)
     and advance ``next_eval``."""
     result = evaluate_agent(agent, task, cfg, run_dir, counters["episodes"])
-    row = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
+    keep_evaluation(result, counters, agent, task, cfg, run_dir, log)
+    counters["next_eval"] += int(cfg.eval.every_episodes)
+    return result
+
+
+def keep_evaluation(result: dict, counters: dict, agent, task, cfg, run_dir: Path, log: RunLog,
+                    taken: dict | None = None) -> None:
+    """Log one evaluation and keep the best policy. ``taken``: where a background evaluation's
+    weights were taken (its episodes, env_steps, updates and ``actor`` snapshot,
+    :mod:`quad_mj.rl.eval_worker`); the row and ``solved_at`` then carry those counters, with the
+    wall time at which the result came back, and the best policy is that snapshot."""
+    at = counters if taken is None else {**counters, **{k: taken[k] for k in ("episodes", "env_steps", "updates")}}
+    row = {"episodes": at["episodes"], "env_steps": at["env_steps"],
            "wall_time": round(counters["wall_time"], 3), **result}
-    log.write("eval", row, counters["env_steps"])
+    log.write("eval", row, at["env_steps"])
     first_solve = result["solved"] and counters["solved_at"] is None
     score, best = list(evaluation_score(result, cfg)), counters["best_eval"]
     if isinstance(best, (int, float)):            # a checkpoint written before scores were tuples
@@ -130,10 +143,20 @@ def evaluate_and_keep_best(agent, task, cfg, run_dir: Path, counters: dict, log:
     if best is None or score > best or first_solve:
         counters["best_eval"] = score if best is None else max(score, best)
         if first_solve:
-            counters["solved_at"] = {"episodes": counters["episodes"], "env_steps": counters["env_steps"],
+            counters["solved_at"] = {"episodes": at["episodes"], "env_steps": at["env_steps"],
                                      "wall_time": round(counters["wall_time"], 1)}
-        save_best_policy(run_dir, agent, cfg, task, row, counters)
-    counters["next_eval"] += int(cfg.eval.every_episodes)
+        save_best_policy(run_dir, agent, cfg, task, row, {**at, "best_eval": counters["best_eval"],
+                                                          "solved_at": counters["solved_at"]},
+                         actor_state=None if taken is None else snapshot_state_dict(taken["actor"]))
+
+
+def keep_background(done: tuple[dict, dict], counters: dict, agent, task, cfg, run_dir: Path, log: RunLog,
+                    report) -> dict:
+    """Log a background evaluation that came back and keep its weights if it is the best."""
+    result, taken = done
+    keep_evaluation(result, counters, agent, task, cfg, run_dir, log, taken=taken)
+    counters["background_evals"] = counters.get("background_evals", 0) + 1
+    report(eval_line({**counters, "episodes": taken["episodes"], "env_steps": taken["env_steps"]}, result))
     return result
 
 
@@ -253,37 +276,44 @@ def train(cfg: DictConfig) -> dict:
     if not resume:
         (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
 
-    torch.manual_seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    agent = make_agent(cfg.algo.name, task.observation_dim, task.action_dim, cfg,
-                       state_dim=privileged_dim(task, bool(cfg.network.critic_memory)))
-    off_policy = agent.algo != "ppo"
-    buffer = ReplayBuffer(storage=LazyTensorStorage(int(cfg.replay.size)),
-                          batch_size=int(cfg.optim.batch_size)) if off_policy else None
-    counters = {"env_steps": 0, "episodes": 0, "updates": 0, "wall_time": 0.0,
-                "next_eval": int(cfg.eval.every_episodes), "best_eval": None, "solved_at": None,
-                "eval_wall_time": 0.0}
-    if resume:
-        counters.update(restore(run_dir, agent, buffer, cfg))
-        say(f"quad-mj train: resumed {run_dir} at {counters['episodes']} episodes, "
-            f"{counters['env_steps']} env steps")
-    elif cfg.init_from:
-        copied = warm_start(agent, cfg.init_from, task, cfg)
-        say(f"quad-mj train: warm start from {cfg.init_from} ({len(copied)} tensors)")
-    learner = OffPolicyLearner(agent, cfg, start_update=counters["updates"]) if off_policy else PPOLearner(agent, cfg)
-    n_steps = n_steps_of(cfg)
-    normalizes = bool(cfg.network.observation_norm)
-    log = RunLog(run_dir, cfg, counters["env_steps"] if resume else None)
+    # the evaluation worker imports and builds its task on the other core while this process sets up
+    background = BackgroundEvaluator(cfg, run_dir) if cfg.eval.background else None
+    try:
+        torch.manual_seed(cfg.seed)
+        np.random.seed(cfg.seed)
+        agent = make_agent(cfg.algo.name, task.observation_dim, task.action_dim, cfg,
+                           state_dim=privileged_dim(task, bool(cfg.network.critic_memory)))
+        off_policy = agent.algo != "ppo"
+        buffer = ReplayBuffer(storage=LazyTensorStorage(int(cfg.replay.size)),
+                              batch_size=int(cfg.optim.batch_size)) if off_policy else None
+        counters = {"env_steps": 0, "episodes": 0, "updates": 0, "wall_time": 0.0,
+                    "next_eval": int(cfg.eval.every_episodes), "best_eval": None, "solved_at": None,
+                    "eval_wall_time": 0.0}
+        if resume:
+            counters.update(restore(run_dir, agent, buffer, cfg))
+            say(f"quad-mj train: resumed {run_dir} at {counters['episodes']} episodes, "
+                f"{counters['env_steps']} env steps")
+        elif cfg.init_from:
+            copied = warm_start(agent, cfg.init_from, task, cfg)
+            say(f"quad-mj train: warm start from {cfg.init_from} ({len(copied)} tensors)")
+        learner = OffPolicyLearner(agent, cfg, start_update=counters["updates"]) if off_policy else PPOLearner(agent, cfg)
+        n_steps = n_steps_of(cfg)
+        normalizes = bool(cfg.network.observation_norm)
+        log = RunLog(run_dir, cfg, counters["env_steps"] if resume else None)
 
-    curriculum_of(cfg)                  # a bad train.curriculum fails here, before any worker starts
-    conditions_curriculum_of(cfg)
-    starts_curriculum_of(cfg)
-    env = TrainEnvFactory(cfg, task, progress=counters)
-    frames_per_batch = cfg.algo.steps_per_env * cfg.env.num_envs if not off_policy else int(cfg.collector.frames_per_batch)
-    init_random = max(0, int(cfg.collector.init_random_frames) - (len(buffer) if buffer is not None else 0)) \
-        if off_policy and not cfg.init_from else 0
-    learn_from = max(cfg.optim.batch_size, cfg.collector.init_random_frames if not resume else 0)
-    collector = make_collector(cfg, env, agent.collector_policy, frames_per_batch, init_random)
+        curriculum_of(cfg)                  # a bad train.curriculum fails here, before any worker starts
+        conditions_curriculum_of(cfg)
+        starts_curriculum_of(cfg)
+        env = TrainEnvFactory(cfg, task, progress=counters)
+        frames_per_batch = cfg.algo.steps_per_env * cfg.env.num_envs if not off_policy else int(cfg.collector.frames_per_batch)
+        init_random = max(0, int(cfg.collector.init_random_frames) - (len(buffer) if buffer is not None else 0)) \
+            if off_policy and not cfg.init_from else 0
+        learn_from = max(cfg.optim.batch_size, cfg.collector.init_random_frames if not resume else 0)
+        collector = make_collector(cfg, env, agent.collector_policy, frames_per_batch, init_random)
+    except BaseException:
+        if background is not None:
+            background.close()
+        raise
 
     max_seconds = None if cfg.train.max_minutes is None else 60.0 * float(cfg.train.max_minutes)
     progress = None
@@ -340,6 +370,20 @@ def train(cfg: DictConfig) -> dict:
                     log.scalar(f"loss/{k}", v, counters["env_steps"])
                 next_loss_log = counters["updates"] + 100
 
+            if background is not None:
+                done = background.poll()
+                if done is not None:
+                    counters["wall_time"] = wall0 + time.time() - start
+                    last_result = keep_background(done, counters, agent, task, cfg, run_dir, log, report)
+                    evaluated_at = done[1]["episodes"]
+            while background is not None and counters["episodes"] >= counters["next_eval"] and background.ready():
+                if not background.busy():   # a point that finds the worker flying is skipped
+                    eval_start = time.time()
+                    background.submit(agent.actor, counters)
+                    save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
+                    last_checkpoint = time.time()
+                    counters["eval_wall_time"] = counters.get("eval_wall_time", 0.0) + last_checkpoint - eval_start
+                counters["next_eval"] += int(cfg.eval.every_episodes)
             while counters["episodes"] >= counters["next_eval"]:
                 eval_start = time.time()
                 result = last_result = evaluate_and_keep_best(agent, task, cfg, run_dir, counters, log)
@@ -368,6 +412,15 @@ def train(cfg: DictConfig) -> dict:
     finally:
         terminate.restore()
         collector.shutdown()
+        if background is not None:
+            try:                        # at the budget, the evaluation in flight still counts (it may solve)
+                done = background.poll(timeout=None) if stop_reason in ("budget", "max_minutes") else None
+                if done is not None:
+                    counters["wall_time"] = wall0 + time.time() - start
+                    last_result = keep_background(done, counters, agent, task, cfg, run_dir, log, report)
+                    evaluated_at = done[1]["episodes"]
+            finally:
+                background.close()
         if progress is not None:
             progress.close()
     if not (run_dir / BEST_POLICY).is_file():  # no evaluation happened yet
@@ -382,6 +435,7 @@ def train(cfg: DictConfig) -> dict:
     summary = {"run_dir": str(run_dir), "stop_reason": stop_reason, "last_losses": learner.stats(),
                **{k: counters[k] for k in ("env_steps", "episodes", "updates", "wall_time", "best_eval", "solved_at")},
                "eval_wall_time": round(counters.get("eval_wall_time", 0.0), 3),   # evaluations and their checkpoints
+               "background_evals": counters.get("background_evals", 0),          # of them, flown by the worker
                "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     best = safe_torch_load(run_dir / BEST_POLICY).get("evaluation")
