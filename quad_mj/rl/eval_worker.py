@@ -15,7 +15,8 @@ while training goes on:
 * ``solved_at`` takes the wall time at which the result was known, so time to the criterion
   includes the evaluation's own flight time, as it does in the trainer's process.
 
-Training itself is unchanged, to the bit: the worker draws nothing from the trainer's random
+The checkpoint is written when the weights are sent; a run killed before the result comes back
+resumes without that evaluation. Training itself is unchanged, to the bit: the worker draws nothing from the trainer's random
 streams. Which points are evaluated depends on how fast the worker flies, so the evaluations (and
 with ``train.stop_on_success`` the decision at which a run stops) may differ between two runs.
 The worker flies with one MuJoCo thread and one torch thread (:func:`worker_threads`).

@@ -377,13 +377,13 @@ def train(cfg: DictConfig) -> dict:
                     last_result = keep_background(done, counters, agent, task, cfg, run_dir, log, report)
                     evaluated_at = done[1]["episodes"]
             while background is not None and counters["episodes"] >= counters["next_eval"] and background.ready():
+                counters["next_eval"] += int(cfg.eval.every_episodes)
                 if not background.busy():   # a point that finds the worker flying is skipped
                     eval_start = time.time()
                     background.submit(agent.actor, counters)
                     save_checkpoint(run_dir, agent, buffer, counters, cfg, task)
                     last_checkpoint = time.time()
                     counters["eval_wall_time"] = counters.get("eval_wall_time", 0.0) + last_checkpoint - eval_start
-                counters["next_eval"] += int(cfg.eval.every_episodes)
             while counters["episodes"] >= counters["next_eval"]:
                 eval_start = time.time()
                 result = last_result = evaluate_and_keep_best(agent, task, cfg, run_dir, counters, log)
