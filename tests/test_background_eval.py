@@ -21,7 +21,8 @@ TINY = ["algo=ddpg", "task=hover", "env.num_envs=4", "env.horizon=0.25", "collec
         "collector.init_random_frames=128", "optim.batch_size=32", "optim.utd_ratio=0.25",
         "network.hidden_sizes=[16,16]", "replay.size=5000", "eval.every_episodes=16", "eval.rollouts=2",
         "eval.record=false", "logger.tensorboard=false", "train.progress=false", "train.max_minutes=null",
-        "train.episodes=800", "train.quiet=true", "train.threads=1"]
+        "train.episodes=2000", "train.quiet=true", "train.threads=1"]
+# profile=fast (the default) evaluates DDPG, TD3 and SAC in the worker: each run below says which it wants
 
 
 def _rows(path):
@@ -32,7 +33,7 @@ def _rows(path):
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("background")
-    train(load_config(TINY + [f"out={root / 'inline'}"]))
+    train(load_config(TINY + ["eval.background=false", f"out={root / 'inline'}"]))
     summary = train(load_config(TINY + ["eval.background=true", f"out={root / 'background'}"]))
     assert summary["background_evals"] >= 2          # the worker flew some, past its start-up
     return root / "inline", root / "background"

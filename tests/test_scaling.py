@@ -20,7 +20,8 @@ from quad_mj.rl.train_env import TrainEnvFactory
 TINY = ["env.num_envs=4", "env.horizon=0.25", "collector.frames_per_batch=64",
         "collector.init_random_frames=128", "optim.batch_size=32", "network.hidden_sizes=[16,16]",
         "replay.size=5000", "train.episodes=8", "eval.every_episodes=4", "eval.rollouts=2",
-        "eval.record=false", "logger.tensorboard=false", "train.progress=false", "train.max_minutes=null"]
+        "eval.record=false", "logger.tensorboard=false", "train.progress=false", "train.max_minutes=null",
+        "eval.background=false"]   # the tests count the evaluations: every point, in the trainer's process
 
 
 def _set_constant_action(actor, value: float) -> None:

@@ -130,11 +130,18 @@ class BackgroundEvaluator:
         return None
 
     def close(self) -> None:
+        """Stop the worker: at once if it is still starting (a short run does not wait for its
+        imports), else after it reads the stop message."""
         try:
-            self._conn.send(None)
-        except (BrokenPipeError, OSError):
+            self.ready()
+        except (RuntimeError, EOFError, OSError):    # it failed or died: nothing to wait for
             pass
-        self._proc.join(timeout=10)
+        if self._ready:
+            try:
+                self._conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+            self._proc.join(timeout=10)
         if self._proc.is_alive():
             self._proc.terminate()
             self._proc.join(timeout=5)
