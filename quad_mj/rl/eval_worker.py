@@ -1,9 +1,8 @@
 """In-training evaluations in a worker process (``eval.background=true``).
 
-An evaluation stops the learner while it flies: a Stage 1 off-policy run of 12-43 s spends 2-8 s
-of it evaluating (5 flights every 20 episodes), a Stage 3 evaluation of 100 goals takes seconds.
-With ``eval.background=true`` a worker process, started with the run, flies them on its own core
-while training goes on:
+An evaluation stops the learner while it flies its rollouts (5 every 20 episodes in Stage 1's
+``fast`` profile, 100 goals in Stage 3's). With ``eval.background=true`` a worker process, started
+with the run, flies them on its own core while training goes on:
 
 * at an evaluation point the trainer sends the actor's weights (and its observation statistics)
   to the worker and trains on; a point that comes while the worker is still flying the last one is
@@ -19,7 +18,7 @@ The checkpoint is written when the weights are sent; a run killed before the res
 resumes without that evaluation. Training itself is unchanged, to the bit: the worker draws nothing from the trainer's random
 streams. Which points are evaluated depends on how fast the worker flies, so the evaluations (and
 with ``train.stop_on_success`` the decision at which a run stops) may differ between two runs.
-The worker flies with one MuJoCo thread and one torch thread (:func:`worker_threads`).
+The worker flies with one MuJoCo thread and one torch thread (:data:`WORKER_THREADS`).
 """
 
 from __future__ import annotations
@@ -43,7 +42,7 @@ def actor_snapshot(actor: torch.nn.Module) -> dict[str, np.ndarray]:
 
 
 def snapshot_state_dict(snapshot: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-    return {k: torch.from_numpy(np.array(v)) for k, v in snapshot.items()}
+    return {k: torch.from_numpy(v) for k, v in snapshot.items()}
 
 
 def _serve(cfg_dict: dict, run_dir: str, conn) -> None:
