@@ -16,6 +16,8 @@ resume: false          # continue the run in `out` from its last checkpoint
 init_from: null        # warm start from another run's networks as it ended, its checkpoint.pt (curriculum: pitch <- hover)
 phases: null           # a schedule of runs, each warm-started from the last: [{name: NAME, overrides: [key=value, ...]}]
                        # (a profile's, e.g. profile=robust3d); each trains in OUT/NAME, OUT gets the last one's policy
+phases_max_minutes: null   # the schedule's training time in all: each phase trains at most its own
+                       # train.max_minutes and what the phases before it left (null: no total)
 device: cpu
 
 env:

@@ -423,8 +423,8 @@ def test_configs_saved_by_older_versions_still_load_resume_and_warm_start(tmp_pa
 
     def old(config: dict) -> dict:                  # as an older version wrote it: none of the newer keys
         for dotted in ckpt.IMPLIED_BY_OLDER_CONFIGS:
-            section, leaf = dotted.split(".")
-            config[section].pop(leaf)
+            section, _, leaf = dotted.rpartition(".")
+            (config[section] if section else config).pop(leaf)
         return config
     for name in (ckpt.CHECKPOINT, ckpt.BEST_POLICY):
         saved = torch.load(run / name, weights_only=False)

@@ -116,6 +116,43 @@ def test_a_stopped_phase_stops_the_schedule(tmp_path, monkeypatch):
     assert state["stop_reason"] == "terminated" and [p["status"] for p in state["phases"]] == ["stopped", "pending"]
 
 
+def test_phases_max_minutes_gives_a_phase_what_the_ones_before_it_left(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    schedule = ("phases=[{name: first, overrides: ['train.max_minutes=4']}, "
+                "{name: second, overrides: ['train.max_minutes=2']}, {name: third, overrides: ['train.max_minutes=20']}]")
+    tiny = [o for o in TINY if not o.startswith("train.max_minutes=")]     # the phases' own caps are the test's
+    overrides = ["algo=td3", "task=goal3d", "seed=0", f"out={out}", *tiny, schedule, "phases_max_minutes=10"]
+    caps, took = [], {"first": 90.0, "second": 120.0}    # seconds: first stops early, second uses its 2 minutes
+
+    def fake_train(cfg):
+        name = Path(cfg.out).name
+        caps.append((name, cfg.train.max_minutes))
+        summary = {"stop_reason": "max_minutes", "wall_time": took.get(name, 60.0 * cfg.train.max_minutes)}
+        if name == "third" and len(caps) == 3:             # the first try of the last phase is killed
+            return {"stop_reason": "interrupted"}
+        Path(cfg.out).mkdir(parents=True, exist_ok=True)
+        for file in ("summary.json", "config.yaml", "best_policy.pt"):
+            (Path(cfg.out) / file).write_text(json.dumps(summary))
+        return summary
+
+    monkeypatch.setattr(phases_module, "train", fake_train)
+    state = train_phases(load_config(overrides), overrides)
+    assert state["stop_reason"] == "interrupted"
+    assert caps == [("first", 4.0), ("second", 2.0), ("third", 6.5)]     # 10 - 1.5 - 2 minutes
+    state = train_phases(load_config(overrides), overrides)                # resumed: the same bound
+    assert caps[3:] == [("third", 6.5)] and state["stop_reason"] == "max_minutes"
+    assert [p.get("max_minutes") for p in state["phases"]] == [None, None, 6.5]   # the done ones were skipped
+
+    for total, fix in ((6, "leaves nothing to the last phase"), (0, "a number > 0")):
+        bad = [*overrides[:-1], f"phases_max_minutes={total}", f"out={tmp_path / str(total)}"]
+        with pytest.raises(ValueError, match=fix):
+            phase_configs(load_config(bad), bad)
+    uncapped = [*overrides[:-2], schedule.replace("train.max_minutes=4", "train.max_minutes=null"),
+                "phases_max_minutes=10"]
+    with pytest.raises(ValueError, match="phase 'first' has no train.max_minutes"):
+        phase_configs(load_config(uncapped), uncapped)
+
+
 def test_a_phase_with_an_unknown_key_is_refused_before_anything_trains(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(phases_module, "train", lambda cfg: pytest.fail("a phase trained"))
     out = tmp_path / "run"
@@ -178,7 +215,8 @@ def test_the_crazyflie_robust_profile_is_one_command_of_at_most_15_minutes_on_it
     overrides = ["profile=crazyflie_robust", "seed=3", f"out={tmp_path}"]
     configs = phase_configs(load_config(overrides), overrides)
     assert [name for name, _ in configs] == ["nominal", "robust"]
-    assert sum(c.train.max_minutes for _, c in configs) <= 15
+    assert configs[0][1].train.max_minutes <= 15 and load_config(overrides).phases_max_minutes == 15
+    assert all(c.phases_max_minutes is None for _, c in configs)     # the total is the schedule's, not a phase's
     assert [c.env.action_repeat for _, c in configs] == [10, 10]
     assert configs[0][1].train.stop_on_success and not configs[1][1].train.stop_on_success
     for name, cfg in configs:

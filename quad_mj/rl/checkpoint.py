@@ -71,7 +71,8 @@ IMPLIED_BY_OLDER_CONFIGS = {
     "env.sensors": None, "env.wind": None, "env.action_latency": None, "env.motor_noise": None,
     "env.motor_noise_hold": None, "env.proportional_conditions": False, "env.initial_state": None,
     "optim.lr_end": None, "env.torque_scale": None, "env.reward_weights": None,
-    "train.starts_curriculum": None, "eval.background": False}
+    "train.starts_curriculum": None, "eval.background": False,
+    "phases_max_minutes": None}
 """Migration table of saved configs: for each key added to ``experiments/`` after some runs were
 saved, what a config written before the key existed implies (how that older version behaved,
 which the key's value in config.yaml reproduces). It is read for saved configs only (a

@@ -15,6 +15,12 @@ stopped (its ``checkpoint.pt``, ``resume=true`` inside it) and goes on. ``OUT/ph
 which phase is where; when the last one ends, ``OUT/config.yaml`` and ``OUT/best_policy.pt`` are
 copies of its own, so ``OUT`` is what ``quad-mj eval checkpoint=OUT`` and ``quad-mj export
 checkpoint=OUT`` fly, like any run directory.
+
+``phases_max_minutes`` bounds the schedule's training time in all: each phase trains at most its own
+``train.max_minutes`` and at most what the phases before it left of the total (their
+``summary.json`` wall times, so a resumed schedule gives a phase the same bound). A phase that
+stops early, on its criterion, leaves its minutes to the later ones, so the last phase's own cap
+may be the whole total.
 """
 
 from __future__ import annotations
@@ -94,18 +100,43 @@ def phase_configs(cfg: DictConfig, overrides: list[str], directory: str | Path |
     validated, its ``out`` ``OUT/NAME`` and its ``init_from`` the previous phase's directory."""
     out = run_dir_of(cfg)
     configs = []
+    total = cfg.phases_max_minutes
+    if total is not None and not (isinstance(total, (int, float)) and not isinstance(total, bool) and total > 0):
+        raise ValueError(f"config: phases_max_minutes is the schedule's training time in all [minutes], a number > 0 "
+                         f"(or null: no total), got {total!r}")
     for i, (name, phase) in enumerate(phase_list(cfg)):
         try:
             phase_cfg = load_config(phase_overrides(list(overrides), phase), directory)
         except ValueError as err:
             raise ValueError(f"phase {name!r} of phases: {err}") from None
         phase_cfg.phases = None
+        phase_cfg.phases_max_minutes = None
         phase_cfg.out = str(out / name)
         phase_cfg.resume = False
         if i:
             phase_cfg.init_from = str(out / configs[-1][0])
         configs.append((name, phase_cfg))
+    if total is not None:
+        before = 0.0
+        for name, phase_cfg in configs[:-1]:
+            if phase_cfg.train.max_minutes is None:
+                raise ValueError(f"config: phase {name!r} has no train.max_minutes, so under phases_max_minutes="
+                                 f"{total} it could leave nothing to the phases after it; give it one")
+            before += float(phase_cfg.train.max_minutes)
+        if before >= total:
+            raise ValueError(f"config: phases_max_minutes={total} leaves nothing to the last phase "
+                             f"({configs[-1][0]!r}): the phases before it may train {before:g} minutes; "
+                             "raise the total or lower their train.max_minutes")
     return configs
+
+
+def phase_minutes(own: float | None, total: float | None, used_s: float) -> float | None:
+    """A phase's ``train.max_minutes`` under the schedule's ``phases_max_minutes``: its own cap, at
+    most what the phases before it (``used_s`` seconds of training) left of the total."""
+    if total is None:
+        return own
+    left = float(total) - used_s / 60.0
+    return left if own is None else min(float(own), left)
 
 
 def finished(run_dir: Path) -> dict | None:
@@ -143,16 +174,27 @@ def train_phases(cfg: DictConfig, overrides: list[str], directory: str | Path | 
         state.update(changes)
         _write_json(path, state)
 
+    total, used_s = cfg.phases_max_minutes, 0.0
     for i, (name, phase_cfg) in enumerate(configs):
         entry = state["phases"][i]
         done = finished(Path(phase_cfg.out))
         if done is not None:
             entry.update(status="done", stop_reason=done["stop_reason"])
+            used_s += float(done["wall_time"])
             continue
+        minutes = phase_minutes(phase_cfg.train.max_minutes, total, used_s)
+        if total is not None:
+            if minutes <= 0:                 # the phases before it overran the total (by their last iteration)
+                raise ValueError(f"phases_max_minutes={total}: the phases before {name!r} trained "
+                                 f"{used_s / 60:.2f} minutes, leaving it nothing")
+            phase_cfg.train.max_minutes = round(minutes, 4)
+            entry["max_minutes"] = phase_cfg.train.max_minutes
         phase_cfg.resume = (Path(phase_cfg.out) / CHECKPOINT).is_file()
         entry["status"] = "running"
         record(current=name)
         how = "resuming" if phase_cfg.resume else ("from " + str(phase_cfg.init_from) if phase_cfg.init_from else "fresh")
+        if total is not None:
+            how += f", at most {phase_cfg.train.max_minutes:.1f} of the schedule's {total:g} minutes"
         print(f"quad-mj train: phase {i + 1}/{len(configs)} {name} in {phase_cfg.out} ({how})")
         summary = train(phase_cfg)
         entry["stop_reason"] = summary["stop_reason"]
@@ -162,6 +204,7 @@ def train_phases(cfg: DictConfig, overrides: list[str], directory: str | Path | 
             print(f"quad-mj train: the schedule stopped in phase {name}; the same command resumes it")
             return state
         entry["status"] = "done"
+        used_s += float(summary["wall_time"])
         record()
     last = Path(configs[-1][1].out)
     for file in ("config.yaml", BEST_POLICY):                 # OUT flies as the last phase's run directory
