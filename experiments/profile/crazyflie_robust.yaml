@@ -9,7 +9,7 @@
 # (phases_max_minutes): the robust phase trains what the nominal one leaves of them. The command
 # line's overrides apply to every phase, after the phase's own. What each phase does:
 #   1. nominal: the nominal plant, to the Stage 3 criterion (stop_on_success), at most 3.5 minutes
-#               (seeds 1-5 met it after 104-174 s, leaving the robust phase 11.6-12.8 minutes);
+#               (seeds 1-5 met it after 114-127 s, leaving the robust phase 12.9-13.1 minutes);
 #   2. robust:  every training drone under the sim2real conditions in proportion to the Crazyflie
 #               (quad_mj.tasks.sim2real.Sim2Real.for_airframe), ramped in from none over 2M
 #               decisions (train.conditions_curriculum; latencies are on from the start),
@@ -19,8 +19,8 @@
 #               yaw torque scale (the preset's draws need up to 0.38, 0.38 and 0.04 of it to hold
 #               level, quad_mj.tasks.sim2real.holding_command), the warm-started actor's mean rows
 #               scaled so that it first commands what the nominal one did (train.init_rescale),
-#               PPO's learning rate at a constant 3e-4 (annealed to 5e-5 over the phase,
-#               optim.lr_end, seed 1 held 77 % of the suite where it held 98 %), deciding every 50 ms as
+#               PPO's learning rate at a constant 3e-4 (with optim.lr_end=5e-5, a linear anneal over
+#               the phase, seed 1 held 77 % of the suite where the constant rate held 98 %), deciding every 50 ms as
 #               fast3d does, and a crash penalty of -100000 (fast3d's -10000 is less than a 10 s
 #               flight far from its goal under the conditions costs: on seed 0 the policy learnt
 #               to crash at once); the rest of the 15 minutes, evaluated every 2000 episodes (about

@@ -130,15 +130,6 @@ def phase_configs(cfg: DictConfig, overrides: list[str], directory: str | Path |
     return configs
 
 
-def phase_minutes(own: float | None, total: float | None, used_s: float) -> float | None:
-    """A phase's ``train.max_minutes`` under the schedule's ``phases_max_minutes``: its own cap, at
-    most what the phases before it (``used_s`` seconds of training) left of the total."""
-    if total is None:
-        return own
-    left = float(total) - used_s / 60.0
-    return left if own is None else min(float(own), left)
-
-
 def finished(run_dir: Path) -> dict | None:
     """The summary of a run that ended for good (a final stop reason), else None."""
     path = Path(run_dir) / "summary.json"
@@ -182,12 +173,12 @@ def train_phases(cfg: DictConfig, overrides: list[str], directory: str | Path | 
             entry.update(status="done", stop_reason=done["stop_reason"])
             used_s += float(done["wall_time"])
             continue
-        minutes = phase_minutes(phase_cfg.train.max_minutes, total, used_s)
-        if total is not None:
-            if minutes <= 0:                 # the phases before it overran the total (by their last iteration)
+        if total is not None:               # its own cap, at most what the phases before it left of the total
+            left, own = float(total) - used_s / 60.0, phase_cfg.train.max_minutes
+            if left <= 0:                   # the phases before it overran the total (by their last iteration)
                 raise ValueError(f"phases_max_minutes={total}: the phases before {name!r} trained "
                                  f"{used_s / 60:.2f} minutes, leaving it nothing")
-            phase_cfg.train.max_minutes = round(minutes, 4)
+            phase_cfg.train.max_minutes = round(left if own is None else min(float(own), left), 4)
             entry["max_minutes"] = phase_cfg.train.max_minutes
         phase_cfg.resume = (Path(phase_cfg.out) / CHECKPOINT).is_file()
         entry["status"] = "running"

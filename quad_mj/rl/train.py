@@ -150,14 +150,16 @@ def keep_evaluation(result: dict, counters: dict, agent, task, cfg, run_dir: Pat
                          actor_state=None if taken is None else snapshot_state_dict(taken["actor"]))
 
 
-def keep_background(done: tuple[dict, dict], counters: dict, agent, task, cfg, run_dir: Path, log: RunLog,
-                    report) -> dict:
-    """Log a background evaluation that came back and keep its weights if it is the best."""
+def keep_background(done: tuple[dict, dict], wall_time: float, counters: dict, agent, task, cfg, run_dir: Path,
+                    log: RunLog, report) -> tuple[dict, int]:
+    """Log a background evaluation that came back at ``wall_time`` (the run's seconds) and keep its
+    weights if it is the best; returns the result and the episode count its weights were taken at."""
     result, taken = done
+    counters["wall_time"] = wall_time
     keep_evaluation(result, counters, agent, task, cfg, run_dir, log, taken=taken)
     counters["background_evals"] = counters.get("background_evals", 0) + 1
     report(eval_line({**counters, "episodes": taken["episodes"], "env_steps": taken["env_steps"]}, result))
-    return result
+    return result, taken["episodes"]
 
 
 @reads_config
@@ -373,9 +375,8 @@ def train(cfg: DictConfig) -> dict:
             if background is not None:
                 done = background.poll()
                 if done is not None:
-                    counters["wall_time"] = wall0 + time.time() - start
-                    last_result = keep_background(done, counters, agent, task, cfg, run_dir, log, report)
-                    evaluated_at = done[1]["episodes"]
+                    last_result, evaluated_at = keep_background(done, wall0 + time.time() - start, counters, agent,
+                                                                task, cfg, run_dir, log, report)
             while background is not None and counters["episodes"] >= counters["next_eval"] and background.ready():
                 counters["next_eval"] += int(cfg.eval.every_episodes)
                 if not background.busy():   # a point that finds the worker flying is skipped
@@ -416,9 +417,8 @@ def train(cfg: DictConfig) -> dict:
             try:                        # at the budget, the evaluation in flight still counts (it may solve)
                 done = background.poll(timeout=None) if stop_reason in ("budget", "max_minutes") else None
                 if done is not None:
-                    counters["wall_time"] = wall0 + time.time() - start
-                    last_result = keep_background(done, counters, agent, task, cfg, run_dir, log, report)
-                    evaluated_at = done[1]["episodes"]
+                    last_result, evaluated_at = keep_background(done, wall0 + time.time() - start, counters, agent,
+                                                                task, cfg, run_dir, log, report)
             finally:
                 background.close()
         if progress is not None:
