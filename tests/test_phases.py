@@ -209,6 +209,33 @@ def test_the_robust3d_profile_composes_what_the_old_recipe_ran(tmp_path):
     assert [c.train.max_minutes for _, c in configs] == [4, 20, 15, 15]
 
 
+def test_the_robust3d_fast_profile_is_robust3d_in_15_minutes_deciding_every_50_then_10_ms(tmp_path, capsys):
+    from quad_mj.rl.config import airframe_of, train_task
+    from quad_mj.rl.train import warn_unholdable_plants
+    overrides = ["profile=robust3d_fast", "seed=3", f"out={tmp_path}", "train.quiet=true"]
+    assert load_config(overrides).phases_max_minutes == 15
+    configs = dict(phase_configs(load_config(overrides), overrides))
+    long_overrides = ["profile=robust3d", *overrides[1:]]
+    long = dict(phase_configs(load_config(long_overrides), long_overrides))
+    assert list(configs) == ["nominal", "robust", "decide10ms"]
+    assert [c.train.max_minutes for c in configs.values()] == [3.5, 9, 15]   # the last: what is left of 15
+    assert [c.env.action_repeat for c in configs.values()] == [10, 10, 2]
+    assert [c.train.stop_on_success for c in configs.values()] == [True, False, False]
+    assert configs["decide10ms"].init_from == str(tmp_path / "robust")
+    for name in ("robust", "decide10ms"):    # robust3d's conditions, and a crash penalty of -100000
+        new, old = (_leaves(OmegaConf.to_container(c[name], resolve=True)) for c in (configs, long))
+        changed = {k for k in new if new[k] != old[k]}
+        expected = {"out", "init_from", "train.max_minutes", "env.crash_penalty", "phases_max_minutes"}
+        if name == "robust":
+            expected |= {"train.conditions_curriculum.env_steps", "eval.every_episodes"}
+        assert changed <= expected, (name, changed - expected)
+        assert configs[name].env.crash_penalty == -100000.0 and configs[name].env.sim2real == "sim2real"
+        assert airframe_of(configs[name]).mass == 1.023        # Table I
+        warn_unholdable_plants(train_task(configs[name]), configs[name])
+    assert capsys.readouterr().err == ""
+    assert configs["decide10ms"].optim.gamma == long["decide10ms"].optim.gamma == 0.998
+
+
 def test_the_crazyflie_robust_profile_is_one_command_of_at_most_15_minutes_on_its_airframe(tmp_path, capsys):
     from quad_mj.rl.config import airframe_of, train_task
     from quad_mj.rl.train import warn_unholdable_plants

@@ -343,21 +343,39 @@ def block_precision(page: Path) -> str:
     return text + "\n\n" + source(page, "precision")
 
 
-def block_crazyflie(page: Path) -> str:
-    d = load("crazyflie")["data"]
+def schedule_seeds(d: dict) -> str:
+    """The per-seed table of a robust schedule's results file (benchmarks/robust_report.py): each
+    phase's wall time (the first with its stop reason), the decisions, the suite, the target."""
     target = d["target"]
+    names = [p["name"] for p in d["seeds"][0]["phases"]]
+    nominal_suite = any("nominal_suite" in r for r in d["seeds"])
     rows = []
     for r in d["seeds"]:
         phase = {p["name"]: p for p in r["phases"]}
         s = r["suite"]
-        rows.append([str(r["seed"]), f"{seconds(phase['nominal']['wall_time_s'])} ({phase['nominal']['stop_reason']})",
-                     seconds(phase["robust"]["wall_time_s"]), mega(r["decisions"], 2), pct(s["held_pct"]),
-                     pct(s["crashed_pct"]), cm(s["final_error_median_m"]), "yes" if r["meets_target"] else "no"])
-    text = table(["seed", "nominal phase", "robust phase", "decisions", "held", "crashed", "median final error",
-                  "meets the target"], rows, "lrrrrrrl")
+        cells = [str(r["seed"]), f"{seconds(phase[names[0]]['wall_time_s'])} ({phase[names[0]]['stop_reason']})"]
+        cells += [seconds(phase[n]["wall_time_s"]) if n in phase else "-" for n in names[1:]]
+        cells += [mega(r["decisions"], 2), pct(s["held_pct"]), pct(s["crashed_pct"]), cm(s["final_error_median_m"])]
+        if nominal_suite:
+            n = r.get("nominal_suite")
+            cells.append(f"{pct(n['held_pct'])}, {mm(n['final_error_median_m'])}" if n else "-")
+        rows.append(cells + ["yes" if r["meets_target"] else "no"])
+    head = ["seed", *(f"{n} phase" for n in names), "decisions", "held", "crashed", "median final error"]
+    head += ["nominal suite: held, median"] if nominal_suite else []
+    text = table(head + ["meets the target"], rows, "l" + "r" * (len(names) + 4) + "l" * (1 + nominal_suite))
     met = sum(r["meets_target"] for r in d["seeds"])
-    text += (f"\n\nThe target: {pct(target['held_pct'])} held, no crash, median final error at most "
-             f"{cm(target['final_error_median_m'])}; met on {met} of {len(d['seeds'])} seeds.\n\n")
+    return (text + f"\n\nThe target: {pct(target['held_pct'])} held, no crash, median final error at most "
+            f"{cm(target['final_error_median_m'])}; met on {met} of {len(d['seeds'])} seeds.")
+
+
+def block_robust3d_fast(page: Path) -> str:
+    return schedule_seeds(load("robust3d_fast")["data"]) + "\n\n" + source(page, "robust3d_fast")
+
+
+def block_crazyflie(page: Path) -> str:
+    d = load("crazyflie")["data"]
+    text = schedule_seeds(d) + "\n\n"
+
     def outcome(part: dict) -> str:
         return f"{pct(part['held_pct'])} / {pct(part['crashed_pct'])} / {cm(part['final_error_median_m'])}"
 
@@ -543,6 +561,13 @@ def block_summary(page: Path) -> str:
                  f"crashed, median {span([s['final_error_median_m'] for s in suite], cm)} (training seeds "
                  f"{seed_list(s['seed'] for s in seeds)}); 100 fresh draws: {span([f['held_pct'] for f in fresh], pct)} "
                  f"held, {span([f['crashed_pct'] for f in fresh], pct)} crashed"])
+    fast = load("robust3d_fast")["data"]["seeds"]
+    rows.append([f"Robust policy in {max(s['training_s'] for s in fast) / 60:.0f} minutes: `profile=robust3d_fast`",
+                 "the same suite and target",
+                 f"{sum(s['meets_target'] for s in fast)}/{len(fast)} training seeds meet it: "
+                 f"{span([s['suite']['held_pct'] for s in fast], pct)} held, "
+                 f"{span([s['suite']['crashed_pct'] for s in fast], pct)} crashed, median "
+                 f"{span([s['suite']['final_error_median_m'] for s in fast], cm)} (seeds {seed_list(s['seed'] for s in fast)})"])
     pid = next(r for r in robust["references"] if r["label"] == "pid_integral, α_T 0.5")
     rows.append(["Baseline controller with integral action (`policy=pid_integral`, α_T 0.5)", "the same suite",
                  f"{pct(pid['suite']['held_pct'])} held, {pct(pid['suite']['crashed_pct'])} crashed"])
@@ -571,19 +596,20 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "paper-cost": block_paper_cost,
     "checkpoint-cost": block_checkpoint_cost,
     "crazyflie": block_crazyflie,
+    "robust3d-fast": block_robust3d_fast,
     "time-split": block_time_split,
     "learner-levers": block_learner_levers,
 }
 """Block name -> its renderer (the page it goes into, for relative links -> Markdown)."""
 
 SOURCES = {
-    "summary": ("matrix", "precision", "robust"), "matrix": ("matrix",), "matrix-seeds": ("matrix",),
+    "summary": ("matrix", "precision", "robust", "robust3d_fast"), "matrix": ("matrix",), "matrix-seeds": ("matrix",),
     "offpolicy-ablation": ("offpolicy_ablation",), "table2": ("table2",), "baseline-table2": ("baseline",),
     "baseline-aggregate": ("baseline",), "baseline-poles": ("baseline",), "precision": ("precision",),
     "robust-suite": ("robust",), "robust-recipe": ("robust",), "robust-ablation": ("robust_ablation",),
     "bench": ("speed",), "physics_speed": ("physics_speed",),
     "physics_accuracy_speed": ("physics_accuracy_speed",), "offpolicy-speed": ("offpolicy_speed",), "paper-cost": ("training_costs",),
-    "checkpoint-cost": ("training_costs",), "crazyflie": ("crazyflie",),
+    "checkpoint-cost": ("training_costs",), "crazyflie": ("crazyflie",), "robust3d-fast": ("robust3d_fast",),
     "time-split": ("time_split",), "learner-levers": ("learner_levers", "learner_levers_fast"),
 }
 """Block name -> the results files it reads."""

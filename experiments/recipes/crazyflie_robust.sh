@@ -4,7 +4,7 @@
 #   quad-mj eval checkpoint=RUNS/sS suite=robust                   (the held-out robustness suite)
 #   quad-mj crosscheck checkpoint=RUNS/sS sim=l2f ...              (L2F's starts, and hover motors;
 #                                                                   skipped without pip install quad_mj[l2f])
-# then: python benchmarks/crazyflie_report.py RUNS --json docs/results/crazyflie.json
+# then: python benchmarks/robust_report.py RUNS --recipe crazyflie_robust --json docs/results/crazyflie.json
 # Usage: bash experiments/recipes/crazyflie_robust.sh [RUNS=runs/cf_robust] [SEED ...=1 2 3 4 5]
 # Each seed takes up to 15 minutes of training on 2 cores; run nothing else beside it if the wall
 # times are to be reported.

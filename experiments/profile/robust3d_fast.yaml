@@ -1,0 +1,75 @@
+# @package _global_
+# The Table I robust schedule in 15 minutes (docs/sim2real.md, "A robust policy in one command"):
+#   quad-mj train profile=robust3d_fast seed=S out=DIR
+# It holds the robustness suite's goals without a crash (92-100 % held on training seeds 2-5), but
+# its median final error is 3.2-3.8 cm on each of them, above the suite's 3 cm target, which
+# profile=robust3d reaches in 54 minutes (docs/results.md).
+# PPO on goal3d with the Stage 3 profile (fast3d) in three phases, each warm-started from the one
+# before (init_from), each in DIR/NAME; DIR then holds a copy of the last phase's best policy and
+# config (quad-mj eval checkpoint=DIR suite=robust, quad-mj export checkpoint=DIR). The same
+# command continues a killed schedule: finished phases are skipped, the interrupted one resumes.
+# At most 15 minutes of training in all (phases_max_minutes): the last phase trains what the
+# first two leave of them. Command-line overrides apply to every phase, after the phase's own.
+# What each phase does and why:
+#   1. nominal:    the nominal plant, to the Stage 3 criterion (stop_on_success), at most 3.5
+#                  minutes (tuning seed 100 met it after 72 s);
+#   2. robust:     every training drone under the sim2real conditions, ramped in from none (the
+#                  nominal plant, exact sensors, no wind) to the full preset over 2M decisions
+#                  (train.conditions_curriculum; latencies are on from the start), observing the
+#                  integral of the position error (env.error_integral, growing only within 0.3 m of
+#                  the goal: env.error_integral_radius; the actor's input weights for it start as
+#                  1.0/s times its position-error ones, a PI prior: train.init_integral_gain),
+#                  full-distance goals, a thrust channel of hover x (1 +- 0.8) (a drone of
+#                  mass x 1.2 and c_t x 0.9 needs 1.33 x the nominal hover thrust; at +- 0.5 the
+#                  channel left it 1.5), 80 % of the roll and pitch and 30 % of the yaw torque
+#                  scale (the preset's draws need up to 0.53 and 0.22 of it to hold level,
+#                  quad_mj.tasks.sim2real.holding_command; at 0.4 two of the suite's plants could not be
+#                  held), the warm-started actor's mean rows scaled so that it first commands
+#                  what the nominal one did (train.init_rescale), PPO's learning rate at 3e-4
+#                  (optim.lr; the nominal phase keeps fast3d's 1e-3), a crash penalty of -100000
+#                  (as profile=crazyflie_robust: fast3d's -10000 is less than a 10 s flight far from
+#                  its goal costs under the conditions), evaluated every 2000 episodes (about 25 s),
+#                  9 minutes (11, leaving the last phase 2.7, held 99 % at 3.26 cm on seed 100);
+#   3. decide10ms: the same conditions in full, deciding every 10 ms instead of 50 ms
+#                  (env.action_repeat=2, the discount per decision optim.gamma=0.998 so that the
+#                  discount per second stays fast3d's), the rest of the 15 minutes (about 4.5):
+#                  the policy the schedule makes (the target: 90 % of the robustness suite held,
+#                  no crash, 3 cm median). Faster decisions lower the final error under the
+#                  conditions' sensor noise and latencies; on tuning seed 100 the two-phase
+#                  schedule of crazyflie_robust (14 minutes at 50 ms) held 97 % of the suite,
+#                  crashed 1 %, at 3.16 cm, and this one 99 %, 0 %, 2.97 cm.
+# In the 10 ms phase the in-training evaluations' mean final error stays where its first
+# evaluation puts it (3.2-3.3 cm on seeds 2 and 3): the gain is the decision rate's, not that
+# phase's training. Each phase's overrides are command-line key=value strings; an entry that is
+# a list (a YAML anchor of shared ones: &conditions) is spliced in.
+defaults:
+  - fast3d
+  - override /algo: ppo
+  - _self_
+
+task: goal3d
+phases_max_minutes: 15
+
+phases:
+  - name: nominal
+    overrides: [train.max_minutes=3.5, train.stop_on_success=true]
+  - name: robust
+    overrides:
+      - train.max_minutes=9
+      - train.stop_on_success=false
+      - &conditions
+        - env.crash_penalty=-100000.0
+        - env.sim2real=sim2real
+        - env.alpha_thrust=0.8
+        - network.action_limit=[1.0,0.8,0.8,0.3]
+        - train.curriculum=null
+        - env.error_integral=0.5
+        - env.error_integral_radius=0.3
+        - optim.lr=3e-4
+      - train.init_rescale=true
+      - train.init_integral_gain=1.0
+      - "train.conditions_curriculum={scale_from: 0.0, env_steps: 2000000}"
+      - eval.every_episodes=2000
+  - name: decide10ms
+    overrides: [train.max_minutes=15, train.stop_on_success=false, *conditions, env.action_repeat=2,
+                optim.gamma=0.998]
