@@ -1,5 +1,5 @@
 # @package _global_
-# The Table I robust schedule in 15 minutes (docs/sim2real.md, "A robust policy in one command"):
+# The Table I robust schedule in 15 minutes (docs/sim2real.md, "In 15 minutes: robust3d_fast"):
 #   quad-mj train profile=robust3d_fast seed=S out=DIR
 # It holds the robustness suite's goals without a crash (92-100 % held on training seeds 2-5), but
 # its median final error is 3.2-3.8 cm on each of them, above the suite's 3 cm target, which
@@ -32,15 +32,16 @@
 #                  9 minutes (11, leaving the last phase 2.7, held 99 % at 3.26 cm on seed 100);
 #   3. decide10ms: the same conditions in full, deciding every 10 ms instead of 50 ms
 #                  (env.action_repeat=2, the discount per decision optim.gamma=0.998 so that the
-#                  discount per second stays fast3d's), the rest of the 15 minutes (about 4.5):
-#                  the policy the schedule makes (the target: 90 % of the robustness suite held,
-#                  no crash, 3 cm median). Faster decisions lower the final error under the
-#                  conditions' sensor noise and latencies; on tuning seed 100 the two-phase
-#                  schedule of crazyflie_robust (14 minutes at 50 ms) held 97 % of the suite,
-#                  crashed 1 %, at 3.16 cm, and this one 99 %, 0 %, 2.97 cm.
+#                  discount per second stays fast3d's), the rest of the 15 minutes (3.8-5.1 on
+#                  seeds 2-5): the policy the schedule makes (the target: 90 % of the robustness
+#                  suite held, no crash, 3 cm median). Faster decisions lower the final error
+#                  under the conditions' sensor noise and latencies; on tuning seed 100 the
+#                  two-phase schedule of crazyflie_robust (14 minutes at 50 ms) held 97 % of the
+#                  suite, crashed 1 %, at 3.16 cm, and this one 99 %, 0 %, 2.97 cm.
 # In the 10 ms phase the in-training evaluations' mean final error stays where its first
 # evaluation puts it (3.2-3.3 cm on seeds 2 and 3): the gain is the decision rate's, not that
-# phase's training. Each phase's overrides are command-line key=value strings; an entry that is
+# phase's training; with algo.epochs=3 there (twice the decisions) seed 100's suite median rose
+# from 2.97 to 3.09 cm. Each phase's overrides are command-line key=value strings; an entry that is
 # a list (a YAML anchor of shared ones: &conditions) is spliced in.
 defaults:
   - fast3d
