@@ -357,8 +357,8 @@ def schedule_seeds(d: dict) -> str:
         cells += [seconds(phase[n]["wall_time_s"]) if n in phase else "-" for n in names[1:]]
         cells += [mega(r["decisions"], 2), pct(s["held_pct"]), pct(s["crashed_pct"]), cm(s["final_error_median_m"])]
         if nominal_suite:
-            n = r.get("nominal_suite")
-            cells.append(f"{pct(n['held_pct'])}, {mm(n['final_error_median_m'])}" if n else "-")
+            nom = r.get("nominal_suite")
+            cells.append(f"{pct(nom['held_pct'])}, {mm(nom['final_error_median_m'])}" if nom else "-")
         rows.append(cells + ["yes" if r["meets_target"] else "no"])
     head = ["seed", *(f"{n} phase" for n in names), "decisions", "held", "crashed", "median final error"]
     head += ["nominal suite: held, median"] if nominal_suite else []

@@ -13,23 +13,12 @@
 # What each phase does and why:
 #   1. nominal:    the nominal plant, to the Stage 3 criterion (stop_on_success), at most 3.5
 #                  minutes (tuning seed 100 met it after 72 s);
-#   2. robust:     every training drone under the sim2real conditions, ramped in from none (the
-#                  nominal plant, exact sensors, no wind) to the full preset over 2M decisions
-#                  (train.conditions_curriculum; latencies are on from the start), observing the
-#                  integral of the position error (env.error_integral, growing only within 0.3 m of
-#                  the goal: env.error_integral_radius; the actor's input weights for it start as
-#                  1.0/s times its position-error ones, a PI prior: train.init_integral_gain),
-#                  full-distance goals, a thrust channel of hover x (1 +- 0.8) (a drone of
-#                  mass x 1.2 and c_t x 0.9 needs 1.33 x the nominal hover thrust; at +- 0.5 the
-#                  channel left it 1.5), 80 % of the roll and pitch and 30 % of the yaw torque
-#                  scale (the preset's draws need up to 0.53 and 0.22 of it to hold level,
-#                  quad_mj.tasks.sim2real.holding_command; at 0.4 two of the suite's plants could not be
-#                  held), the warm-started actor's mean rows scaled so that it first commands
-#                  what the nominal one did (train.init_rescale), PPO's learning rate at 3e-4
-#                  (optim.lr; the nominal phase keeps fast3d's 1e-3), a crash penalty of -100000
-#                  (as profile=crazyflie_robust: fast3d's -10000 is less than a 10 s flight far from
-#                  its goal costs under the conditions), evaluated every 2000 episodes (about 25 s),
-#                  9 minutes (11, leaving the last phase 2.7, held 99 % at 3.26 cm on seed 100);
+#   2. robust:     robust3d's robust phase (experiments/profile/robust3d.yaml says why each of its
+#                  settings is what it is), with the conditions ramped in over 2M decisions
+#                  instead of 3M, a crash penalty of -100000 (as profile=crazyflie_robust:
+#                  fast3d's -10000 is less than a 10 s flight far from its goal costs under the
+#                  conditions) and evaluations every 2000 episodes (about 25 s), for 9 minutes
+#                  (11, leaving the last phase 2.7, held 99 % at 3.26 cm on seed 100);
 #   3. decide10ms: the same conditions in full, deciding every 10 ms instead of 50 ms
 #                  (env.action_repeat=2, the discount per decision optim.gamma=0.998 so that the
 #                  discount per second stays fast3d's), the rest of the 15 minutes (3.8-5.1 on
