@@ -1,6 +1,7 @@
 """The speed levers of the off-policy learners, one at a time: what each of the learner's
-speed-ups gives (taken out one by one), what ``torch.compile`` and a second thread add, and how
-far each is from the update's FLOP limit.
+speed-ups gives (taken out one by one), what ``torch.compile``, bfloat16 hidden layers
+(``optim.autocast=bf16``) and a second thread add, and how far each is from the update's FLOP
+limit (at the float32 matmul rate).
 
     python benchmarks/bench_levers.py                                  # ddpg, td3, sac; ~4 min on 2 cores
     python benchmarks/bench_levers.py --algos td3 --no-compile
@@ -47,6 +48,7 @@ VARIANTS = {
     "- DirectAdam (backward, each opt.step)": ([], {"direct_adam": False}),
     "TorchRL's loss modules (vmap twin critics)": (["optim.learner=torchrl"], {}),
     "+ torch.compile (Inductor)": (["optim.compile=true"], {}),
+    "+ bfloat16 hidden layers (optim.autocast=bf16)": (["optim.autocast=bf16"], {}),
     "2 threads": ([], {}),
 }
 """name -> (config overrides, OffPolicyLearner options) over the algorithm's recipe."""
@@ -145,7 +147,8 @@ def main(argv: list[str]) -> int:
                "notes": [f"Each row: OffPolicyLearner with profile={a.profile} (task={PROFILES[a.profile]}) on 100k "
                          "random transitions, "
                          "interleaved rounds, the median reported; ratio: over the row 'as the trainer runs it'; "
-                         "x_limit: the time of an update over its matmul FLOPs at the measured matmul rate.",
+                         "x_limit: the time of an update over its matmul FLOPs at the measured (float32) matmul "
+                         "rate; the bfloat16 row multiplies faster than that rate, so its x_limit may be below 1.",
                          f"Load average {load[0]:.2f} at the start.",
                          "warm-up of '+ torch.compile': compiling, cold or from Inductor's on-disk cache "
                          "(cold: 10 s to 50 s, benchmarks/bench_updates.py --compile).",

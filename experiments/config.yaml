@@ -152,6 +152,8 @@ optim:
   lr_end: null         # the learning rate goes linearly from lr to this over the run's budget (train.episodes
                        # or train.max_minutes, whichever ends first); null = lr throughout
   fused_adam: true     # the fused CPU Adam kernel (same algorithm)
+  autocast: null       # null | bf16: the native learners' hidden layers multiply in bfloat16 (torch.autocast),
+                       # their output layers, losses, weights and optimizer states stay float32 (docs/training.md)
 
 network:
   hidden_sizes: [256, 256]

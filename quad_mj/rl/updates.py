@@ -122,6 +122,10 @@ class LearnerOptions:
     (else one ``buffer.sample()`` per update).
     ``direct_adam``: the off-policy learners' gradients by ``torch.autograd.grad`` into
     :class:`DirectAdam` (else ``zero_grad``, ``backward`` and each optimizer's ``step``).
+    ``autocast``: None, or ``"bf16"``: the native learners' networks compute their hidden
+    layers' matrix products in bfloat16 (``torch.autocast``), their output layers and everything
+    after them (values, log-probabilities, targets, losses) in float32; the weights, gradients
+    and optimizer states stay float32 (:class:`_MLP`).
     """
 
     learner: str = "auto"
@@ -130,16 +134,41 @@ class LearnerOptions:
     foreach_targets: bool = True
     batched_sampling: bool = True
     direct_adam: bool = True
+    autocast: str | None = None
+
+
+AUTOCAST = {"bf16": torch.bfloat16}
+"""``optim.autocast`` values -> the dtype of the hidden layers' matrix products."""
 
 
 @reads_config
 def learner_options(cfg, **overrides) -> LearnerOptions:
     o = cfg.optim
-    opts = LearnerOptions(learner=str(o.learner), compile=o.compile, fused_adam=bool(o.fused_adam))
+    autocast = o.autocast
+    opts = LearnerOptions(learner=str(o.learner), compile=o.compile, fused_adam=bool(o.fused_adam),
+                          autocast=None if autocast in (None, False) else str(autocast))
     opts = dataclasses.replace(opts, **overrides)
     if opts.learner not in ("native", "torchrl", "auto"):
         raise ValueError(f"config: optim.learner must be native, torchrl or auto, got {opts.learner!r}")
+    if opts.autocast is not None and opts.autocast not in AUTOCAST:
+        raise ValueError(f"config: optim.autocast must be null or one of {', '.join(AUTOCAST)}, got {opts.autocast!r}")
+    if opts.autocast is not None and opts.learner == "torchrl":
+        raise ValueError("config: optim.autocast needs the native learner (optim.learner=auto or native); "
+                         "the TorchRL loss modules run in float32")
     return opts
+
+
+def _set_autocast(nets, autocast: str | None) -> None:
+    """``optim.autocast`` on the native networks (:class:`_MLP`, or actors holding one)."""
+    dtype = AUTOCAST[autocast] if autocast is not None else None
+    for net in nets:
+        getattr(net, "mlp", net).lower = dtype
+
+
+def _require_native_for_autocast(native: bool, opts: LearnerOptions) -> None:
+    if opts.autocast is not None and not native:
+        raise ValueError(f"config: optim.autocast={opts.autocast} needs the native learner, and this loss module "
+                         "falls back to TorchRL's (see the warning above); set optim.autocast=null")
 
 
 def _fallback_warning(err: Exception) -> None:
@@ -289,7 +318,9 @@ class _MLP:
     LayerNorms after hidden layers (``network.critic_layer_norm``) and an
     :class:`~quad_mj.rl.normalization.ObservationNorm` in front (``network.observation_norm``).
     ``stacked``: the parameters carry a leading ensemble dimension (twin critics); ``forward``
-    then evaluates all members at once with batched matmuls."""
+    then evaluates all members at once with batched matmuls. ``lower``: None, or the dtype
+    (bfloat16) in which the hidden layers' matrix products run under ``torch.autocast``
+    (``optim.autocast``); LayerNorms and the output layer take their inputs in float32."""
 
     def __init__(self, module: nn.Module, params, detach: bool = False):
         found = [(name, m) for name, m in module.named_modules() if isinstance(m, MLP)]
@@ -334,6 +365,7 @@ class _MLP:
             raise UnsupportedLoss("MLP must end with a Linear layer")
         self.act = self.act or (lambda x: x)
         self.stacked = self.layers[0][0].dim() == 3
+        self.lower = None
 
     def member(self, i: int, detach: bool = False) -> "_MLP":
         """Ensemble member ``i`` of a stacked MLP (views of the same storage)."""
@@ -343,33 +375,44 @@ class _MLP:
         out.layers = [(pick(w), pick(b)) for w, b in self.layers]
         out.layer_norms = {j: (pick(w), pick(b), eps) for j, (w, b, eps) in self.layer_norms.items()}
         out.norm = None if self.norm is None else (self.norm[0][i], self.norm[1][i], self.norm[2])
-        out.act, out.stacked = self.act, False
+        out.act, out.stacked, out.lower = self.act, False, self.lower
         return out
 
     def __call__(self, x: Tensor) -> Tensor:
+        if self.lower is None:
+            return self._forward(x, 0, len(self.layers))
+        with torch.autocast("cpu", dtype=self.lower):
+            x = self._forward(x, 0, len(self.layers) - 1)
+        return self._forward(x.float(), len(self.layers) - 1, len(self.layers))
+
+    def _forward(self, x: Tensor, start: int, stop: int) -> Tensor:
+        """Layers ``start`` to ``stop - 1`` (the input normalization before layer 0, each
+        hidden layer's LayerNorm and activation after it)."""
         last = len(self.layers) - 1
         if self.stacked:            # x: [B, in] (shared by all members) or [K, B, in]
             k = self.layers[0][0].shape[0]
-            if self.norm is not None:
+            if start == 0 and self.norm is not None:
                 loc, scale, clip = self.norm
                 x = normalize(x, loc.unsqueeze(-2), scale.unsqueeze(-2), clip)
             if x.dim() == 2:
                 x = x.expand(k, *x.shape)
-            for i, (w, b) in enumerate(self.layers):
+            for i in range(start, stop):
+                w, b = self.layers[i]
                 x = torch.baddbmm(b.unsqueeze(-2), x, w.transpose(-1, -2))
                 if i in self.layer_norms:
                     g, beta, eps = self.layer_norms[i]
-                    x = F.layer_norm(x, x.shape[-1:], eps=eps) * g.unsqueeze(-2) + beta.unsqueeze(-2)
+                    x = F.layer_norm(x.float(), x.shape[-1:], eps=eps) * g.unsqueeze(-2) + beta.unsqueeze(-2)
                 if i < last:
                     x = self.act(x)
             return x
-        if self.norm is not None:
+        if start == 0 and self.norm is not None:
             x = normalize(x, *self.norm)
-        for i, (w, b) in enumerate(self.layers):
+        for i in range(start, stop):
+            w, b = self.layers[i]
             x = F.linear(x, w, b)
             if i in self.layer_norms:
                 g, beta, eps = self.layer_norms[i]
-                x = F.layer_norm(x, x.shape[-1:], g, beta, eps)
+                x = F.layer_norm(x.float(), x.shape[-1:], g, beta, eps)   # float32 under optim.autocast too
             if i < last:
                 x = self.act(x)
         return x
@@ -554,6 +597,10 @@ class OffPolicyLearner:
                 if self.opts.learner == "native":
                     raise
                 _fallback_warning(err)
+        _require_native_for_autocast(self.native, self.opts)
+        if self.native:
+            _set_autocast([getattr(self, n) for n in ("actor", "actor_target", "q", "q_detached", "q1_detached",
+                                                      "q_target") if hasattr(self, n)], self.opts.autocast)
         self.noise_scale = 1.0
         if self.algo == "td3" and cfg.algo.policy_noise_relative:
             if not self.native:
@@ -782,6 +829,9 @@ class PPOLearner:
                 if self.opts.learner == "native":
                     raise
                 _fallback_warning(err)
+        _require_native_for_autocast(self.native, self.opts)
+        if self.native:
+            _set_autocast([self.actor, self.critic], self.opts.autocast)
         self._losses = _compiled(self._native_losses, self.opts.compile) if self.native else \
             _compiled(self._torchrl_losses, self.opts.compile)
         self._stats: dict[str, float] = {}
