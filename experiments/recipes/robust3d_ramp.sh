@@ -15,5 +15,5 @@ SEED=${2:-0}
 shift $(( $# < 2 ? $# : 2 ))
 QUAD_MJ=${QUAD_MJ:-quad-mj}
 "$QUAD_MJ" train --quiet profile="${PROFILE:-robust3d}" seed="$SEED" out="$OUT" "$@"
-"$QUAD_MJ" eval checkpoint="$OUT" suite=robust out="$OUT/robust_suite"
+"$QUAD_MJ" eval checkpoint="$OUT" suite=robust record=false out="$OUT/robust_suite"   # record=true: one .rrd per flight
 "$QUAD_MJ" eval checkpoint="$OUT" task=goal3d episodes=100 seed=777 out="$OUT/nominal_suite" record=false
