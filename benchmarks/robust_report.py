@@ -1,5 +1,6 @@
 """A results file from the run directories of a robust schedule: ``profile=crazyflie_robust``
-(docs/results/crazyflie.json) or ``profile=robust3d_fast`` (docs/results/robust3d_fast.json).
+(docs/results/crazyflie.json), ``profile=crazyflie_wide`` (docs/results/crazyflie_wide.json) or
+``profile=robust3d_fast`` (docs/results/robust3d_fast.json).
 
     bash experiments/recipes/crazyflie_robust.sh runs/cf_robust 1 2 3 4 5     # train, suite, crosscheck
     python benchmarks/robust_report.py runs/cf_robust --recipe crazyflie_robust --json docs/results/crazyflie.json
@@ -34,6 +35,12 @@ RECIPES = {
                  "crosscheck",
         "train": lambda runs, seeds: f"bash experiments/recipes/crazyflie_robust.sh {runs} {' '.join(map(str, seeds))}",
         "what": "training wall time per seed, all phases; the suite and the crosschecks add about 10 s each"},
+    "crazyflie_wide": {
+        "title": "The Crazyflie from wide starts: profile=crazyflie_wide on its training seeds, its robustness suite "
+                 "and the L2F crosscheck",
+        "train": lambda runs, seeds: (f"PROFILE=crazyflie_wide CROSSCHECK_SEEDS=1,2,3 bash experiments/recipes/crazyflie_robust.sh {runs} "
+                                      f"{' '.join(map(str, seeds))}"),
+        "what": "training wall time per seed, all phases; the suite and the crosschecks add about 20 s each"},
     "robust3d_fast": {
         "title": "The Table I airframe in 15 minutes: profile=robust3d_fast on its training seeds, its robustness "
                  "suite and the nominal suite",
@@ -41,8 +48,9 @@ RECIPES = {
         "what": "training wall time per seed, all phases; the two suites add about a minute"},
 }
 """The recipe of each schedule: the results file's title, its training command, what its wall time is."""
-CROSSCHECKS = (("l2f", "l2f"), ("l2f_hover", "hover"))
-"""(directory in a seed's run, start_motors) of the crosschecks the recipe flies."""
+CROSSCHECKS = (("l2f", "l2f"), ("l2f_seed1", "l2f"), ("l2f_seed2", "l2f"), ("l2f_seed3", "l2f"), ("l2f_hover", "hover"))
+"""(directory in a seed's run, start_motors) of the crosschecks the recipe flies: L2F's starts of
+sampler seed 0 (``l2f``) and, where flown, of seeds 1-3, and the hover-motor starts."""
 
 
 def _pct(rate: float) -> int:
@@ -66,7 +74,8 @@ def crosscheck_of(metrics: dict, start_motors: str) -> dict:
     def part(aggregate: dict) -> dict:
         return {"held_pct": _pct(aggregate["success_rate"]), "crashed_pct": _pct(aggregate["crash_rate"]),
                 "final_error_median_m": round(float(aggregate["final_error_median"]), 4)}
-    row = {"l2f": part(metrics["aggregate"]), "dt_s": metrics["crosscheck"]["dt"], "start_motors": start_motors}
+    row = {"l2f": part(metrics["aggregate"]), "dt_s": metrics["crosscheck"]["dt"], "start_motors": start_motors,
+           "sampler_seed": int(metrics["crosscheck"]["seed"])}
     if "quad_mj" in metrics:
         row["quad_mj_same_starts"] = part(metrics["quad_mj"]["aggregate"])
         row["same_outcome_pct"] = _pct(metrics["quad_mj"]["same_outcome_rate"])

@@ -34,6 +34,9 @@ env:
   action_repeat: 1     # control periods each action is held; 1 = the paper (docs/tasks.md)
   position_error_clip: null  # observed position error clipped to this norm [m]; null = the paper
   torque_scale: null   # multipliers (roll, pitch, yaw) of the task's full-scale torques of (26); null = the task's
+  mixer_saturation: clamp  # a rotor command out of range: clamp (the paper's (29), each rotor alone) or
+                       # torque_priority (the torques kept, thrust given up, as flight controllers do;
+                       # docs/physics.md)
   alpha_thrust: null   # alpha_T of (25): the thrust channel spans hover x (1 +- alpha_T); null = the task's
                        # (the paper's 0.2); 0.5 leaves authority for a +-20 % mass error (docs/sim2real.md)
   action_history: 0    # observation option: the full actions before the previous one (L2F: 16-32)

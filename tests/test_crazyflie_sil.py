@@ -279,3 +279,28 @@ def test_the_cli_writes_the_app_and_prints_its_memory(tiny, tmp_path, capsys):
     assert "flash" in out and "RAM" in out and (tmp_path / "app" / "src" / "quad_mj_controller.c").is_file()
     assert main(["export", f"checkpoint={tiny}", "format=crazyflie", "goal=0,0"]) != 0
     assert "goal" in capsys.readouterr().err
+
+
+def test_a_torque_priority_run_exports_its_mixer(tmp_path):
+    """A run trained with env.mixer_saturation=torque_priority: the app compiles with the strict
+    flags and its Action2RPM keeps the torques the training mixer keeps when the rotors saturate."""
+    out = tmp_path / "run"
+    train(load_config(TINY + ["env.mixer_saturation=torque_priority", "env.torque_scale=[10,10,4]",
+                              "env.alpha_thrust=0.8", f"out={out}"]))
+    app = export_crazyflie(out, tmp_path / "app")
+    compile_app(app.folder, tmp_path / "strict.so")              # -Wall -Wextra -Werror -pedantic -Wconversion ...
+    ctl = SilController(compile_app(app.folder, tmp_path / "lib" / "app.so"))
+    task, airframe = run_task(out), run_airframe(out)
+    assert task.mixer_saturation == "torque_priority"
+    mixer = task.mixer(airframe)
+    full = np.random.default_rng(3).uniform(-1, 1, (300, 4))
+    full[:, 0] = np.abs(full[:, 0])                             # more thrust than the rotors have, often
+    want = mixer.rpm_from_full_action(full)
+    clamped = task.with_options(mixer_saturation="clamp").mixer(airframe).rpm_from_full_action(full)
+    assert np.mean(np.abs(want - clamped).max(1) > 100.0) > 0.2   # the two saturations differ on these
+    rpm = (ctypes.c_float * 4)()
+    got = np.empty_like(want)
+    for i, a in enumerate(full.astype(np.float32)):
+        ctl.lib.quad_mj_action_to_rpm((ctypes.c_float * 4)(*a), rpm)
+        got[i] = np.array(rpm)
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=0.5)

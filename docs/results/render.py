@@ -372,8 +372,8 @@ def block_robust3d_fast(page: Path) -> str:
     return schedule_seeds(load("robust3d_fast")["data"]) + "\n\n" + source(page, "robust3d_fast")
 
 
-def block_crazyflie(page: Path) -> str:
-    d = load("crazyflie")["data"]
+def block_crazyflie(page: Path, name: str = "crazyflie") -> str:
+    d = load(name)["data"]
     text = schedule_seeds(d) + "\n\n"
 
     def outcome(part: dict) -> str:
@@ -381,13 +381,18 @@ def block_crazyflie(page: Path) -> str:
 
     checks = [(r["seed"], c) for r in d["seeds"] for c in r.get("crosscheck", [])]
     if checks:
-        rows = [[str(seed), c["start_motors"], outcome(c["l2f"]),
+        sampler = any(c.get("sampler_seed", 0) for _, c in checks)   # more than seed 0 of L2F's sampler
+        rows = [[str(seed), c["start_motors"], *([str(c.get("sampler_seed", 0))] if sampler else []), outcome(c["l2f"]),
                  outcome(c["quad_mj_same_starts"]) if "quad_mj_same_starts" in c else "-",
                  pct(c["same_outcome_pct"]) if "same_outcome_pct" in c else "-"] for seed, c in checks]
         text += "Each seed's policy in L2F, from 100 of L2F's starts (held / crashed / median final error):\n\n"
-        text += table(["seed", "L2F's starts, motors", "in L2F", "in quad_mj, the same starts", "same outcome"],
-                      rows, "llrrr")
-    return text + "\n\n" + source(page, "crazyflie")
+        text += table(["seed", "L2F's starts, motors", *(["L2F's sampler seed"] if sampler else []), "in L2F",
+                       "in quad_mj, the same starts", "same outcome"], rows, "ll" + "l" * sampler + "rrr")
+    return text + "\n\n" + source(page, name)
+
+
+def block_crazyflie_wide(page: Path) -> str:
+    return block_crazyflie(page, "crazyflie_wide")
 
 
 def suite_cells(s: dict) -> list[str]:
@@ -596,6 +601,7 @@ BLOCKS: dict[str, Callable[[Path], str]] = {
     "paper-cost": block_paper_cost,
     "checkpoint-cost": block_checkpoint_cost,
     "crazyflie": block_crazyflie,
+    "crazyflie-wide": block_crazyflie_wide,
     "robust3d-fast": block_robust3d_fast,
     "time-split": block_time_split,
     "learner-levers": block_learner_levers,
@@ -609,7 +615,7 @@ SOURCES = {
     "robust-suite": ("robust",), "robust-recipe": ("robust",), "robust-ablation": ("robust_ablation",),
     "bench": ("speed",), "physics_speed": ("physics_speed",),
     "physics_accuracy_speed": ("physics_accuracy_speed",), "offpolicy-speed": ("offpolicy_speed",), "paper-cost": ("training_costs",),
-    "checkpoint-cost": ("training_costs",), "crazyflie": ("crazyflie",), "robust3d-fast": ("robust3d_fast",),
+    "checkpoint-cost": ("training_costs",), "crazyflie": ("crazyflie",), "crazyflie-wide": ("crazyflie_wide",), "robust3d-fast": ("robust3d_fast",),
     "time-split": ("time_split",), "learner-levers": ("learner_levers", "learner_levers_fast"),
 }
 """Block name -> the results files it reads."""

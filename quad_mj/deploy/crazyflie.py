@@ -31,8 +31,9 @@ Conventions (checked against the firmware's interface; the tests hold them):
   (:func:`motor_rotor_order`); M1 and M3 turn counter-clockwise seen from above, which is the
   ``Airframe.spin`` the export requires of the trained airframe;
 * commands: ``controlModeForce``, ``normalizedForces[m] = ct w^2 / THRUST_MAX``, the trained
-  mixer's per-rotor speed (clamped to [rpm_min, rpm_max]) as the force the firmware's
-  battery-compensated thrust curve then makes (docs/deploy-crazyflie.md says why this mode).
+  mixer's per-rotor speed (kept in [rpm_min, rpm_max] by the run's saturation, clamp or torque
+  priority, as in training) as the force the firmware's battery-compensated thrust curve then
+  makes (docs/deploy-crazyflie.md says why this mode).
 """
 
 from __future__ import annotations
@@ -260,11 +261,12 @@ def host_size(folder: Path) -> dict | None:
                 for line in usage.read_text().splitlines():
                     where, size_text = line.split("\t")[:2]
                     frames[where.rsplit(":", 1)[-1]] = int(size_text)
-    # the deepest call chain from the stabilizer: controllerOutOfTree -> (policy -> dense | mixer)
+    # the deepest call chain from the stabilizer: controllerOutOfTree -> (policy -> dense | mixer
+    # -> prioritize -> largest_share, the last two with torque priority only)
     stack = None
     if "controllerOutOfTree" in frames:
-        stack = frames["controllerOutOfTree"] + max(frames.get("quad_mj_policy", 0) + frames.get("dense", 0),
-                                                     frames.get("quad_mj_action_to_rpm", 0))
+        mixer = frames.get("quad_mj_action_to_rpm", 0) + frames.get("prioritize", 0) + frames.get("largest_share", 0)
+        stack = frames["controllerOutOfTree"] + max(frames.get("quad_mj_policy", 0) + frames.get("dense", 0), mixer)
     return {"compiler": Path(cc).name, "flags": "-std=c99 -Os -DQUAD_MJ_SIL", **totals, "stack": stack}
 
 
@@ -350,7 +352,7 @@ whose drag turns the body back clockwise) rise.
 - decisions every {report['decision_ticks']} stabilizer ticks ({report['decision_period_s'] * 1000:.0f} ms), the rotor
   speeds held between them.
 - commands: `controlModeForce`, `normalizedForces[m] = ct w^2 / THRUST_MAX`: the trained mixer's
-  per-rotor speed, clamped to [rpm_min, rpm_max] as in training, as a force; the firmware's
+  per-rotor speed, kept in [rpm_min, rpm_max] as in training ({'the torques kept before the thrust' if task.mixer_saturation == 'torque_priority' else 'each rotor clamped alone'}), as a force; the firmware's
   battery-compensated thrust curve makes that force. The force-torque mode would re-mix the wrench
   with the firmware's arm length and thrust-to-torque ratio and cap it its own way.
 

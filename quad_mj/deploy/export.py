@@ -211,11 +211,56 @@ def c_network(policy: ExportedPolicy, static_buffers: bool = False) -> list[str]
 
 def c_mixer(task: Task, airframe) -> list[str]:
     """C99 lines of ``void quad_mj_action_to_rpm(const float full_action[4], float rpm[4])``:
-    Action2RPM (25)-(29) of ``airframe`` with the task's thrust and torque scales, rotors in
-    quad_mj's order (1 front-left, 2 rear-left, 3 rear-right, 4 front-right for the x layout)."""
+    Action2RPM (25)-(29) of ``airframe`` with the task's thrust and torque scales and its
+    saturation (:data:`quad_mj.sim.mixer.SATURATIONS`), rotors in quad_mj's order (1 front-left,
+    2 rear-left, 3 rear-right, 4 front-right for the x layout)."""
     pinv = np.asarray(airframe.allocation_pinv)
-    return ["/* (25)-(29): full action (a_T, a_tau_x, a_tau_y, a_tau_z), locked channels 0, -> rotor speeds [RPM]. */",
-            _c_array("PINV", pinv), "",
+    lo, hi = _c_float(airframe.rpm_min), _c_float(airframe.rpm_max)
+    lines = ["/* (25)-(29): full action (a_T, a_tau_x, a_tau_y, a_tau_z), locked channels 0, -> rotor speeds [RPM]. */",
+             _c_array("PINV", pinv), ""]
+    priority = task.mixer_saturation == "torque_priority"
+    if priority:
+        lines += [
+            "/* Torque priority (quad_mj.sim.mixer): a command some rotor cannot make keeps its torques and gives",
+            " * up thrust; the largest share k in [0, 1] of the torque part t with some thrust in every rotor's range. */",
+            "static float largest_share(const float lo[4], const float hi[4], const float base[4], const float t[4]) {",
+            "  float k = 1.0f;",
+            "  for (int r = 0; r < 4; r++)",
+            "    for (int s = 0; s < 4; s++) {",
+            "      float dt = t[s] - t[r];",
+            "      if (dt > 1e-6f * (fabsf(t[s]) + fabsf(t[r]))) {   /* equal to rounding: no bound */",
+            "        float bound = (hi[s] - base[s] - lo[r] + base[r]) / dt;",
+            "        bound = bound > 0.0f ? bound : 0.0f;",
+            "        k = bound < k ? bound : k;",
+            "      }",
+            "    }",
+            "  return k;",
+            "}",
+            "",
+            "static void prioritize(const float u[4], float w2[4]) {",
+            f"  const float lo2 = {lo} * {lo}, hi2 = {hi} * {hi};",
+            "  float lo[4], hi[4], zero[4] = {0.0f, 0.0f, 0.0f, 0.0f}, t_rp[4], t_y[4], base[4];",
+            "  for (int r = 0; r < 4; r++) {",
+            "    lo[r] = lo2 / PINV[r][0];",
+            "    hi[r] = hi2 / PINV[r][0];",
+            "    t_rp[r] = (PINV[r][1] * u[1] + PINV[r][2] * u[2]) / PINV[r][0];",
+            "    t_y[r] = PINV[r][3] * u[3] / PINV[r][0];",
+            "  }",
+            "  float k_rp = largest_share(lo, hi, zero, t_rp);",
+            "  for (int r = 0; r < 4; r++) base[r] = k_rp * t_rp[r];",
+            "  float k_y = largest_share(lo, hi, base, t_y);",
+            "  float t_lo = -INFINITY, t_hi = INFINITY;",
+            "  for (int r = 0; r < 4; r++) {",
+            "    base[r] += k_y * t_y[r];",
+            "    t_lo = fmaxf(t_lo, lo[r] - base[r]);",
+            "    t_hi = fminf(t_hi, hi[r] - base[r]);",
+            "  }",
+            "  float thrust = u[0] < t_lo ? t_lo : (u[0] > t_hi ? t_hi : u[0]);",
+            "  for (int r = 0; r < 4; r++) w2[r] = PINV[r][0] * (thrust + base[r]);",
+            "}",
+            ""]
+    if not priority:
+        return lines + [
             "void quad_mj_action_to_rpm(const float full_action[4], float rpm[4]) {",
             "  float a[4], u[4];",
             "  for (int k = 0; k < 4; k++) a[k] = full_action[k] < -1.0f ? -1.0f : (full_action[k] > 1.0f ? 1.0f : full_action[k]);",
@@ -226,10 +271,28 @@ def c_mixer(task: Task, airframe) -> list[str]:
             "  for (int r = 0; r < 4; r++) {",
             "    float w2 = PINV[r][0] * u[0] + PINV[r][1] * u[1] + PINV[r][2] * u[2] + PINV[r][3] * u[3];",
             "    float w = sqrtf(w2 > 0.0f ? w2 : 0.0f);",
-            f"    rpm[r] = w < {_c_float(airframe.rpm_min)} ? {_c_float(airframe.rpm_min)} : "
-            f"(w > {_c_float(airframe.rpm_max)} ? {_c_float(airframe.rpm_max)} : w);",
+            f"    rpm[r] = w < {lo} ? {lo} : (w > {hi} ? {hi} : w);",
             "  }",
             "}", ""]
+    lines += ["void quad_mj_action_to_rpm(const float full_action[4], float rpm[4]) {",
+              "  float a[4], u[4], w2[4];",
+              "  for (int k = 0; k < 4; k++) a[k] = full_action[k] < -1.0f ? -1.0f : (full_action[k] > 1.0f ? 1.0f : full_action[k]);",
+              f"  u[0] = {_c_float(airframe.hover_thrust)} * (1.0f + {_c_float(task.alpha_thrust)} * a[0]);",
+              f"  u[1] = {_c_float(task.tau_scale[0])} * a[1];",
+              f"  u[2] = {_c_float(task.tau_scale[1])} * a[2];",
+              f"  u[3] = {_c_float(task.tau_scale[2])} * a[3];",
+              "  int inside = 1;",
+              "  for (int r = 0; r < 4; r++) {",
+              "    w2[r] = PINV[r][0] * u[0] + PINV[r][1] * u[1] + PINV[r][2] * u[2] + PINV[r][3] * u[3];",
+              f"    inside &= w2[r] >= {lo} * {lo} && w2[r] <= {hi} * {hi};",
+              "  }",
+              "  if (!inside) prioritize(u, w2);",
+              "  for (int r = 0; r < 4; r++) {",
+              "    float w = sqrtf(w2[r] > 0.0f ? w2[r] : 0.0f);",
+              f"    rpm[r] = w < {lo} ? {lo} : (w > {hi} ? {hi} : w);",
+              "  }",
+              "}", ""]
+    return lines
 
 
 def to_c(policy: ExportedPolicy, task: Task, airframe, source: str) -> str:

@@ -70,7 +70,7 @@ IMPLIED_BY_OLDER_CONFIGS = {
     "env.crash_penalty": 0.0, "env.alpha_thrust": None, "env.sim2real": None, "env.randomization": None,
     "env.sensors": None, "env.wind": None, "env.action_latency": None, "env.motor_noise": None,
     "env.motor_noise_hold": None, "env.proportional_conditions": False, "env.initial_state": None,
-    "optim.lr_end": None, "env.torque_scale": None, "env.reward_weights": None,
+    "optim.lr_end": None, "env.torque_scale": None, "env.mixer_saturation": "clamp", "env.reward_weights": None,
     "train.starts_curriculum": None, "eval.background": False,
     "phases_max_minutes": None}
 """Migration table of saved configs: for each key added to ``experiments/`` after some runs were

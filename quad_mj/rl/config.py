@@ -21,6 +21,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from quad_mj.sim.airframe import Airframe, get_airframe
+from quad_mj.sim.mixer import SATURATIONS
 from quad_mj.rl.agents import ALGOS
 from quad_mj.rl.config_keys import EXPERIMENTS, check_complete, reads_config
 from quad_mj.tasks.reward import RewardWeights
@@ -220,6 +221,12 @@ def train_task(cfg: DictConfig) -> Task:
         task = task.with_options(position_error_clip=float(env.position_error_clip))
     if env.alpha_thrust is not None:
         task = task.with_options(alpha_thrust=float(env.alpha_thrust))
+    if env.mixer_saturation != "clamp":
+        if env.mixer_saturation not in SATURATIONS:
+            raise ValueError(f"config: env.mixer_saturation must be one of {', '.join(SATURATIONS)} (clamp: the "
+                             f"paper's per-rotor clamp; torque_priority: thrust given up before torques), "
+                             f"got {env.mixer_saturation!r}")
+        task = task.with_options(mixer_saturation=str(env.mixer_saturation))
     if env.torque_scale is not None:
         scale = list(env.torque_scale) if OmegaConf.is_list(env.torque_scale) else None
         if scale is None or len(scale) != 3 or not all(isinstance(v, (int, float)) and v > 0 for v in scale):

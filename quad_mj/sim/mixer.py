@@ -8,6 +8,15 @@ Action layout. The full action is ``a = (a_T, a_tau_x, a_tau_y, a_tau_z)``. A ta
 of these channels (Stage 1: thrust only, ``channels=(0,)``); the agent's action holds just the
 unlocked ones, in this order, and the locked ones are zero, i.e. hover thrust / zero torque.
 
+Saturation (:data:`SATURATIONS`). ``"clamp"`` is the paper's (29): each rotor speed is clamped to
+[rpm_min, rpm_max] alone, so a command beyond a rotor's range loses the torque that rotor was to
+make (a full-thrust command loses all of it). ``"torque_priority"`` keeps the torques and gives up
+thrust, as flight controllers desaturate their mixers (the Crazyflie firmware's power distribution
+lowers every motor by the excess of the highest): the roll and pitch torques are kept whole when
+some thrust lets every rotor make them (scaled down together by the largest share that does
+otherwise), then the yaw torque likewise, and the thrust is the one closest to the command that
+is left. A command that every rotor can make is mixed the same, to the bit, either way.
+
 Out-of-range actions: components with |a| > 1 are clipped to [-1, 1] (a policy with a Gaussian
 head may overshoot its bounds, and the paper's action space is the box). NaN or inf raises
 ``ValueError``: a non-finite action is a bug upstream, and silently flying it would hide it.
@@ -25,6 +34,9 @@ from quad_mj.sim.airframe import Airframe
 from quad_mj.sim.kernels import LIB, Pointers, pointer
 
 CHANNEL_NAMES = ("thrust", "tau_x", "tau_y", "tau_z")
+SATURATIONS = ("clamp", "torque_priority")
+"""What the mixer gives up when a rotor cannot make its command: ``clamp`` (the paper's (29), each
+rotor clamped alone) or ``torque_priority`` (thrust before torques; the module docstring)."""
 
 
 def check_action(action: np.ndarray, num_channels: int, name: str = "action") -> np.ndarray:
@@ -55,7 +67,7 @@ class _MixArgs(ctypes.Structure):
                 ("hover_thrust", ctypes.c_double), ("alpha_thrust", ctypes.c_double),
                 ("tau_scale", ctypes.c_double * 3), ("pinv", ctypes.c_double * 16),
                 ("rpm_min", ctypes.c_double), ("rpm_max", ctypes.c_double),
-                ("action", ctypes.c_void_p), ("full_action", ctypes.c_void_p), ("rpm", ctypes.c_void_p)]
+                ("torque_priority", ctypes.c_int64), ("action", ctypes.c_void_p), ("full_action", ctypes.c_void_p), ("rpm", ctypes.c_void_p)]
 
 
 _mix = LIB.quad_mj_mix
@@ -74,13 +86,14 @@ class Mixer:
     """Action2RPM for one airframe and one set of unlocked channels.
 
     ``tau_scale`` is the (x, y, z) torque of a full-scale action [N m] of (26); ``alpha_thrust``
-    is alpha_T of (25).
+    is alpha_T of (25); ``saturation`` one of :data:`SATURATIONS`.
     """
 
     airframe: Airframe = dataclasses.field(default_factory=Airframe)
     channels: tuple[int, ...] = (0, 1, 2, 3)
     alpha_thrust: float = 0.2
     tau_scale: tuple[float, float, float] = (0.0, 0.001, 0.0)
+    saturation: str = "clamp"
 
     def __post_init__(self) -> None:
         channels = tuple(int(c) for c in self.channels)
@@ -94,6 +107,11 @@ class Mixer:
         object.__setattr__(self, "tau_scale", tau)
         if not (np.isfinite(self.alpha_thrust) and 0 <= self.alpha_thrust <= 1):
             raise ValueError(f"Mixer.alpha_thrust must be in [0, 1], got {self.alpha_thrust!r}")
+        if self.saturation not in SATURATIONS:
+            raise ValueError(f"Mixer.saturation must be one of {', '.join(SATURATIONS)}, got {self.saturation!r}")
+        if self.saturation == "torque_priority" and not np.all(np.asarray(self.airframe.allocation_pinv)[:, 0] > 0):
+            raise ValueError("Mixer.saturation='torque_priority' needs every rotor to lift (a positive thrust "
+                             f"column of the allocation's pseudo-inverse); airframe {self.airframe!r} has not")
         object.__setattr__(self, "_args", self._kernel_args(channels))
         object.__setattr__(self, "_full_args", self._kernel_args((0, 1, 2, 3)))
         object.__setattr__(self, "_pointers", Pointers())
@@ -105,10 +123,11 @@ class Mixer:
                         hover_thrust=af.hover_thrust, alpha_thrust=self.alpha_thrust,
                         tau_scale=(ctypes.c_double * 3)(*self.tau_scale),
                         pinv=(ctypes.c_double * 16)(*np.ascontiguousarray(af.allocation_pinv).ravel()),
-                        rpm_min=af.rpm_min, rpm_max=af.rpm_max)
+                        rpm_min=af.rpm_min, rpm_max=af.rpm_max,
+                        torque_priority=int(self.saturation == "torque_priority"))
 
     def __reduce__(self):   # the kernel arguments are rebuilt, not pickled
-        return (Mixer, (self.airframe, self.channels, self.alpha_thrust, self.tau_scale))
+        return (Mixer, (self.airframe, self.channels, self.alpha_thrust, self.tau_scale, self.saturation))
 
     @property
     def num_channels(self) -> int:

@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from quad_mj.sim.airframe import Airframe
-from quad_mj.sim.mixer import Mixer
+from quad_mj.sim.mixer import SATURATIONS, Mixer
 from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.sim.physics import euler_zyx
 from quad_mj.tasks.layout import Layout
@@ -273,12 +273,19 @@ class Task:
     """Anti-windup of the error integral by conditional integration: the integral grows only
     while the observed position error is within this norm [m] and holds its value outside it,
     so a far goal's approach does not wind it up; inf (the default) integrates always."""
+    mixer_saturation: str = "clamp"
+    """What Action2RPM gives up when a rotor cannot make its command
+    (:data:`quad_mj.sim.mixer.SATURATIONS`): ``clamp``, the paper's (29), each rotor clamped
+    alone; ``torque_priority``, thrust before torques, as flight controllers desaturate."""
     sim2real: Sim2Real = NOMINAL
     """Randomized plant, noisy and late sensors, action latency, motor noise, wind
     (:mod:`quad_mj.tasks.sim2real`); the default is the paper's exact plant."""
     description: str = ""
 
     def __post_init__(self) -> None:
+        if self.mixer_saturation not in SATURATIONS:
+            raise ValueError(f"Task.mixer_saturation must be one of {', '.join(SATURATIONS)}, "
+                             f"got {self.mixer_saturation!r}")
         Mixer(channels=self.channels, tau_scale=self.tau_scale, alpha_thrust=self.alpha_thrust)
         if not (self.horizon > 0 and math.isfinite(self.horizon)):
             raise ValueError(f"Task.horizon must be a positive number of seconds, got {self.horizon!r}")
@@ -332,7 +339,7 @@ class Task:
         return int(round(self.dwell_time / self.control_period)) if math.isfinite(self.dwell_time) else -1
 
     def mixer(self, airframe: Airframe | None = None) -> Mixer:
-        return Mixer(airframe or Airframe(), self.channels, self.alpha_thrust, self.tau_scale)
+        return Mixer(airframe or Airframe(), self.channels, self.alpha_thrust, self.tau_scale, self.mixer_saturation)
 
     def with_options(self, **changes) -> "Task":
         """``dataclasses.replace`` under a friendlier name (unknown fields raise TypeError)."""
