@@ -259,40 +259,25 @@ def c_mixer(task: Task, airframe) -> list[str]:
             "  for (int r = 0; r < 4; r++) w2[r] = PINV[r][0] * (thrust + base[r]);",
             "}",
             ""]
-    if not priority:
-        return lines + [
-            "void quad_mj_action_to_rpm(const float full_action[4], float rpm[4]) {",
-            "  float a[4], u[4];",
+    body = ["void quad_mj_action_to_rpm(const float full_action[4], float rpm[4]) {",
+            "  float a[4], u[4], w2[4];",
             "  for (int k = 0; k < 4; k++) a[k] = full_action[k] < -1.0f ? -1.0f : (full_action[k] > 1.0f ? 1.0f : full_action[k]);",
             f"  u[0] = {_c_float(airframe.hover_thrust)} * (1.0f + {_c_float(task.alpha_thrust)} * a[0]);",
             f"  u[1] = {_c_float(task.tau_scale[0])} * a[1];",
             f"  u[2] = {_c_float(task.tau_scale[1])} * a[2];",
             f"  u[3] = {_c_float(task.tau_scale[2])} * a[3];",
+            *(["  int inside = 1;"] if priority else []),
             "  for (int r = 0; r < 4; r++) {",
-            "    float w2 = PINV[r][0] * u[0] + PINV[r][1] * u[1] + PINV[r][2] * u[2] + PINV[r][3] * u[3];",
-            "    float w = sqrtf(w2 > 0.0f ? w2 : 0.0f);",
+            "    w2[r] = PINV[r][0] * u[0] + PINV[r][1] * u[1] + PINV[r][2] * u[2] + PINV[r][3] * u[3];",
+            *([f"    inside &= w2[r] >= {lo} * {lo} && w2[r] <= {hi} * {hi};"] if priority else []),
+            "  }",
+            *(["  if (!inside) prioritize(u, w2);"] if priority else []),
+            "  for (int r = 0; r < 4; r++) {",
+            "    float w = sqrtf(w2[r] > 0.0f ? w2[r] : 0.0f);",
             f"    rpm[r] = w < {lo} ? {lo} : (w > {hi} ? {hi} : w);",
             "  }",
             "}", ""]
-    lines += ["void quad_mj_action_to_rpm(const float full_action[4], float rpm[4]) {",
-              "  float a[4], u[4], w2[4];",
-              "  for (int k = 0; k < 4; k++) a[k] = full_action[k] < -1.0f ? -1.0f : (full_action[k] > 1.0f ? 1.0f : full_action[k]);",
-              f"  u[0] = {_c_float(airframe.hover_thrust)} * (1.0f + {_c_float(task.alpha_thrust)} * a[0]);",
-              f"  u[1] = {_c_float(task.tau_scale[0])} * a[1];",
-              f"  u[2] = {_c_float(task.tau_scale[1])} * a[2];",
-              f"  u[3] = {_c_float(task.tau_scale[2])} * a[3];",
-              "  int inside = 1;",
-              "  for (int r = 0; r < 4; r++) {",
-              "    w2[r] = PINV[r][0] * u[0] + PINV[r][1] * u[1] + PINV[r][2] * u[2] + PINV[r][3] * u[3];",
-              f"    inside &= w2[r] >= {lo} * {lo} && w2[r] <= {hi} * {hi};",
-              "  }",
-              "  if (!inside) prioritize(u, w2);",
-              "  for (int r = 0; r < 4; r++) {",
-              "    float w = sqrtf(w2[r] > 0.0f ? w2[r] : 0.0f);",
-              f"    rpm[r] = w < {lo} ? {lo} : (w > {hi} ? {hi} : w);",
-              "  }",
-              "}", ""]
-    return lines
+    return lines + body
 
 
 def to_c(policy: ExportedPolicy, task: Task, airframe, source: str) -> str:

@@ -48,6 +48,14 @@ static double largest_share(const double lo[4], const double hi[4], const double
   return k;
 }
 
+// Whether every rotor can make its squared speed.
+static int in_range(const double w2[4], double lo2, double hi2) {
+  for (int r = 0; r < 4; r++) {
+    if (w2[r] < lo2 || w2[r] > hi2) return 0;
+  }
+  return 1;
+}
+
 // Squared rotor speeds w2 = M^+ u with the torques kept before the thrust (torque_priority).
 static void prioritize(const QuadMixer* m, const double u[4], double w2[4]) {
   const double lo2 = m->rpm_min * m->rpm_min, hi2 = m->rpm_max * m->rpm_max;
@@ -90,13 +98,11 @@ int64_t quad_mj_mix(const QuadMixer* m) {
     double u[4] = {m->hover_thrust * (1.0 + m->alpha_thrust * a[0]), a[1] * m->tau_scale[0],
                    a[2] * m->tau_scale[1], a[3] * m->tau_scale[2]};
     double w2[4];
-    int inside = 1;
     for (int r = 0; r < 4; r++) {
       const double* p = m->pinv + 4 * r;
       w2[r] = u[0] * p[0] + u[1] * p[1] + u[2] * p[2] + u[3] * p[3];
-      inside &= w2[r] >= lo2 && w2[r] <= hi2;
     }
-    if (m->torque_priority && !inside) {
+    if (m->torque_priority && !in_range(w2, lo2, hi2)) {
       prioritize(m, u, w2);
     }
     for (int r = 0; r < 4; r++) {
