@@ -23,7 +23,7 @@ device: cpu
 env:
   airframe: table1     # table1 (the paper's) | crazyflie (a Crazyflie 2.x-class nano quad; tasks scaled to it)
   num_envs: 8          # drones stepped together in the batched env
-  motor_model: rpm     # rpm: the paper's lag (30) on rotor speed; thrust: lag on thrust
+  motor_model: rpm     # rpm: the paper's lag (30) on rotor speed; thrust: lag on thrust; command: lag on the normalized motor command through the airframe's thrust curve (crazyflie)
   rotor_speed_observation: false
   horizon: null        # episode length [s]; null = the task's (10 s)
   dwell_time: null     # a training episode ends as a success after this long in the goal ball [s];

@@ -304,3 +304,40 @@ def test_a_torque_priority_run_exports_its_mixer(tmp_path):
         ctl.lib.quad_mj_action_to_rpm((ctypes.c_float * 4)(*a), rpm)
         got[i] = np.array(rpm)
     np.testing.assert_allclose(got, want, rtol=2e-5, atol=0.5)
+
+
+def test_a_command_model_run_observes_and_flies_as_its_environment(tmp_path):
+    """A run trained with env.motor_model=command (the lag on the normalized motor command and
+    L2F's thrust curve): the app compiles with the strict flags, its motor-lag estimate gives the
+    rotor speeds the environment observes, decision by decision, and the C flight on the
+    command-model plant equals the Python one within 1 mm."""
+    out = tmp_path / "run"
+    train(load_config(TINY + ["env.motor_model=command", f"out={out}"]))
+    app = export_crazyflie(out, tmp_path / "app")
+    assert app.report["motor_model"] == "command"
+    header = (app.folder / "src" / "quad_mj_policy.h").read_text()
+    assert re.search(r"#define QUAD_MJ_LAG_ON_COMMAND 1\b", header)
+    compile_app(app.folder, tmp_path / "strict.so")
+    ctl = SilController(compile_app(app.folder, tmp_path / "lib" / "app.so", defines=("QUAD_MJ_NO_GUARD",)))
+    task, airframe, policy = run_task(out), run_airframe(out), load_policy(out)
+    start = task.with_options(dwell_time=math.inf, bounds=Bounds(1e9, 1e9, 1e9))
+    core = QuadTaskCore(start, 1, airframe=airframe, seed=12345, time_limit=False, motor_model="command")
+    obs = core.reset()
+    ctl.init()
+    ctl.armed = True
+    rotor = task.observation_layout.slice("rotor_speed")
+    moved = 0.0
+    for decision in range(20):
+        for tick in range(50):
+            ctl.tick(core.sim.qpos[0], core.sim.qvel[0], 50 * decision + tick + 1, core.goal[0])
+            if tick == 0:
+                np.testing.assert_allclose(ctl.observation(task.observation_dim), obs[0], atol=2e-5, rtol=1e-5,
+                                           err_msg=f"decision {decision}: {list(task.observation_layout.names)}")
+        moved = max(moved, float(np.abs(obs[0][rotor]).max()))
+        core.decide(policy(obs))
+        obs = core.end_observation()
+    assert moved > 2e-3                 # the rotors left hover by 100 times the tolerance: the lag was exercised
+    fw = fly_firmware(ctl, airframe, START, GOAL, 2.0, motor_model="command")
+    py = fly_python(policy, task, airframe, START, GOAL, 2.0, motor_model="command")
+    assert np.abs(fw["positions"] - py["positions"]).max() < 1e-3
+    assert np.abs(fw["positions"][-1] - START["position"]).max() > 0.05

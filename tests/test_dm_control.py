@@ -17,6 +17,7 @@ from quad_mj.envs.core import model_options
 from quad_mj.envs.gym_env import QuadEnv
 from quad_mj.rl.config import load_config, train_task
 from quad_mj.sim.model import BODY_NAME, ROTOR_NAMES
+from quad_mj.sim.airframe import get_airframe
 from quad_mj.sim.physics import PLANT_FIELDS
 from quad_mj.tasks.sim2real import SIM2REAL, SIM2REAL_PLANT, Sim2Real
 from quad_mj.tasks.task import Bounds, EndReason, InitialStateSampler, get_task
@@ -37,8 +38,8 @@ def hold_altitude(t: int, obs: np.ndarray, rng: np.random.Generator, dim: int) -
     return np.clip([-3.0 * obs[2] - 1.0 * obs[8]], -1, 1)
 
 
-def fly_gym(task, seed: int, policy, steps: int) -> dict:
-    env = QuadEnv(task)
+def fly_gym(task, seed: int, policy, steps: int, **plant) -> dict:
+    env = QuadEnv(task, **plant)
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(1)
     out = {"obs": [obs], "reward": [], "end": [], "reason": [], "decision": []}
@@ -58,8 +59,8 @@ def fly_gym(task, seed: int, policy, steps: int) -> dict:
     return {k: np.array(v) for k, v in out.items()}
 
 
-def fly_dm(task, seed, policy, steps: int, time_limit=None) -> dict:
-    kwargs = {"random": seed} if time_limit is None else {"random": seed, "time_limit": time_limit}
+def fly_dm(task, seed, policy, steps: int, time_limit=None, **plant) -> dict:
+    kwargs = {"random": seed, **plant} if time_limit is None else {"random": seed, "time_limit": time_limit, **plant}
     env = suite.load("quadcopter", task, task_kwargs=kwargs)
     ts = env.reset()
     assert ts.first()
@@ -119,6 +120,17 @@ def test_dm_control_equals_the_gym_env_under_the_training_configs_sim2real():
     task = task.with_options(**SHORT)
     assert task.sim2real.active
     assert_same_flights(fly_dm(task, 3, calm_then_wild, 400), fly_gym(task, 3, calm_then_wild, 400), task)
+
+
+def test_dm_control_equals_the_gym_env_on_a_crazyflies_command_motors():
+    """env.motor_model=command (the lag on L2F's normalized motor command) under the sim-to-real
+    preset, in proportion to the Crazyflie: both front ends fly the same plant to the bit."""
+    cf = get_airframe("crazyflie")
+    task = get_task("goal3d").for_airframe(cf).with_options(sim2real=SIM2REAL.for_airframe(cf), **SHORT)
+    plant = {"airframe": cf, "motor_model": "command"}
+    dm, gym = fly_dm(task, 5, calm_then_wild, 400, **plant), fly_gym(task, 5, calm_then_wild, 400, **plant)
+    assert_same_flights(dm, gym, task)
+    assert {TERMINATED, TRUNCATED} <= set(gym["end"])
 
 
 def test_dm_control_equals_the_gym_env_on_the_nominal_plant():

@@ -25,6 +25,13 @@
 #                 +-1 rad/s, +-1 m/s, each rotor at 0.22-0.67 of its hover speed, which is the
 #                 thrust of L2F's motor states 0-0.5), their share ramped from none to all over 2M
 #                 decisions (train.starts_curriculum); its evaluations fly them;
+#               - the motors as L2F identifies them (env.motor_model=command): the lag on the
+#                 normalized motor command and its thrust curve c0 + c1 u + c2 u^2, slower than
+#                 a lagged rotor speed from L2F's low motor states. On seeds 1-4 it left L2F's
+#                 crash rate as it was (48 against 46 crashes in 1600 flights each) and the
+#                 robustness suite's target was met on 4 of 4 seeds (2 of 4 with the rotor-speed
+#                 lag; seed 6, run after, met it too); quad_mj then gives the outcome L2F gives
+#                 for 97-100 % of its starts;
 #               - PPO's learning rate at 1e-4 (at 3e-4 the tuning seed's phase fell apart after
 #                 9 minutes: 93 % of its evaluation crashed);
 #               9 minutes. Trained on 6 minutes more, all on wide starts, the tuning seed's policy
@@ -67,6 +74,7 @@ phases:
       - optim.lr=1e-4
       - train.init_rescale=true
       - env.mixer_saturation=torque_priority
+      - env.motor_model=command
       - env.torque_scale=[10,10,4]
       - env.action_repeat=2
       - optim.gamma=0.998

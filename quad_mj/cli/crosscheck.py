@@ -64,7 +64,9 @@ def main(args: list[str]) -> int:
     if checkpoint:
         from quad_mj.rl.checkpoint import load_policy, run_config, run_task
 
-        airframe = (run_config(checkpoint).get("env") or {}).get("airframe") or "table1"
+        env = run_config(checkpoint).get("env") or {}
+        airframe = env.get("airframe") or "table1"
+        motor_model = env.get("motor_model") or "rpm"
         crazyflie_name(airframe)                  # refused before anything is loaded
         task = run_task(checkpoint)
         policy, reset = None, None
@@ -74,6 +76,7 @@ def main(args: list[str]) -> int:
         airframe = p["airframe"]
         task = get_task(p["task"] or "goal3d").for_airframe(get_airframe(airframe))
         policy, reset = make_policy(p["policy"], task, get_airframe(airframe))
+        motor_model = "rpm"
     try:
         from quad_mj.eval.crosscheck import import_l2f
 
@@ -97,7 +100,8 @@ def main(args: list[str]) -> int:
           f"in {sim}, seed {p['seed']}", flush=True)
     result = crosscheck(policy, task, airframe, p["episodes"], sim=sim, out=out, record=p["record"] == "true",
                         seed=p["seed"], horizon=p["horizon"], dt=p["dt"], start_motors=p["start_motors"],
-                        compare=p["compare"] == "true", reset_policy=reset, progress=progress)
+                        compare=p["compare"] == "true", reset_policy=reset, progress=progress,
+                        motor_model=motor_model)
     setup, agg = result["crosscheck"], result["aggregate"]
     print(f"L2F step {setup['dt'] * 1e3:g} ms, a decision every {setup['steps_per_decision']} steps "
           f"({setup['decision_period'] * 1e3:g} ms), latency {setup['latency_steps']} steps, "

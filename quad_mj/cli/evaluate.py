@@ -59,7 +59,7 @@ def main(args: list[str]) -> int:
     """``quad-mj eval``: Table II metrics, metrics.json and one .rrd per flight under ``out``."""
     from quad_mj.eval.evaluation import evaluate, make_policy, parse_start, suite_task
     from quad_mj.eval.metrics import format_table
-    from quad_mj.rl.checkpoint import load_policy, run_airframe, run_task
+    from quad_mj.rl.checkpoint import load_policy, run_airframe, run_config, run_task
     from quad_mj.sim.airframe import get_airframe
     from quad_mj.tasks.task import get_task
 
@@ -73,13 +73,19 @@ def main(args: list[str]) -> int:
     seed = p["seed"] if "seed" in p.given else (ROBUST_SEED if robust else 0)
     if checkpoint and "alpha_thrust" in p.given:
         raise UsageError("alpha_thrust= applies to built-in policies; a trained policy keeps its run's")
-    controller = None
+    controller, motor_model = None, "rpm"
     if checkpoint:   # the task the run trained on: its observation, action repeat, variants, airframe
         task = suite_task(run_task(checkpoint, p["task"] or ("goal3d" if robust else None)), suite)
         airframe = run_airframe(checkpoint)
+        motor_model = (run_config(checkpoint).get("env") or {}).get("motor_model") or "rpm"   # the run's plant
         policy, reset = load_policy(checkpoint, task), None
         if p["airframe"] is not None and get_airframe(p["airframe"]) != airframe:
             controller, airframe = airframe, get_airframe(p["airframe"])   # the policy's controller, another plant
+            if motor_model == "command" and airframe.thrust_curve is None:
+                raise UsageError(f"airframe={p['airframe']}: the run trained on env.motor_model=command (the lag on "
+                                 "the normalized motor command through its airframe's thrust curve), and "
+                                 f"{p['airframe']} has no identified thrust curve to fly that model on; give an "
+                                 "airframe that has one (crazyflie)")
             print(f"quad-mj eval: the policy flies the {p['airframe']} airframe with its own action scaling and mixer")
     else:
         airframe = get_airframe(p["airframe"])
@@ -92,7 +98,7 @@ def main(args: list[str]) -> int:
     out = p["out"] or f"eval_{task.name}"
     result = evaluate(policy, task, episodes, out=out, record=p["record"] == "true",
                       seed=seed, start=parse_start(p["start"]), horizon=p["horizon"], reset_policy=reset,
-                      airframe=airframe, controller_airframe=controller)
+                      airframe=airframe, controller_airframe=controller, motor_model=motor_model)
     print(format_table(result["aggregate"]))
     for name, bins in result.get("breakdown", {}).items():
         print(f"  {name}: " + "; ".join(f"{label}: {b['success_rate']:.0%} held, {b['crash_rate']:.0%} crashed "

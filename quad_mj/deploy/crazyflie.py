@@ -184,6 +184,9 @@ def policy_header(policy: ExportedPolicy, task: Task, airframe, motor_model: str
               _define("QUAD_MJ_HOVER_RPM", float(airframe.hover_rpm), "[RPM]"),
               _define("QUAD_MJ_LAG_ON_THRUST", 1 if motor_model == "thrust" else 0,
                       "env.motor_model: the lag (30) acts on thrust (1) or on rotor speed (0)"),
+              _define("QUAD_MJ_LAG_ON_COMMAND", 1 if motor_model == "command" else 0,
+                      "env.motor_model=command: the lag acts on the normalized motor command u (1)"),
+              *_curve_defines(airframe if motor_model == "command" else None),
               _define("QUAD_MJ_LAG_UP", float(1.0 - math.exp(-TICK / up_tc)),
                       f"1 - exp(-1 ms / {up_tc} s): one tick of the lag, speeding up"),
               _define("QUAD_MJ_LAG_DOWN", float(1.0 - math.exp(-TICK / down_tc)),
@@ -268,6 +271,13 @@ def host_size(folder: Path) -> dict | None:
         mixer = frames.get("quad_mj_action_to_rpm", 0) + frames.get("prioritize", 0) + frames.get("largest_share", 0)
         stack = frames["controllerOutOfTree"] + max(frames.get("quad_mj_policy", 0) + frames.get("dense", 0), mixer)
     return {"compiler": Path(cc).name, "flags": "-std=c99 -Os -DQUAD_MJ_SIL", **totals, "stack": stack}
+
+
+def _curve_defines(airframe) -> list[str]:
+    """The thrust curve T(u) = c0 + c1 u + c2 u^2 of the motor model ``command`` (zeros otherwise)."""
+    c = airframe.thrust_curve.as_tuple() if airframe is not None else (0.0, 0.0, 0.0)
+    return [_define(f"QUAD_MJ_THRUST_C{k}", float(v), f"thrust curve c{k} [N] of the normalized command")
+            for k, v in enumerate(c)]
 
 
 def _warnings(task: Task, airframe, motor_model: str) -> list[str]:

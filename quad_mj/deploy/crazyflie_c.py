@@ -188,8 +188,23 @@ static float clampf(float v, float lo, float hi) {
   return v < lo ? lo : (v > hi ? hi : v);
 }
 
+#if QUAD_MJ_LAG_ON_COMMAND
+/* The identified thrust curve T(u) = c0 + c1 u + c2 u^2 [N] and its inverse, clipped to [0, 1]. */
+static float curveThrust(float u) {
+  return QUAD_MJ_THRUST_C0 + (QUAD_MJ_THRUST_C1 + QUAD_MJ_THRUST_C2 * u) * u;
+}
+
+static float curveCommand(float force) {
+  float disc = QUAD_MJ_THRUST_C1 * QUAD_MJ_THRUST_C1 - 4.0f * QUAD_MJ_THRUST_C2 * (QUAD_MJ_THRUST_C0 - force);
+  float u = (sqrtf(disc > 0.0f ? disc : 0.0f) - QUAD_MJ_THRUST_C1) / (2.0f * QUAD_MJ_THRUST_C2);
+  return clampf(u, 0.0f, 1.0f);
+}
+#endif
+
 static float lagValueOf(float rpm) {
-#if QUAD_MJ_LAG_ON_THRUST
+#if QUAD_MJ_LAG_ON_COMMAND
+  return curveCommand(QUAD_MJ_CT * rpm * rpm);
+#elif QUAD_MJ_LAG_ON_THRUST
   return QUAD_MJ_CT * rpm * rpm;
 #else
   return rpm;
@@ -197,7 +212,10 @@ static float lagValueOf(float rpm) {
 }
 
 static float rotorSpeedOf(float lagValue) {
-#if QUAD_MJ_LAG_ON_THRUST
+#if QUAD_MJ_LAG_ON_COMMAND
+  const float force = curveThrust(lagValue);
+  return sqrtf((force > 0.0f ? force : 0.0f) / QUAD_MJ_CT);
+#elif QUAD_MJ_LAG_ON_THRUST
   return sqrtf((lagValue > 0.0f ? lagValue : 0.0f) / QUAD_MJ_CT);
 #else
   return lagValue;

@@ -176,7 +176,7 @@ def start_state(airframe, start: dict, motor_model: str = "rpm") -> tuple[np.nda
     qpos = np.concatenate([np.asarray(start["position"], float), quat_from_euler_zyx(np.asarray(start["euler"], float))])
     qvel = np.concatenate([np.asarray(start.get("velocity", (0, 0, 0)), float),
                            np.asarray(start.get("body_rates", (0, 0, 0)), float)])
-    act = act_from_rpm(np.full(4, airframe.hover_rpm), airframe.ct, motor_model)
+    act = act_from_rpm(np.full(4, airframe.hover_rpm), airframe, motor_model)
     return qpos, qvel, act
 
 
@@ -213,7 +213,7 @@ def fly_firmware(controller: SilController, airframe, start: dict, goal, seconds
             decisions["forces"].append(f)
         force = np.clip(f.astype(np.float64), 0.0, 1.0) * thrust_max      # the firmware's clip, then its curve
         rpm = np.sqrt(force / airframe.ct)
-        data.ctrl[actuators] = act_from_rpm(rpm, airframe.ct, motor_model)
+        data.ctrl[actuators] = act_from_rpm(rpm, airframe, motor_model)
         mujoco.mj_step(model, data)
         positions[t], forces[t], modes[t] = data.qpos[0:3], f, mode
     out = {"positions": positions, "forces": forces, "modes": modes, "actuators": actuators}
@@ -253,7 +253,7 @@ def fly_python(policy, task: Task, airframe, start: dict, goal, seconds: float, 
             if integral is not None and t > 0:
                 integral = integrate_error(integral, kin[:, 0:3], k * CONTROL_PERIOD, task.error_integral,
                                            task.error_integral_radius)
-            rotor = rotor_rpm_from_act(data.act[None], airframe.ct, motor_model) if task.rotor_speed_observation \
+            rotor = rotor_rpm_from_act(data.act[None], airframe, motor_model) if task.rotor_speed_observation \
                 else None
             obs = observation(kin[:, 0:3], kin[:, 3:6], kin[:, 6:9], kin[:, 9:12], previous, rotor,
                               airframe.hover_rpm, task.position_error_clip, history, integral)
@@ -265,7 +265,7 @@ def fly_python(policy, task: Task, airframe, start: dict, goal, seconds: float, 
                 shift_action_history(history, previous)
             previous = full
             actions.append(full[0].copy())
-            data.ctrl[:] = act_from_rpm(rpm[0], airframe.ct, motor_model)
+            data.ctrl[:] = act_from_rpm(rpm[0], airframe, motor_model)
         mujoco.mj_step(model, data)
         positions[t] = data.qpos[0:3]
     return {"positions": positions, "actions": np.array(actions)}

@@ -109,14 +109,14 @@ class Physics(dm_mujoco.Physics):
 
     def set_rpm_command(self, rpm: np.ndarray) -> None:
         self.rpm_command[:] = np.clip(np.reshape(rpm, (1, 4)), self.airframe.rpm_min, self.airframe.rpm_max)
-        self.data.ctrl[:] = act_from_rpm(self.rpm_command[0], self.airframe.ct, self.motor_model)
+        self.data.ctrl[:] = act_from_rpm(self.rpm_command[0], self.airframe, self.motor_model)
 
     def set_state(self, position, euler, velocity, body_rates, rotor_rpm=None) -> None:
         qpos, qvel, rpm = initial_state_arrays(self.airframe, 1, position, euler, velocity,
                                                body_rates, rotor_rpm)
         self.data.qpos[:] = qpos[0]
         self.data.qvel[:] = qvel[0]
-        self.data.act[:] = act_from_rpm(rpm[0], self.airframe.ct, self.motor_model)
+        self.data.act[:] = act_from_rpm(rpm[0], self.airframe, self.motor_model)
         self.data.ctrl[:] = self.data.act
         self.rpm_command[:] = rpm
 
@@ -133,7 +133,7 @@ class Physics(dm_mujoco.Physics):
         return self.data.qvel[3:6].copy()
 
     def rotor_rpm(self) -> np.ndarray:
-        return rotor_rpm_from_act(self.data.act, self.airframe.ct, self.motor_model)
+        return rotor_rpm_from_act(self.data.act, self.airframe, self.motor_model)
 
     def diverged(self) -> bool:
         counts = sum(self.data.warning[i].number for i in _BAD_STATE_WARNINGS)

@@ -68,7 +68,7 @@ from quad_mj.eval.metrics import aggregate
 from quad_mj.eval.recording import safe_record_flight
 from quad_mj.eval.rollouts import episodes as split_episodes
 from quad_mj.eval.rollouts import fly_batch
-from quad_mj.sim.airframe import AIRFRAMES, CRAZYFLIE_AIRFRAMES, Airframe
+from quad_mj.sim.airframe import AIRFRAMES, CRAZYFLIE_AIRFRAMES, CRAZYFLIE_L2F, Airframe, ThrustCurve
 from quad_mj.sim.mixer import check_action
 from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.sim.physics import Periods, body_velocity, euler_zyx
@@ -88,7 +88,7 @@ L2F_INSTALL = ('pip install "quad_mj[l2f]" (it installs ' + L2F_REQUIREMENT + ",
 L2F_CRAZYFLIE = {
     "rotor_positions": ((0.028, -0.028, 0.0), (-0.028, -0.028, 0.0), (-0.028, 0.028, 0.0), (0.028, 0.028, 0.0)),
     "rotor_torque_directions": ((0.0, 0.0, -1.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (0.0, 0.0, 1.0)),
-    "rotor_thrust_coefficients": ((0.00352526, 0.01437313, 0.09223048),) * 4,
+    "rotor_thrust_coefficients": (CRAZYFLIE_L2F.thrust_curve.as_tuple(),) * 4,
     "mass": 0.0306, "dt": 0.01,
 }
 """L2F's Crazyflie as rl-tools' ``parameters/dynamics/crazyflie.h`` and the package's default
@@ -138,27 +138,6 @@ def crazyflie_name(airframe: str | Airframe) -> str:
 
 
 # ---- the mapping ------------------------------------------------------------------------------
-
-@dataclasses.dataclass(frozen=True)
-class ThrustCurve:
-    """L2F's rotor thrust T(u) = c0 + c1 u + c2 u^2 [N] of the lagged normalized motor state
-    u in [0, 1] (operations_generic/60_dynamics.h), and its inverse."""
-
-    c0: float
-    c1: float
-    c2: float
-
-    def thrust(self, u) -> np.ndarray:
-        u = np.asarray(u, dtype=np.float64)
-        return self.c0 + (self.c1 + self.c2 * u) * u
-
-    def command(self, thrust) -> np.ndarray:
-        """The u in [0, 1] whose thrust is ``thrust``: the positive root of the quadratic, clipped
-        (a thrust below T(0) gives 0, above T(1) gives 1)."""
-        f = np.asarray(thrust, dtype=np.float64)
-        disc = np.maximum(self.c1 * self.c1 - 4.0 * self.c2 * (self.c0 - f), 0.0)
-        return np.clip((np.sqrt(disc) - self.c1) / (2.0 * self.c2), 0.0, 1.0)
-
 
 def thrust_curve(coefficients) -> ThrustCurve:
     """The :class:`ThrustCurve` of L2F's ``rotor_thrust_coefficients`` ((4, 3), one row per rotor,
@@ -551,12 +530,13 @@ def _l2f_version() -> str | None:
 
 
 def fly_same_starts(policy: Policy, task: str | Task, airframe: str | Airframe, flights: list[dict], *,
-                    seconds: float | None = None, reset_policy: Callable[[], None] | None = None) -> list[dict]:
+                    seconds: float | None = None, reset_policy: Callable[[], None] | None = None,
+                    motor_model: str = "rpm") -> list[dict]:
     """The starts of :func:`fly_l2f`'s ``flights`` flown in quad_mj's own simulator (MuJoCo, the
     policy's airframe, :func:`quad_mj.eval.rollouts.fly_batch`): the same position, attitude,
     velocity, body rates and rotor speeds (the thrust-equivalent speeds of L2F's motor states), the
     same goal and horizon (``seconds``, default the task's), the task's observation latency, the
-    nominal plant and no noise. One flight dict per start, with what
+    nominal plant, no noise and the policy's ``motor_model`` (its training run's ``env.motor_model``). One flight dict per start, with what
     :func:`quad_mj.eval.evaluation.flight_metrics` reads (sampled every control period, 5 ms)."""
     name = crazyflie_name(airframe)
     airframe = AIRFRAMES[name] if not isinstance(airframe, Airframe) else airframe
@@ -569,7 +549,8 @@ def fly_same_starts(policy: Policy, task: str | Task, airframe: str | Airframe, 
     goals = np.stack([f["goal"] for f in flights])
     if reset_policy is not None:
         reset_policy()
-    rec = fly_batch(policy, flown, starts, goals, task.horizon if seconds is None else seconds, airframe)
+    rec = fly_batch(policy, flown, starts, goals, task.horizon if seconds is None else seconds, airframe,
+                    motor_model=motor_model)
     dwell_time = task.dwell_time if math.isfinite(task.dwell_time) else 1.0
     dwell = max(1, int(round(dwell_time / CONTROL_PERIOD)))
     out = []
@@ -587,12 +568,12 @@ def crosscheck(policy: Policy, task: str | Task, airframe: str | Airframe, episo
                sim: str = "l2f", out: str | Path | None = None, record: bool = True, seed: int = 0,
                horizon: float | None = None, dt: float | None = None, start_motors: str = "l2f",
                compare: bool = True, reset_policy: Callable[[], None] | None = None,
-               progress: Callable[[float, float], None] | None = None) -> dict:
+               progress: Callable[[float, float], None] | None = None, motor_model: str = "rpm") -> dict:
     """Fly ``policy`` in the independent simulator ``sim`` (:func:`fly_l2f`) and judge the flights
     as ``quad-mj eval`` does: Table II metrics per flight (:func:`quad_mj.eval.evaluation.flight_metrics`)
     and their :func:`quad_mj.eval.metrics.aggregate` (success_rate, crash_rate, the mean final error, ...),
     with the median and largest final error added. With ``compare``, the same starts are also
-    flown in quad_mj's own simulator (:func:`fly_same_starts`), under ``quad_mj``. With ``out``:
+    flown in quad_mj's own simulator (:func:`fly_same_starts`, with the policy's ``motor_model``), under ``quad_mj``. With ``out``:
     DIR/metrics.json (``aggregate``, ``episodes``: one row per flight, ``crosscheck``: how it was
     flown, ``quad_mj``), DIR/flights.csv (one row per flight) and, with ``record``, one .rrd per
     L2F flight. Returns that dict, with ``flights`` (and ``recordings``, the paths written)."""
@@ -607,10 +588,11 @@ def crosscheck(policy: Policy, task: str | Task, airframe: str | Airframe, episo
     result = {"aggregate": summary, "episodes": rows, "crosscheck": setup}
     if compare:
         same, same_summary = judge(fly_same_starts(policy, task, airframe, flights, seconds=setup["horizon"],
-                                                   reset_policy=reset_policy))
+                                                   reset_policy=reset_policy, motor_model=motor_model))
         outcome = [(r["success"], r["crashed"]) for r in rows]
         agree = float(np.mean([o == (r["success"], r["crashed"]) for o, r in zip(outcome, same)]))
         result["quad_mj"] = {"aggregate": same_summary, "episodes": same, "same_outcome_rate": agree,
+                             "motor_model": motor_model,
                              "note": "the same starts, goal and horizon in quad_mj's simulator (MuJoCo), "
                                      "nominal plant, no noise; same_outcome_rate: the share of starts whose "
                                      "outcome (held, crashed or neither) is the same in both"}

@@ -21,6 +21,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from omegaconf.errors import OmegaConfBaseException
 
 from quad_mj.sim.airframe import Airframe, get_airframe
+from quad_mj.sim.model import check_motor_model
 from quad_mj.sim.mixer import SATURATIONS
 from quad_mj.rl.agents import ALGOS
 from quad_mj.rl.config_keys import EXPERIMENTS, check_complete, reads_config
@@ -152,6 +153,10 @@ def validate(cfg: DictConfig) -> None:
         if not (cfg.env.error_integral or cfg.env.action_history):
             raise ValueError("config: network.critic_memory shows the critics the actor's memory, and this actor has "
                              "none: set env.error_integral or env.action_history, or network.critic_memory=false")
+    try:
+        check_motor_model(airframe_of(cfg), cfg.env.motor_model)
+    except ValueError as err:
+        raise ValueError(f"config: env.motor_model: {err}") from None
     clip = cfg.network.observation_norm_clip
     if not (isinstance(clip, (int, float)) and clip > 0):
         raise ValueError(f"config: network.observation_norm_clip must be a positive number, got {clip!r}")

@@ -29,6 +29,41 @@ SPIN_DIRECTIONS = (1.0, -1.0, 1.0, -1.0)
 
 
 @dataclasses.dataclass(frozen=True)
+class ThrustCurve:
+    """An identified motor's thrust T(u) = c0 + c1 u + c2 u^2 [N] of its normalized command
+    u in [0, 1] (L2F's model of a Crazyflie motor, ``operations_generic/60_dynamics.h``), and its
+    inverse. The motor model ``command`` (:data:`quad_mj.sim.physics.MOTOR_MODELS`) lags u and
+    makes this thrust; the crosscheck maps quad_mj's rotor thrusts to L2F's commands through it."""
+
+    c0: float
+    c1: float
+    c2: float
+
+    def __post_init__(self) -> None:
+        values = (self.c0, self.c1, self.c2)
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            raise ValueError(f"ThrustCurve: c0, c1, c2 must be finite numbers [N], got {values!r}")
+        if not (self.c0 >= 0 and self.c2 > 0 and self.c1 >= 0):
+            raise ValueError(f"ThrustCurve: needs c0 >= 0, c1 >= 0 and c2 > 0 (a thrust that grows with the "
+                             f"command on [0, 1]), got (c0, c1, c2) = {values!r}")
+
+    def thrust(self, u) -> np.ndarray:
+        """T(u) [N] of commands ``u`` (any shape)."""
+        u = np.asarray(u, dtype=np.float64)
+        return self.c0 + (self.c1 + self.c2 * u) * u
+
+    def command(self, thrust) -> np.ndarray:
+        """The u in [0, 1] whose thrust is ``thrust``: the positive root of the quadratic, clipped
+        (a thrust below T(0) gives 0, above T(1) gives 1)."""
+        f = np.asarray(thrust, dtype=np.float64)
+        disc = np.maximum(self.c1 * self.c1 - 4.0 * self.c2 * (self.c0 - f), 0.0)
+        return np.clip((np.sqrt(disc) - self.c1) / (2.0 * self.c2), 0.0, 1.0)
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (float(self.c0), float(self.c1), float(self.c2))
+
+
+@dataclasses.dataclass(frozen=True)
 class Airframe:
     """Quadcopter parameters; the defaults are the paper's Table I.
 
@@ -67,6 +102,10 @@ class Airframe:
     spin: tuple[float, float, float, float] = SPIN_DIRECTIONS
     """s_i of each rotor: +1 counter-clockwise seen from above, -1 clockwise; two of each, the
     turning pairs diagonal."""
+    thrust_curve: ThrustCurve | None = None
+    """The identified thrust of the normalized motor command, where the airframe's
+    identification has one (L2F's Crazyflie): what the motor model ``command`` lags and makes.
+    None: the airframe is ct w^2 only, and flies the ``rpm`` and ``thrust`` motor models."""
 
     def __post_init__(self) -> None:
         for name in ("mass", "arm_length", "rotor_inertia", "motor_time_constant", "ct", "cq",
@@ -98,6 +137,14 @@ class Airframe:
             raise ValueError(f"Airframe.spin must be four of +1 (counter-clockwise) / -1 (clockwise) with the "
                              f"diagonal rotors turning alike, e.g. (1, -1, 1, -1); got {self.spin!r}")
         object.__setattr__(self, "spin", spin)
+        curve = self.thrust_curve
+        if curve is not None and not isinstance(curve, ThrustCurve):
+            try:
+                curve = ThrustCurve(*(float(v) for v in curve))
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"Airframe.thrust_curve must be (c0, c1, c2) [N] or a ThrustCurve, "
+                                 f"got {self.thrust_curve!r}: {err}") from None
+            object.__setattr__(self, "thrust_curve", curve)
         if self.layout not in ("x", "+"):
             raise ValueError(f"Airframe.layout must be 'x' or '+', got {self.layout!r}")
         if not (math.isfinite(self.rpm_min) and self.rpm_min >= 0):
@@ -205,7 +252,7 @@ CRAZYFLIE_L2F = Airframe(
     mass=0.0306, arm_length=0.028 * math.sqrt(2.0), inertia=(9.4166e-6, 9.6441e-6, 1.7460e-5),
     rotor_inertia=5.0e-8, motor_time_constant=0.05545, motor_time_constant_down=0.24939,
     ct=3.31386e-10, cq=3.31386e-10 * 4.665e-3, rpm_min=0.0, rpm_max=18668.0, rotor_radius=0.0231,
-    spin=(-1.0, 1.0, -1.0, 1.0))
+    spin=(-1.0, 1.0, -1.0, 1.0), thrust_curve=ThrustCurve(0.00352526, 0.01437313, 0.09223048))
 """A Crazyflie 2.x as L2F identifies it (the ``crazyflie`` dynamics of rl-tools' L2F, whose
 policies fly real Crazyflies; :mod:`quad_mj.sim.crazyflie` has every value beside the other
 identifications, with its source):
@@ -213,7 +260,8 @@ identifications, with its source):
 * mass 30.6 g (27 g take-off weight with an SD-card and a flow deck), rotors at (+-28, +-28) mm
   (arm 39.6 mm), inertia (9.42, 9.64, 17.46) x 1e-6 kg m^2;
 * the thrust curve T(u) = 0.003525 + 0.014373 u + 0.092230 u^2 [N] of the normalized motor
-  command u in [0, 1], here as T = ct w^2 with w = u rpm_max: ct matches it at hover (u = 0.806;
+  command u in [0, 1] (``thrust_curve``, which the motor model ``command`` lags and flies as L2F
+  does); under the ``rpm`` model, T = ct w^2 with w = u rpm_max: ct matches it at hover (u = 0.806;
   4 % low at u = 0.7, 5 % high at full command, 15 % low at u = 0.5); rpm_max = 18,668 RPM is the speed at which
   the Foerster thrust coefficient 3.16e-10 N/RPM^2 gives L2F's full thrust (0.110 N), so the
   rotor speeds, and the gyroscopic term, stay on a measured scale. Thrust to weight 1.47;

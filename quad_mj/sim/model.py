@@ -68,6 +68,48 @@ def load_template(path: str | os.PathLike | None = None) -> mujoco.MjSpec:
     return mujoco.MjSpec.from_file(str(path))
 
 
+MOTOR_MODELS = ("rpm", "thrust", "command")
+"""What the motor lag acts on. 'rpm': the paper's lag (30) on rotor speed (default); 'thrust': the
+same lag on thrust; 'command': the lag on the normalized motor command u, whose thrust is the
+airframe's identified curve (:attr:`quad_mj.sim.airframe.Airframe.thrust_curve`), as L2F models a
+Crazyflie's motors. The rotor speed of 'thrust' and 'command' is the one with the same thrust,
+sqrt(T / ct)."""
+
+
+def check_motor_model(airframe: Airframe, motor_model: str) -> str:
+    """``motor_model`` if ``airframe`` can fly it, else a ValueError naming the choices or the
+    missing thrust curve."""
+    if motor_model not in MOTOR_MODELS:
+        raise ValueError(f"motor_model must be one of {', '.join(MOTOR_MODELS)}, got {motor_model!r}")
+    if motor_model == "command" and airframe.thrust_curve is None:
+        raise ValueError("motor_model 'command' lags the normalized motor command through the airframe's "
+                         "identified thrust curve, and this airframe has none (Airframe.thrust_curve is None); "
+                         "use an airframe that has one (crazyflie) or motor_model rpm")
+    return motor_model
+
+
+def rotor_rpm_from_act(act: np.ndarray, airframe: Airframe, motor_model: str = "rpm") -> np.ndarray:
+    """Realized rotor speeds [RPM] from the actuators' activations: the speed itself
+    (``motor_model='rpm'``), else the speed of the same thrust, sqrt(T / ct), with T the
+    activation ('thrust') or the thrust curve of the command ('command')."""
+    if motor_model == "thrust":
+        return np.sqrt(np.maximum(act, 0.0) / airframe.ct)
+    if motor_model == "command":
+        return np.sqrt(np.maximum(airframe.thrust_curve.thrust(act), 0.0) / airframe.ct)
+    return np.array(act, dtype=np.float64)
+
+
+def act_from_rpm(rpm: np.ndarray, airframe: Airframe, motor_model: str = "rpm") -> np.ndarray:
+    """The activation (or ctrl) that means rotor speed ``rpm``: the inverse of
+    :func:`rotor_rpm_from_act` (for 'command', clipped to the command range [0, 1])."""
+    rpm = np.asarray(rpm, dtype=np.float64)
+    if motor_model == "thrust":
+        return airframe.ct * np.square(rpm)
+    if motor_model == "command":
+        return airframe.thrust_curve.command(airframe.ct * np.square(rpm))
+    return np.array(rpm, dtype=np.float64)
+
+
 def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TIMESTEP,
                integrator: str = DEFAULT_INTEGRATOR, floor: bool = False, motor_model: str = "rpm",
                template: str | os.PathLike | None = None, scene: bool = False,
@@ -76,7 +118,9 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
 
     ``motor_model='rpm'`` (the paper): the rotor activations are speeds [RPM] and ctrl is the
     commanded speed; ``'thrust'``: the activations are thrusts [N] and lag instead, ctrl is a
-    thrust command (the rotor plugin's ``lag`` attribute).
+    thrust command; ``'command'``: the activations are normalized motor commands u in [0, 1] that
+    lag, the thrust is the airframe's ``thrust_curve`` of u (the rotor plugin's ``lag`` attribute;
+    :data:`MOTOR_MODELS`).
 
     ``floor=True`` adds a *physical* floor at z = 0 (contacts on). ``scene=True`` adds the visual
     scene of :func:`add_scene` (skybox, visual-only floor, goal marker, ``overview`` camera) with
@@ -84,8 +128,7 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
     body), so only the rendering and dm_control models use it.
     """
     airframe = airframe or Airframe()
-    if motor_model not in ("rpm", "thrust"):
-        raise ValueError(f"motor_model must be 'rpm' or 'thrust', got {motor_model!r}")
+    check_motor_model(airframe, motor_model)
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
     if not (np.isfinite(timestep) and 0 < timestep <= 0.05):
@@ -102,9 +145,9 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
     body.inertia = list(airframe.inertia)
     body.ipos = [0.0, 0.0, 0.0]
 
-    thrust = motor_model == "thrust"
-    ctrl_range = [airframe.thrust_min, airframe.thrust_max] if thrust else [airframe.rpm_min, airframe.rpm_max]
-    hover = airframe.hover_thrust / 4.0 if thrust else airframe.hover_rpm
+    ctrl_range = act_from_rpm(np.array([airframe.rpm_min, airframe.rpm_max]), airframe, motor_model).tolist()
+    hover = float(act_from_rpm(np.array(airframe.hover_rpm), airframe, motor_model))
+    curve = airframe.thrust_curve.as_tuple() if motor_model == "command" else (0.0, 0.0, 0.0)
     spin_class = {1.0: "rotor_ccw", -1.0: "rotor_cw"}
     for spin, name in spin_class.items():
         spec.find_default(name).actuator.gainprm[:3] = [airframe.ct, airframe.rotor_inertia, spin]
@@ -120,11 +163,11 @@ def build_spec(airframe: Airframe | None = None, *, timestep: float = DEFAULT_TI
         act = spec.actuator(name)
         act.dynprm[0] = airframe.motor_time_constant
         act.dynprm[1] = airframe.motor_time_constant_down or 0.0   # 0: slowing down as speeding up
-        act.gainprm[:3] = [airframe.ct, airframe.rotor_inertia, airframe.spin_directions[i]]
+        act.gainprm[:6] = [airframe.ct, airframe.rotor_inertia, airframe.spin_directions[i], *curve]
         act.gear = [0.0, 0.0, 1.0, 0.0, 0.0, float(airframe.yaw_gear[i])]
         act.ctrlrange = ctrl_range
-    if thrust:
-        spec.plugins[0].config = {"lag": "thrust"}
+    if motor_model != "rpm":
+        spec.plugins[0].config = {"lag": motor_model}
     if action_latency:
         # MuJoCo's own actuator delay: the rotors see each command action_latency periods late
         # (quad_mj.sim.physics.BatchSimulator fills the history of a reset with the reset's command)

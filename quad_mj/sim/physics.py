@@ -24,15 +24,14 @@ from mujoco import batch as mj_batch
 
 from quad_mj.sim.airframe import Airframe
 from quad_mj.sim.mixer import Mixer, check_action
-from quad_mj.sim.model import BODY_NAME, CONTROL_PERIOD, DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, build_model
+from quad_mj.sim.model import (BODY_NAME, CONTROL_PERIOD, DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOTOR_MODELS,  # noqa: F401
+                               act_from_rpm, build_model, check_motor_model, rotor_rpm_from_act)
 
 PLANT_FIELDS = ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_gainprm", "actuator_gear",
                 "actuator_dynprm", "actuator_ctrlrange")
 """The model fields a plant draw writes (:meth:`BatchSimulator.set_plant`; made per-simulation by
 ``Batch.expand``)."""
 
-MOTOR_MODELS = ("rpm", "thrust")
-"""'rpm': the paper's lag (30) on rotor speed (default); 'thrust': the same lag on thrust."""
 
 _RECORD = ("qpos", "qvel", "act", mujoco.mjtState.mjSTATE_TIME)
 """What :meth:`BatchSimulator.advance` records of each step (the keys of its record arrays)."""
@@ -95,19 +94,6 @@ def body_velocity(quat: np.ndarray, world_velocity: np.ndarray) -> np.ndarray:
 def thrust_from_rpm(rpm: np.ndarray, ct: float) -> np.ndarray:
     """Per-rotor thrust ct w^2 of (16) [N]."""
     return ct * np.square(rpm)
-
-
-def rotor_rpm_from_act(act: np.ndarray, ct: float, motor_model: str = "rpm") -> np.ndarray:
-    """Realized rotor speeds [RPM] from the actuators' activations: the speed itself
-    (``motor_model='rpm'``), or ``sqrt(act / ct)`` when the activation is the thrust."""
-    if motor_model == "thrust":
-        return np.sqrt(np.maximum(act, 0.0) / ct)
-    return act.copy()
-
-
-def act_from_rpm(rpm: np.ndarray, ct: float, motor_model: str = "rpm") -> np.ndarray:
-    """The activation (or ctrl) that means rotor speed ``rpm``: the inverse of :func:`rotor_rpm_from_act`."""
-    return thrust_from_rpm(rpm, ct) if motor_model == "thrust" else np.array(rpm, dtype=np.float64)
 
 
 def world_wrench(quat: np.ndarray, force_world: np.ndarray, torque_body: np.ndarray) -> np.ndarray:
@@ -313,17 +299,15 @@ class BatchSimulator:
                  action_latency: int = 0, movable_com: bool = False,
                  model: mujoco.MjModel | None = None, data: mujoco.MjData | None = None):
         self.airframe = airframe or Airframe()
-        if motor_model not in MOTOR_MODELS:
-            raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {motor_model!r}")
-        self.motor_model = motor_model
+        self.motor_model = check_motor_model(self.airframe, motor_model)
         if isinstance(num_drones, bool) or int(num_drones) != num_drones or int(num_drones) < 1:
             raise ValueError(f"num_drones must be an integer >= 1, got {num_drones!r}")
         self.num_drones = int(num_drones)
         self.n_substeps = int(round(CONTROL_PERIOD / timestep))
         if abs(self.n_substeps * timestep - CONTROL_PERIOD) > 1e-12:
             raise ValueError(f"timestep {timestep} must divide the control period {CONTROL_PERIOD} s")
-        if motor_model == "rpm" and integrator != "Euler":
-            raise ValueError(f"integrator {integrator!r}: motor_model='rpm' needs integrator='Euler' "
+        if motor_model in ("rpm", "command") and integrator != "Euler":
+            raise ValueError(f"integrator {integrator!r}: motor_model={motor_model!r} needs integrator='Euler' "
                              "(MuJoCo integrates the motor lag (30) exactly only there; RK4 is about 3 % off)")
         if model is None and data is None:
             self.model = build_model(self.airframe, timestep=timestep, integrator=integrator, floor=floor,
@@ -375,7 +359,7 @@ class BatchSimulator:
         self.batch.reset(idx, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._qpos[idx] = qpos
         self._qvel[idx] = qvel
-        act = act_from_rpm(rpm, self.airframe.ct, self.motor_model)
+        act = act_from_rpm(rpm, self.airframe, self.motor_model)
         self._act[idx] = act
         self._ctrl[idx] = act
         self._rpm_command[idx] = rpm
@@ -414,8 +398,15 @@ class BatchSimulator:
             f["actuator_gear"][i, :, 5] = -v["spin"] * v["cq"] / v["ct"]
             f["actuator_dynprm"][i, :, 0] = v["tm"]
             f["actuator_dynprm"][i, :, 1] = v["tm_down"]
-            f["actuator_ctrlrange"][i] = v["rpm_range"] if self.motor_model == "rpm" else \
-                v["ct"][:, None] * v["rpm_range"][None] ** 2
+            if self.motor_model == "rpm":
+                f["actuator_ctrlrange"][i] = v["rpm_range"]
+            elif self.motor_model == "thrust":
+                f["actuator_ctrlrange"][i] = v["ct"][:, None] * v["rpm_range"][None] ** 2
+            else:   # the drawn curve is the nominal one scaled by the drawn c_t; the nominal map commands it
+                scale = np.asarray(v["ct"], dtype=np.float64) / self.airframe.ct
+                f["actuator_gainprm"][i, :, 3:6] = scale[:, None] * np.asarray(self.airframe.thrust_curve.as_tuple())
+                f["actuator_ctrlrange"][i] = act_from_rpm(np.broadcast_to(v["rpm_range"], (4, 2)), self.airframe,
+                                                          "command")
         self.batch.set_const(np.asarray(ids).reshape(-1))
 
     def set_disturbance(self, force_world=0.0, torque_body=0.0, ids=None) -> None:
@@ -439,7 +430,8 @@ class BatchSimulator:
     def command_clamped(self, rpm_command: np.ndarray) -> None:
         """:meth:`apply_rotor_command` of speeds already within [rpm_min, rpm_max] (the mixer's)."""
         self._rpm_command[:] = rpm_command
-        self._ctrl[:] = rpm_command if self.motor_model == "rpm" else thrust_from_rpm(rpm_command, self.airframe.ct)
+        self._ctrl[:] = rpm_command if self.motor_model == "rpm" else act_from_rpm(rpm_command, self.airframe,
+                                                                                    self.motor_model)
 
     @property
     def rpm_command(self) -> np.ndarray:
@@ -493,7 +485,7 @@ class BatchSimulator:
                 view[:] = rec[key][:, sub]
             out.time[:] = rec[mujoco.mjtState.mjSTATE_TIME][:, sub, 0]
         if self.motor_model != "rpm":
-            out.rotor_rpm[:] = rotor_rpm_from_act(out.act, self.airframe.ct, self.motor_model)
+            out.rotor_rpm[:] = rotor_rpm_from_act(out.act, self.airframe, self.motor_model)
         return out
 
     def _warning_count(self) -> np.ndarray:
@@ -517,11 +509,11 @@ class BatchSimulator:
     @property
     def rotor_rpm(self) -> np.ndarray:
         """(N, 4) realized rotor speeds [RPM]."""
-        return rotor_rpm_from_act(self._act, self.airframe.ct, self.motor_model)
+        return rotor_rpm_from_act(self._act, self.airframe, self.motor_model)
 
     def rotor_rpm_of(self, ids: np.ndarray) -> np.ndarray:
         """:attr:`rotor_rpm` of drones ``ids`` only."""
-        return rotor_rpm_from_act(self._act[ids], self.airframe.ct, self.motor_model)
+        return rotor_rpm_from_act(self._act[ids], self.airframe, self.motor_model)
 
     def state(self) -> QuadState:
         return read_state(self._qpos, self._qvel, self.rotor_rpm)

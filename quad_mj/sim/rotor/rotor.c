@@ -20,12 +20,17 @@
 //   actuator_gainprm[0]  ct, thrust per RPM^2 [N/RPM^2]
 //   actuator_gainprm[1]  Jm, rotor inertia about its axis [kg m^2]
 //   actuator_gainprm[2]  s, spin direction: +1 counter-clockwise seen from +z, -1 clockwise
+//   actuator_gainprm[3..5]  (c0, c1, c2), the thrust curve of lag="command" [N] (zeros otherwise)
 //   actuator_gear[5]     -s cq / ct, drag torque per newton of thrust [m]
-//   actuator_ctrlrange   [rpm_min, rpm_max], the speeds the motor can be commanded to
+//   actuator_ctrlrange   [rpm_min, rpm_max], the speeds the motor can be commanded to (their
+//                        thrusts for lag="thrust", their commands u for lag="command")
 //
-// Config attribute "lag" (optional): "speed" (default, the paper's lag on rotor speed) or
+// Config attribute "lag" (optional): "speed" (default, the paper's lag on rotor speed),
 // "thrust" (the activation is the thrust [N] and lags instead; ctrl is a thrust command and
-// gainprm[0] still gives ct, for the rotor speed w = sqrt(act / ct) of the gyroscopic term).
+// gainprm[0] still gives ct, for the rotor speed w = sqrt(act / ct) of the gyroscopic term), or
+// "command" (the activation is the normalized motor command u in [0, 1] and lags, as L2F's
+// Crazyflie motors do; the thrust is the identified curve c0 + c1 u + c2 u^2 with
+// gainprm[3..5] = (c0, c1, c2) [N], and the rotor speed is w = sqrt(thrust / ct)).
 //
 // The headers this file is compiled against are reported by quad_mj_rotor_abi(); the Python
 // loader compares them with the running library's mj_version() before it registers anything.
@@ -38,7 +43,7 @@
 
 #define RPM_TO_RAD_S (2.0 * 3.14159265358979323846 / 60.0)
 
-enum { LAG_SPEED = 0, LAG_THRUST = 1 };
+enum { LAG_SPEED = 0, LAG_THRUST = 1, LAG_COMMAND = 2 };
 
 // ---- the rotor math (one place; a GPU kernel can mirror it) -------------------------------
 
@@ -48,6 +53,11 @@ enum { LAG_SPEED = 0, LAG_THRUST = 1 };
 // (18)'s Jm (2 pi / 60) (-w1 - w3 + w2 + w4).
 static inline mjtNum rotor_thrust(mjtNum ct, mjtNum w) {
   return ct * w * w;
+}
+
+// The identified thrust of a normalized motor command u [N]: c0 + c1 u + c2 u^2.
+static inline mjtNum command_thrust(const mjtNum* gain, mjtNum u) {
+  return gain[3] + (gain[4] + gain[5] * u) * u;
 }
 
 static inline mjtNum rotor_gyro_k(mjtNum jm, mjtNum spin, mjtNum w) {
@@ -64,7 +74,10 @@ static inline void gyroscopic_torque(mjtNum p, mjtNum q, mjtNum k, mjtNum torque
 
 static int lag_mode(const mjModel* m, int instance) {
   const char* value = mj_getPluginConfig(m, instance, "lag");
-  return (value && strcmp(value, "thrust") == 0) ? LAG_THRUST : LAG_SPEED;
+  if (value && strcmp(value, "thrust") == 0) {
+    return LAG_THRUST;
+  }
+  return (value && strcmp(value, "command") == 0) ? LAG_COMMAND : LAG_SPEED;
 }
 
 // The activation after this step's update, as MuJoCo's own integrator will compute it
@@ -84,8 +97,12 @@ static mjtNum step_activation(const mjModel* m, const mjData* d, int i) {
 }
 
 static mjtNum rotor_speed(const mjModel* m, mjtNum act, int i, int mode) {
+  const mjtNum* gain = m->actuator_gainprm + i * mjNGAIN;
   if (mode == LAG_THRUST) {
-    return mju_sqrt(mju_max(act, 0) / m->actuator_gainprm[i * mjNGAIN]);
+    return mju_sqrt(mju_max(act, 0) / gain[0]);
+  }
+  if (mode == LAG_COMMAND) {
+    return mju_sqrt(mju_max(command_thrust(gain, act), 0) / gain[0]);
   }
   return act;
 }
@@ -151,6 +168,9 @@ static int rotor_init(const mjModel* m, mjData* d, int instance) {
     if (!(m->actuator_dynprm[i * mjNDYN] > 0) || !(m->actuator_dynprm[i * mjNDYN + 1] >= 0)) {
       return fail("dynprm must be (Tm > 0, slowing-down time constant >= 0)", i);
     }
+    if (lag_mode(m, instance) == LAG_COMMAND && !(gain[3] >= 0 && gain[4] >= 0 && gain[5] > 0)) {
+      return fail("lag=\"command\" needs gainprm[3..5] = (c0 >= 0, c1 >= 0, c2 > 0), the thrust curve [N]", i);
+    }
     int b = rotor_body(m, i);
     if (body >= 0 && b != body) {
       return fail("all rotors of one instance must sit on one body", i);
@@ -181,9 +201,10 @@ static void rotor_compute(const mjModel* m, mjData* d, int instance, int capabil
         continue;
       }
       mjtNum act = step_activation(m, d, i);
-      d->actuator_force[i] = mode == LAG_THRUST
-                                 ? act
-                                 : rotor_thrust(m->actuator_gainprm[i * mjNGAIN], act);
+      const mjtNum* gain = m->actuator_gainprm + i * mjNGAIN;
+      d->actuator_force[i] = mode == LAG_THRUST    ? act
+                             : mode == LAG_COMMAND ? command_thrust(gain, act)
+                                                   : rotor_thrust(gain[0], act);
     }
   }
   if (capability_bit & mjPLUGIN_PASSIVE) {
