@@ -2,9 +2,10 @@
 
 L2F ("learning to fly", the ``l2f`` package of rl-tools, Eschmann et al.) is the simulator whose
 policies fly real Crazyflies. Its Crazyflie is not quad_mj's plant: a quadratic thrust curve of
-the normalized motor command instead of c_t w^2, the motor lag on that command, no gyroscopic
-term, RK4 at its own step, its own initial states. A policy that holds its goals in both has
-learnt the quadcopter, not MuJoCo's model of it. The simulator is flown as the package builds
+the normalized motor command instead of c_t w^2, the motor lag on that command (quad_mj's
+``motor_model='command'`` models these two as L2F does), no gyroscopic term, RK4 at its own
+step, its own initial states. A policy that holds its goals in both has learnt the quadcopter,
+not MuJoCo's model of it. The simulator is flown as the package builds
 it (nominal parameters, no noise, no disturbance, no domain randomization).
 
 What the adapter does (:class:`L2FAdapter`, :class:`ObservationBuilder`, :func:`fly_l2f`):
