@@ -19,6 +19,7 @@ from quad_mj.rl.config import load_config, validate
 from quad_mj.sim.airframe import AIRFRAMES, CRAZYFLIE_L2F, Airframe, ThrustCurve
 from quad_mj.sim.model import MOTOR_MODELS, act_from_rpm, build_model, rotor_rpm_from_act
 from quad_mj.sim.physics import BatchSimulator
+from quad_mj.tasks.sim2real import PlantRandomization, plant_draw_fields, toward_nominal
 
 # L2F's Crazyflie (rl_tools/rl/environments/l2f/parameters/dynamics/crazyflie.h)
 C0, C1, C2 = 0.00352526, 0.01437313, 0.09223048        # thrust [N] of the normalized command
@@ -103,11 +104,9 @@ def test_a_drawn_thrust_coefficient_scales_the_curve():
     af = CRAZYFLIE_L2F
     sim = BatchSimulator(af, 2, motor_model="command")
     sim.reset(position=[[0, 0, 1], [0, 0, 1]])
-    base = {"body_mass": af.mass, "body_inertia": np.array(af.inertia), "body_ipos": np.zeros(3),
-            "site_pos": af.rotor_positions, "cq": np.full(4, af.cq), "spin": af.spin_directions,
-            "tm": np.full(4, af.motor_time_constant), "tm_down": np.full(4, af.motor_time_constant_down),
-            "rpm_range": np.array([af.rpm_min, af.rpm_max])}
-    sim.set_plant([0, 1], [dict(base, ct=np.full(4, af.ct)), dict(base, ct=np.full(4, 1.01 * af.ct))])
+    nominal = toward_nominal(PlantRandomization().sample(np.random.default_rng(0)), 0.0)   # every multiplier 1
+    more = dict(nominal, ct=np.asarray(1.01))
+    sim.set_plant([0, 1], [plant_draw_fields(af, nominal), plant_draw_fields(af, more)])
     sim.command_clamped(np.full((2, 4), af.hover_rpm))
     sim.advance(1)
     az = sim.qvel[:, 2] / 0.005

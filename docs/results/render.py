@@ -474,12 +474,13 @@ def block_physics_accuracy_speed(page: Path) -> str:
 
 
 def block_offpolicy_speed(page: Path) -> str:
+    """The latest round of offpolicy_speed.json (the earlier rounds stay in the file, their story in
+    the results log)."""
     rows = []
-    for rnd in load("offpolicy_speed")["data"]["rounds"]:
-        for r in rnd["rows"]:
-            samples = "-" if r["samples_2"] is None else f"{r['samples_2'] / 1e3:.1f}k"
-            rows.append([day_text(rnd["date"]), r["variant"], f"{r['updates_1']:g}", f"{r['updates_2']:g}", samples])
-    text = table(["round", "variant", "updates/s, 1 thread", "2 threads", "samples/s, 2 threads"], rows, "llrrr")
+    for r in load("offpolicy_speed")["data"]["rounds"][-1]["rows"]:
+        samples = "-" if r["samples_2"] is None else f"{r['samples_2'] / 1e3:.1f}k"
+        rows.append([r["variant"], f"{r['updates_1']:g}", f"{r['updates_2']:g}", samples])
+    text = table(["variant", "updates/s, 1 thread", "2 threads", "samples/s, 2 threads"], rows, "lrrr")
     return text + "\n\n" + source(page, "offpolicy_speed")
 
 
@@ -500,8 +501,7 @@ def block_time_split(page: Path) -> str:
                 row += [f"{100 * c.get(k, 0) / n:.0f} %" for k in keys] if c else ["", "", ""]
             rows.append(row)
         out.append(f"**{p['label']}** (`{p['command']}`; {total:,} samples over {p['seconds']:g} s from its "
-                   f"{p['start_s']:g}th second{', native frames' if native else ''}; load average "
-                   f"{p['load_average'][0]:.2f}):\n\n" + table(head, rows, "lr" + ("rrr" if native else "")))
+                   f"{p['start_s']:g}th second{', native frames' if native else ''}):\n\n" + table(head, rows, "lr" + ("rrr" if native else "")))
     return "\n\n".join(out) + "\n\n" + source(page, "time_split")
 
 

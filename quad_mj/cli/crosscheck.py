@@ -62,13 +62,11 @@ def main(args: list[str]) -> int:
         raise UsageError("task= and airframe= apply to built-in policies; a trained policy keeps its run's")
     sim = check_simulator(p["sim"])
     if checkpoint:
-        from quad_mj.rl.checkpoint import load_policy, run_config, run_task
+        from quad_mj.rl.checkpoint import load_policy, run_config, run_motor_model, run_task
 
-        env = run_config(checkpoint).get("env") or {}
-        airframe = env.get("airframe") or "table1"
-        motor_model = env.get("motor_model") or "rpm"
+        airframe = (run_config(checkpoint).get("env") or {}).get("airframe") or "table1"
         crazyflie_name(airframe)                  # refused before anything is loaded
-        task = run_task(checkpoint)
+        task, motor_model = run_task(checkpoint), run_motor_model(checkpoint)
         policy, reset = None, None
     else:
         from quad_mj.sim.airframe import get_airframe

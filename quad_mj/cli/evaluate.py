@@ -59,7 +59,7 @@ def main(args: list[str]) -> int:
     """``quad-mj eval``: Table II metrics, metrics.json and one .rrd per flight under ``out``."""
     from quad_mj.eval.evaluation import evaluate, make_policy, parse_start, suite_task
     from quad_mj.eval.metrics import format_table
-    from quad_mj.rl.checkpoint import load_policy, run_airframe, run_config, run_task
+    from quad_mj.rl.checkpoint import load_policy, run_airframe, run_motor_model, run_task
     from quad_mj.sim.airframe import get_airframe
     from quad_mj.tasks.task import get_task
 
@@ -77,7 +77,7 @@ def main(args: list[str]) -> int:
     if checkpoint:   # the task the run trained on: its observation, action repeat, variants, airframe
         task = suite_task(run_task(checkpoint, p["task"] or ("goal3d" if robust else None)), suite)
         airframe = run_airframe(checkpoint)
-        motor_model = (run_config(checkpoint).get("env") or {}).get("motor_model") or "rpm"   # the run's plant
+        motor_model = run_motor_model(checkpoint)   # the run's plant
         policy, reset = load_policy(checkpoint, task), None
         if p["airframe"] is not None and get_airframe(p["airframe"]) != airframe:
             controller, airframe = airframe, get_airframe(p["airframe"])   # the policy's controller, another plant

@@ -50,7 +50,7 @@ import numpy as np
 
 from quad_mj.deploy import crazyflie_c
 from quad_mj.deploy.export import ExportedPolicy, _c_float, c_header, c_mixer, c_network, layout_lines, load_exported
-from quad_mj.rl.checkpoint import run_airframe, run_config
+from quad_mj.rl.checkpoint import run_airframe, run_config, run_motor_model
 from quad_mj.sim import airframe as airframes
 from quad_mj.sim.model import CONTROL_PERIOD
 from quad_mj.tasks.task import Task
@@ -393,7 +393,7 @@ def export_crazyflie(checkpoint: str | Path, out: str | Path, task_name: str | N
     goal = _goal(goal)
     policy, task = load_exported(checkpoint, task_name)
     airframe = run_airframe(checkpoint)
-    motor_model = (run_config(checkpoint).get("env") or {}).get("motor_model") or "rpm"
+    motor_model = run_motor_model(checkpoint)
     order = motor_rotor_order(airframe)
     folder = Path(out)
     (folder / "src").mkdir(parents=True, exist_ok=True)

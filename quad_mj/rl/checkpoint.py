@@ -257,6 +257,11 @@ def run_airframe(run_dir: str | Path):
     return airframe_of(saved_config(run_config(run_dir)))
 
 
+def run_motor_model(run_dir: str | Path) -> str:
+    """The motor model a run trained on (``env.motor_model``; ``rpm`` for a run saved before the key)."""
+    return str(saved_config(run_config(run_dir)).env.motor_model or "rpm")
+
+
 def load_actor(run_dir: str | Path, task: Task | None = None):
     """(actor module, saved dict) of a run's best policy (or its last checkpoint)."""
     run_dir = Path(run_dir)

@@ -88,6 +88,11 @@ def check_motor_model(airframe: Airframe, motor_model: str) -> str:
     return motor_model
 
 
+def thrust_from_rpm(rpm: np.ndarray, ct: float) -> np.ndarray:
+    """Per-rotor thrust ct w^2 of (16) [N]."""
+    return ct * np.square(rpm)
+
+
 def rotor_rpm_from_act(act: np.ndarray, airframe: Airframe, motor_model: str = "rpm") -> np.ndarray:
     """Realized rotor speeds [RPM] from the actuators' activations: the speed itself
     (``motor_model='rpm'``), else the speed of the same thrust, sqrt(T / ct), with T the
@@ -102,11 +107,10 @@ def rotor_rpm_from_act(act: np.ndarray, airframe: Airframe, motor_model: str = "
 def act_from_rpm(rpm: np.ndarray, airframe: Airframe, motor_model: str = "rpm") -> np.ndarray:
     """The activation (or ctrl) that means rotor speed ``rpm``: the inverse of
     :func:`rotor_rpm_from_act` (for 'command', clipped to the command range [0, 1])."""
-    rpm = np.asarray(rpm, dtype=np.float64)
     if motor_model == "thrust":
-        return airframe.ct * np.square(rpm)
+        return thrust_from_rpm(np.asarray(rpm, dtype=np.float64), airframe.ct)
     if motor_model == "command":
-        return airframe.thrust_curve.command(airframe.ct * np.square(rpm))
+        return airframe.thrust_curve.command(thrust_from_rpm(np.asarray(rpm, dtype=np.float64), airframe.ct))
     return np.array(rpm, dtype=np.float64)
 
 

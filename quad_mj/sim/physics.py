@@ -25,7 +25,7 @@ from mujoco import batch as mj_batch
 from quad_mj.sim.airframe import Airframe
 from quad_mj.sim.mixer import Mixer, check_action
 from quad_mj.sim.model import (BODY_NAME, CONTROL_PERIOD, DEFAULT_INTEGRATOR, DEFAULT_TIMESTEP, MOTOR_MODELS,  # noqa: F401
-                               act_from_rpm, build_model, check_motor_model, rotor_rpm_from_act)
+                               act_from_rpm, build_model, check_motor_model, rotor_rpm_from_act, thrust_from_rpm)
 
 PLANT_FIELDS = ("body_mass", "body_inertia", "body_ipos", "site_pos", "actuator_gainprm", "actuator_gear",
                 "actuator_dynprm", "actuator_ctrlrange")
@@ -90,11 +90,6 @@ def body_velocity(quat: np.ndarray, world_velocity: np.ndarray) -> np.ndarray:
 # ---- rotors -----------------------------------------------------------------------------------
 # The rotor model itself (lag (30), thrust (16), drag reaction, gyroscopic torque (18)) runs in
 # C inside MuJoCo's step: quad_mj/sim/rotor/rotor.c. Python only converts commands and reads state.
-
-def thrust_from_rpm(rpm: np.ndarray, ct: float) -> np.ndarray:
-    """Per-rotor thrust ct w^2 of (16) [N]."""
-    return ct * np.square(rpm)
-
 
 def world_wrench(quat: np.ndarray, force_world: np.ndarray, torque_body: np.ndarray) -> np.ndarray:
     """(..., 6) xfrc_applied (force, torque at the CoM, world frame) of the disturbances: the force
